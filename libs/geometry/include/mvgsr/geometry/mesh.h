@@ -1,0 +1,58 @@
+#pragma once
+/// Plain geometry containers shared by the synthetic generator, mesh extraction, evaluation and IO.
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace mvgsr {
+
+/// Indexed triangle mesh; `normals` and `colors` are per vertex and either empty or vertex-sized.
+/// Colours are 0..1 RGB. Faces wind counter-clockwise seen from outside (normal side).
+struct TriangleMesh {
+  std::vector<Eigen::Vector3f> vertices;
+  std::vector<Eigen::Vector3f> normals;
+  std::vector<Eigen::Vector3f> colors;
+  std::vector<Eigen::Vector3i> faces;
+};
+
+/// Point cloud with optional per-point normals and 0..1 colours (empty or point-sized).
+struct PointCloud {
+  std::vector<Eigen::Vector3f> points;
+  std::vector<Eigen::Vector3f> normals;
+  std::vector<Eigen::Vector3f> colors;
+};
+
+/// Number of SH coefficients per colour channel for a degree (0..3): (d+1)².
+constexpr int sh_coeff_count(int degree) { return (degree + 1) * (degree + 1); }
+
+/// A set of 3D Gaussians as structure-of-arrays, in the parameterisation the trainer optimises and
+/// the standard 3DGS `.ply` stores: log-scales, unnormalised quaternions (w, x, y, z), opacity
+/// logits, SH coefficients. Layout: `means[3i+k]`, `log_scales[3i+k]`, `quats[4i+k]`,
+/// `opacity_logits[i]`, `sh[(i*K + k)*3 + c]` with K = sh_coeff_count(sh_degree), k the SH
+/// coefficient (0 = DC), c the colour channel.
+struct GaussianSet {
+  int sh_degree = 0;
+  std::vector<float> means;
+  std::vector<float> log_scales;
+  std::vector<float> quats;
+  std::vector<float> opacity_logits;
+  std::vector<float> sh;
+
+  [[nodiscard]] std::size_t size() const { return opacity_logits.size(); }
+  [[nodiscard]] int coeffs() const { return sh_coeff_count(sh_degree); }
+  void resize(std::size_t n) {
+    means.resize(3 * n);
+    log_scales.resize(3 * n);
+    quats.resize(4 * n);
+    opacity_logits.resize(n);
+    sh.resize(n * static_cast<std::size_t>(coeffs()) * 3);
+  }
+  bool operator==(const GaussianSet&) const = default;
+};
+
+/// SH band-0 constant: colour = 0.5 + kShC0 * f_dc.
+inline constexpr float kShC0 = 0.28209479177387814f;
+
+}  // namespace mvgsr

@@ -1,0 +1,1 @@
+mvgsr_add_library(scene DEPS mvgsr::geometry)

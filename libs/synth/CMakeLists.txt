@@ -1,0 +1,1 @@
+mvgsr_add_library(synth DEPS mvgsr::io)
