@@ -142,3 +142,50 @@ void remove_stale_temps(const fs::path& dir) {
 }
 
 }  // namespace mvgsr
+
+namespace mvgsr {
+
+Result<StagingDir> StagingDir::create(const fs::path& target) {
+  MVGSR_TRY_VOID(ensure_dir(target.parent_path()));
+  fs::path staging = make_temp_name(target);
+  std::error_code ec;
+  fs::remove_all(staging, ec);
+  fs::create_directories(staging, ec);
+  if (ec) return fail(ErrorCode::kIo, staging.string() + ": cannot create staging folder: " + ec.message());
+  return StagingDir(target, std::move(staging));
+}
+
+StagingDir::StagingDir(StagingDir&& other) noexcept
+    : target_(std::move(other.target_)), staging_(std::move(other.staging_)) {
+  other.staging_.clear();
+}
+
+StagingDir::~StagingDir() {
+  if (!staging_.empty()) {
+    std::error_code ec;
+    fs::remove_all(staging_, ec);
+  }
+}
+
+Result<void> StagingDir::commit() {
+  MVGSR_CHECK(!staging_.empty(), "double commit");
+  std::error_code ec;
+  fs::path old;
+  if (fs::exists(target_, ec)) {
+    old = make_temp_name(target_);
+    old += ".old";
+    fs::rename(target_, old, ec);
+    if (ec) return fail(ErrorCode::kIo, target_.string() + ": cannot move the previous output aside: " + ec.message());
+  }
+  fs::rename(staging_, target_, ec);
+  if (ec) {
+    std::error_code ec2;
+    if (!old.empty()) fs::rename(old, target_, ec2);
+    return fail(ErrorCode::kIo, target_.string() + ": cannot move the new output in place: " + ec.message());
+  }
+  staging_.clear();
+  if (!old.empty()) fs::remove_all(old, ec);
+  return ok();
+}
+
+}  // namespace mvgsr

@@ -10,13 +10,13 @@ namespace mvgsr {
 
 std::string_view mvgsr_version() { return MVGSR_VERSION_STRING; }
 
-std::filesystem::path RunDir::masks_dir(MaskKind kind) const {
+std::filesystem::path SceneLayout::masks_dir(MaskKind kind) const {
   switch (kind) {
-    case MaskKind::kObject: return scene_dir() / "masks" / "object";
-    case MaskKind::kIgnoreUser: return scene_dir() / "masks" / "ignore";
-    case MaskKind::kDistractorGt: return scene_dir() / "masks" / "distractor_gt";
+    case MaskKind::kObject: return dir_ / "masks" / "object";
+    case MaskKind::kIgnoreUser: return dir_ / "masks" / "ignore";
+    case MaskKind::kDistractorGt: return dir_ / "masks" / "distractor_gt";
   }
-  return scene_dir() / "masks";
+  return dir_ / "masks";
 }
 
 Json Manifest::to_json() const {
@@ -49,8 +49,8 @@ Result<Manifest> Manifest::from_json(const Json& j, std::string_view source) {
   return m;
 }
 
-Result<void> write_manifest(const RunDir& run, const Manifest& manifest) {
-  return write_json(run.manifest(manifest.stage), manifest.to_json());
+Result<void> write_manifest(const std::filesystem::path& stage_dir, const Manifest& manifest) {
+  return write_json(manifest_in(stage_dir), manifest.to_json());
 }
 
 Result<Manifest> read_manifest(const RunDir& run, std::string_view stage) {

@@ -18,12 +18,15 @@ std::vector<ViewIdx> Scene::indices(Split split) const {
 Result<void> SplitOptions::validate() const {
   if (test_every < 0) return fail(ErrorCode::kInvalidArgument, "split.test-every must be >= 0");
   if (test_every == 1) return fail(ErrorCode::kInvalidArgument, "split.test-every = 1 leaves no training views");
+  if (test_every > 0 && (test_offset < 0 || test_offset >= test_every))
+    return fail(ErrorCode::kInvalidArgument, "split.test-offset must be in [0, split.test-every)");
   return ok();
 }
 
 void assign_split(Scene& scene, const SplitOptions& options) {
   for (std::size_t i = 0; i < scene.views.size(); ++i)
-    scene.views[i].split = (options.test_every > 0 && i % static_cast<std::size_t>(options.test_every) == 0)
+    scene.views[i].split = (options.test_every > 0 &&
+                                i % static_cast<std::size_t>(options.test_every) == static_cast<std::size_t>(options.test_offset))
                                ? Split::kTest
                                : Split::kTrain;
 }
@@ -204,7 +207,7 @@ Json neighbors_to_json(const Scene& scene, const std::vector<std::vector<ViewIdx
 }
 
 Result<std::vector<std::vector<ViewIdx>>> load_neighbors(const RunDir& run, const Scene& scene) {
-  const auto path = run.neighbors_json();
+  const auto path = run.scene().neighbors_json();
   const auto j = MVGSR_TRY(read_json(path));
   const auto list = MVGSR_TRY(json_get<Json>(j, "neighbors", path.string()));
   std::vector<std::vector<ViewIdx>> out(scene.views.size());

@@ -64,3 +64,30 @@ class AtomicFile {
 void remove_stale_temps(const fs::path& dir);
 
 }  // namespace mvgsr
+
+namespace mvgsr {
+
+/// A stage's output folder built in a staging folder beside it (`<target>.tmp-<pid>-<n>`) and
+/// swapped in by `commit()`: a failing or killed stage leaves the previous output (or nothing),
+/// never a half-written folder. Destroyed without commit, the staging folder is removed.
+class StagingDir {
+ public:
+  static Result<StagingDir> create(const fs::path& target);
+  StagingDir(StagingDir&& other) noexcept;
+  StagingDir& operator=(StagingDir&&) = delete;
+  StagingDir(const StagingDir&) = delete;
+  StagingDir& operator=(const StagingDir&) = delete;
+  ~StagingDir();
+
+  /// Where to write the outputs now.
+  [[nodiscard]] const fs::path& path() const { return staging_; }
+  /// Replaces `target` by the staging folder (the old target is removed after the swap).
+  [[nodiscard]] Result<void> commit();
+
+ private:
+  StagingDir(fs::path target, fs::path staging) : target_(std::move(target)), staging_(std::move(staging)) {}
+  fs::path target_;
+  fs::path staging_;
+};
+
+}  // namespace mvgsr

@@ -29,6 +29,35 @@ enum class MaskKind {
   kDistractorGt,   ///< scene/masks/distractor_gt: injected distractors (mvgsr-robustify)
 };
 
+/// Paths inside a scene folder (`<run>/scene`, or its staging folder while it is being written).
+class SceneLayout {
+ public:
+  explicit SceneLayout(std::filesystem::path dir) : dir_(std::move(dir)) {}
+  [[nodiscard]] const std::filesystem::path& dir() const { return dir_; }
+  [[nodiscard]] std::filesystem::path scene_json() const { return dir_ / "scene.json"; }
+  [[nodiscard]] std::filesystem::path neighbors_json() const { return dir_ / "neighbors.json"; }
+  [[nodiscard]] std::filesystem::path images_dir() const { return dir_ / "images"; }
+  [[nodiscard]] std::filesystem::path image(std::string_view view_name) const {
+    return images_dir() / (std::string(view_name) + ".png");
+  }
+  [[nodiscard]] std::filesystem::path masks_dir(MaskKind kind) const;
+  [[nodiscard]] std::filesystem::path mask(MaskKind kind, std::string_view view_name) const {
+    return masks_dir(kind) / (std::string(view_name) + ".png");
+  }
+  /// Sparse points (COLMAP points3D or synthetic) in normalised coordinates, point-cloud PLY.
+  [[nodiscard]] std::filesystem::path sparse_points_ply() const { return dir_ / "points3D.ply"; }
+  /// Ground truth when the scene has it (mvgsr-synth): mesh and per-view depth/normal maps.
+  [[nodiscard]] std::filesystem::path gt_dir() const { return dir_ / "gt"; }
+  [[nodiscard]] std::filesystem::path gt_mesh_ply() const { return gt_dir() / "mesh.ply"; }
+  [[nodiscard]] std::filesystem::path gt_maps(std::string_view view_name) const {
+    return gt_dir() / (std::string(view_name) + ".npz");
+  }
+
+ private:
+  std::filesystem::path dir_;
+};
+
+/// The run directory root; every stage writes only its own subfolder.
 class RunDir {
  public:
   explicit RunDir(std::filesystem::path root) : root_(std::move(root)) {}
@@ -44,26 +73,16 @@ class RunDir {
   [[nodiscard]] std::filesystem::path options_json(std::string_view stage) const {
     return stage_dir(stage) / "options.json";
   }
-
-  // --- scene/ (written by mvgsr-import, mvgsr-synth --run, mvgsr-robustify) ---
-  [[nodiscard]] std::filesystem::path scene_dir() const { return stage_dir("scene"); }
-  [[nodiscard]] std::filesystem::path scene_json() const { return scene_dir() / "scene.json"; }
-  [[nodiscard]] std::filesystem::path neighbors_json() const { return scene_dir() / "neighbors.json"; }
-  [[nodiscard]] std::filesystem::path images_dir() const { return scene_dir() / "images"; }
-  [[nodiscard]] std::filesystem::path image(std::string_view view_name) const {
-    return images_dir() / (std::string(view_name) + ".png");
-  }
-  [[nodiscard]] std::filesystem::path masks_dir(MaskKind kind) const;
-  [[nodiscard]] std::filesystem::path mask(MaskKind kind, std::string_view view_name) const {
-    return masks_dir(kind) / (std::string(view_name) + ".png");
-  }
-  [[nodiscard]] std::filesystem::path sparse_points_ply() const { return scene_dir() / "points3D.ply"; }
-  [[nodiscard]] std::filesystem::path gt_dir() const { return scene_dir() / "gt"; }
-  [[nodiscard]] std::filesystem::path gt_mesh_ply() const { return gt_dir() / "mesh.ply"; }
+  [[nodiscard]] SceneLayout scene() const { return SceneLayout(stage_dir("scene")); }
 
  private:
   std::filesystem::path root_;
 };
+
+/// Path of a stage's manifest inside a (possibly staging) stage folder.
+[[nodiscard]] inline std::filesystem::path manifest_in(const std::filesystem::path& stage_dir) {
+  return stage_dir / "manifest.json";
+}
 
 /// What a stage did, written last (atomically) into `<stage>/manifest.json`. A stage without a
 /// manifest did not finish; `mvgsr run` skips a stage whose manifest matches its inputs and options.
@@ -81,7 +100,8 @@ struct Manifest {
   static Result<Manifest> from_json(const Json& j, std::string_view source);
 };
 
-[[nodiscard]] Result<void> write_manifest(const RunDir& run, const Manifest& manifest);
+/// Writes `manifest.json` into `stage_dir` (the stage folder or its staging folder).
+[[nodiscard]] Result<void> write_manifest(const std::filesystem::path& stage_dir, const Manifest& manifest);
 [[nodiscard]] Result<Manifest> read_manifest(const RunDir& run, std::string_view stage);
 
 /// Wall-clock timer for manifests and logs.

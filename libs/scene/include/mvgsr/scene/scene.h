@@ -54,10 +54,13 @@ struct Scene {
   [[nodiscard]] const View& view(ViewIdx idx) const { return views.at(idx.value()); }
 };
 
-/// Train/test split options: every `test_every`-th view (0, 8, 16, …: the LLFF/DTU convention) is a
-/// test view; test_every = 0 makes all views training views.
+/// Train/test split options: view i (0-based, in name order) is a test view when
+/// i % test_every == test_offset. Default: every 8th view — the 8th, 16th, … (indices 7, 15, …),
+/// which holds out 6 of DTU's 49 views (43/6); test_offset = 0 gives the LLFF code's 0, 8, 16, ….
+/// test_every = 0 makes all views training views.
 struct SplitOptions {
   int test_every = 8;
+  int test_offset = 7;  ///< in [0, test_every)
   [[nodiscard]] Result<void> validate() const;
 };
 void assign_split(Scene& scene, const SplitOptions& options);

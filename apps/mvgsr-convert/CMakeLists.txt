@@ -1,0 +1,1 @@
+mvgsr_add_app(mvgsr-convert DEPS mvgsr::tools)

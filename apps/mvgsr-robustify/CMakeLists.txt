@@ -1,0 +1,1 @@
+mvgsr_add_app(mvgsr-robustify DEPS mvgsr::tools)

@@ -1,0 +1,30 @@
+#pragma once
+/// Shared CLI plumbing for the apps: common flags (--quiet, --verbose, --progress), logger
+/// setup, and the mapping of a Result to the exit code (0 ok, 1 runtime error; CLI11's own code
+/// for usage errors).
+
+#include <functional>
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "mvgsr/core/log.h"
+#include "mvgsr/core/result.h"
+#include "mvgsr/tools/tool.h"
+
+namespace mvgsr::tools {
+
+struct CommonFlags {
+  bool quiet = false;
+  bool verbose = false;
+  std::string progress = "auto";  ///< auto | bar | lines | none
+};
+
+/// Adds --quiet/--verbose/--progress and --version to `app`.
+void add_common_flags(CLI::App& app, CommonFlags& flags);
+
+/// Parses argv, configures logging, then calls `body(ctx)`; prints "<tool>: error: <what>" and
+/// returns 1 on failure.
+int run_cli(CLI::App& app, int argc, char** argv, CommonFlags& flags, const std::function<Result<void>(const ToolContext&)>& body);
+
+}  // namespace mvgsr::tools

@@ -1,0 +1,106 @@
+// Real-data import: DTU scan24 (NeuS/IDR cameras_sphere.npz, 49 views, 800x600, object masks).
+#include <doctest/doctest.h>
+
+#include <cmath>
+
+#include "mvgsr/io/image_io.h"
+#include "mvgsr/io/npz.h"
+#include "mvgsr/io/source.h"
+#include "mvgsr/tools/import.h"
+#include "test_util.h"
+
+using namespace mvgsr;
+
+TEST_CASE("tools/import: DTU scan24 imports with cameras facing the origin and masks on the projected centre") {
+  const auto dtu = test::dtu_scan24();
+  if (!fs::exists(dtu / "cameras_sphere.npz")) {
+    MESSAGE("DTU scan24 not found at " << dtu.string() << "; skipped");
+    return;
+  }
+  test::ScratchDir dir("dtu");
+  tools::ImportOptions o;
+  o.input = dtu;
+  o.run_dir = dir / "run";
+  o.downscale = 2;
+  tools::ToolContext ctx{.tool = "test", .progress_style = ProgressOptions::Style::kSilent};
+  const auto s = tools::run_import(o, ctx);
+  REQUIRE_MESSAGE(s, s.error().what());
+  CHECK(s->kind == "neus");
+  CHECK(s->views == 49);
+  CHECK(s->train == 43);
+  CHECK(s->test == 6);
+  CHECK(s->width == 400);
+  CHECK(s->height == 300);
+
+  const auto scene = tools::load_scene(RunDir(o.run_dir)).value();
+  CHECK(scene.normalization.method == "neus_scale_mat");
+  const auto arrays = read_npz(dtu / "cameras_sphere.npz").value();
+  double max_angle = 0, max_centroid_err = 0, max_reproj = 0;
+  for (std::size_t i = 0; i < scene.views.size(); ++i) {
+    const auto& v = scene.views[i];
+    CHECK(v.split == (i % 8 == 7 ? Split::kTest : Split::kTrain));
+    // Faces the origin of the normalised frame.
+    const Vec3 c = v.camera.center_in_world();
+    const double cosang = v.camera.view_dir_in_world().dot(-c.normalized());
+    max_angle = std::max(max_angle, std::acos(std::min(1.0, cosang)) * 180 / M_PI);
+    // Same projection as P · scale_mat (for 1600x1200) scaled to 400x300.
+    Mat4 world = Mat4::Identity(), scale = Mat4::Identity();
+    for (int k = 0; k < 16; ++k) {
+      world(k / 4, k % 4) = arrays.at("world_mat_" + std::to_string(i)).data[static_cast<std::size_t>(k)];
+      scale(k / 4, k % 4) = arrays.at("scale_mat_" + std::to_string(i)).data[static_cast<std::size_t>(k)];
+    }
+    const Mat4 P = world * scale;
+    for (const Vec3 p : {Vec3(0, 0, 0), Vec3(0.3, -0.2, 0.1), Vec3(-0.5, 0.4, -0.3)}) {
+      const Vec4 h = P * p.homogeneous();
+      const Vec2 ref = Vec2(h.x() / h.z(), h.y() / h.z()) * 0.25;
+      const Vec3 ours = v.camera.project(p);
+      max_reproj = std::max(max_reproj, (ours.head<2>() - ref).norm());
+    }
+    // Object-mask centroid vs the projected scene centre.
+    REQUIRE(v.has_object_mask);
+    const auto mask = read_mask(RunDir(o.run_dir).scene().mask(MaskKind::kObject, v.name)).value();
+    double sx = 0, sy = 0, n = 0;
+    for (int y = 0; y < mask.height(); ++y)
+      for (int x = 0; x < mask.width(); ++x)
+        if (mask.at(x, y)) {
+          sx += x + 0.5;
+          sy += y + 0.5;
+          n += 1;
+        }
+    REQUIRE(n > 0);
+    const Vec3 centre = v.camera.project(Vec3::Zero());
+    max_centroid_err = std::max(max_centroid_err, std::hypot(sx / n - centre.x(), sy / n - centre.y()));
+  }
+  MESSAGE("max angle view-dir vs origin " << max_angle << " deg, max mask-centroid error " << max_centroid_err
+                                          << " px (400x300), max reprojection vs P*scale_mat " << max_reproj << " px");
+  CHECK(max_angle < 20.0);
+  CHECK(max_centroid_err < 40.0);  // 10 % of the width: the object is not symmetric about its centre
+  CHECK(max_reproj < 1e-6);
+  CHECK(scene.normalization.camera_radius > 1.0);  // cameras are outside the unit object sphere
+  // Neighbours: every training view has some, all within 60 degrees.
+  const auto nbrs = load_neighbors(RunDir(o.run_dir), scene).value();
+  for (std::size_t i = 0; i < nbrs.size(); ++i) {
+    CHECK(!nbrs[i].empty());
+    CHECK(nbrs[i].size() <= 8);
+    for (const auto j : nbrs[i]) {
+      CHECK(scene.view(j).split == Split::kTrain);
+      CHECK(scene.view(j).camera.view_dir_in_world().dot(scene.views[i].camera.view_dir_in_world()) >= std::cos(M_PI / 3) - 1e-12);
+    }
+  }
+}
+
+TEST_CASE("tools/import: the split is configurable") {
+  const auto dtu = test::dtu_scan24();
+  if (!fs::exists(dtu / "cameras_sphere.npz")) return;
+  test::ScratchDir dir("dtu_split");
+  tools::ImportOptions o;
+  o.input = dtu;
+  o.run_dir = dir / "run";
+  o.downscale = 8;
+  o.split.test_every = 5;
+  o.split.test_offset = 0;
+  const auto s = tools::run_import(o, {.tool = "test", .progress_style = ProgressOptions::Style::kSilent});
+  REQUIRE_MESSAGE(s, s.error().what());
+  CHECK(s->test == 10);  // views 0, 5, ..., 45
+  CHECK(s->train == 39);
+}
