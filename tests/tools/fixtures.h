@@ -48,7 +48,8 @@ inline void make_colmap_dataset(const fs::path& dir, int n = 4, bool binary = fa
   p.rgb = {10, 20, 30};
   model.points.push_back(p);
   const auto sparse = dir / "sparse" / "0";
-  REQUIRE(binary ? write_colmap_model_bin(sparse, model) : write_colmap_model_txt(sparse, model));
+  const auto written = binary ? write_colmap_model_bin(sparse, model) : write_colmap_model_txt(sparse, model);
+  REQUIRE(written.has_value());
 }
 
 /// `dir/image/NNNNNN.png`, `dir/mask/NNN.png`, `dir/cameras_sphere.npz` (n cameras unless overridden).
