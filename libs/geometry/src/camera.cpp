@@ -52,7 +52,7 @@ Camera Camera::transformed(const Sim3& new_from_old) const {
 
 Rigid3 look_at(const Vec3& eye, const Vec3& target, const Vec3& up) {
   const Vec3 z = (target - eye).normalized();
-  Vec3 x = z.cross(-up);
+  Vec3 x = z.cross(up);  // with y = z × x this makes image rows (y) run along −up
   if (x.norm() < 1e-9) x = z.unitOrthogonal();
   x.normalize();
   const Vec3 y = z.cross(x);

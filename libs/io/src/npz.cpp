@@ -241,6 +241,12 @@ std::vector<std::uint8_t> encode_npy_f32(std::span<const float> data, std::span<
   return encode_npy(d, shape, NpyDtype::kFloat32);
 }
 
+std::vector<std::uint8_t> encode_npy_image(const ImageF& image) {
+  std::vector<std::size_t> shape = {static_cast<std::size_t>(image.height()), static_cast<std::size_t>(image.width())};
+  if (image.channels() > 1) shape.push_back(static_cast<std::size_t>(image.channels()));
+  return encode_npy_f32(image.data(), shape);
+}
+
 Result<void> write_npz(const std::filesystem::path& path, std::span<const NpzEntry> entries, bool compress) {
   std::vector<std::uint8_t> out, cd;
   const auto put16 = [](std::vector<std::uint8_t>& v, std::uint32_t x) { v.push_back(x & 0xFF); v.push_back((x >> 8) & 0xFF); };

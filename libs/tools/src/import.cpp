@@ -12,6 +12,8 @@
 #include "mvgsr/io/colmap.h"
 #include "mvgsr/io/image_io.h"
 #include "mvgsr/io/mesh_io.h"
+#include "mvgsr/io/npz.h"
+#include "mvgsr/synth/synth.h"
 #include "mvgsr/io/undistort.h"
 
 namespace mvgsr::tools {
@@ -38,9 +40,9 @@ Result<SourceScene> read_source(const ImportOptions& o) {
   if (format == InputFormat::kAuto) {
     if (fs::is_regular_file(o.input, ec) && o.input.extension() == ".json") format = InputFormat::kTransforms;
     else if (fs::exists(o.input / "cameras_sphere.npz", ec)) format = InputFormat::kNeus;
+    else if (!find_sparse().empty()) format = InputFormat::kColmap;  // preferred: has points3D
     else if (fs::exists(o.input / "transforms.json", ec) || fs::exists(o.input / "transforms_train.json", ec))
       format = InputFormat::kTransforms;
-    else if (!find_sparse().empty()) format = InputFormat::kColmap;
     else
       return fail(ErrorCode::kNotFound, o.input.string() +
                                             ": cannot tell the input format (no cameras_sphere.npz, transforms.json, "
@@ -53,7 +55,12 @@ Result<SourceScene> read_source(const ImportOptions& o) {
       const auto sparse = find_sparse();
       if (sparse.empty()) return fail(ErrorCode::kNotFound, o.input.string() + ": no COLMAP model (cameras.bin or cameras.txt)");
       const auto images = o.colmap_images.empty() ? o.input / "images" : o.colmap_images;
-      return read_colmap_source(sparse, images);
+      auto src = MVGSR_TRY(read_colmap_source(sparse, images));
+      // COLMAP has no masks; a `masks/` folder beside `images/` (mvgsr-synth) holds object masks.
+      if (o.object_masks.empty() && fs::is_directory(o.input / "masks", ec))
+        for (auto& v : src.views)
+          if (auto m = find_image_file(o.input / "masks", v.image_path.stem().string())) v.object_mask_path = *m;
+      return src;
     }
     case InputFormat::kAuto: break;
   }
@@ -157,6 +164,27 @@ Result<ProcessedView> process_view(const SourceView& sv, const ImportOptions& o)
   return out;
 }
 
+/// A dataset with `gt/mesh.ply` (mvgsr-synth) gets its GT mesh moved into the normalised frame and
+/// GT depth/normal maps rendered exactly for the imported cameras (any downscale).
+Result<void> import_ground_truth(const ImportOptions& o, const Scene& scene, const SceneLayout& layout) {
+  std::error_code ec;
+  const fs::path root = fs::is_directory(o.input, ec) ? o.input : o.input.parent_path();
+  const fs::path mesh_path = root / "gt" / "mesh.ply";
+  if (!fs::exists(mesh_path, ec)) return ok();
+  TriangleMesh mesh = MVGSR_TRY(read_mesh_ply(mesh_path));
+  const Sim3& s = scene.normalization.normalized_from_world;
+  for (auto& v : mesh.vertices) v = (s * v.cast<double>()).cast<float>();
+  for (auto& n : mesh.normals) n = (s.R * n.cast<double>()).normalized().cast<float>();
+  MVGSR_TRY_VOID(write_mesh_ply(layout.gt_mesh_ply(), mesh));
+  for (const auto& v : scene.views) {
+    const auto maps = MVGSR_TRY(render_mesh_depth(mesh, v.camera, o.threads));
+    const std::vector<NpzEntry> entries = {{"depth", encode_npy_image(maps.depth)}, {"normal", encode_npy_image(maps.normals)}};
+    MVGSR_TRY_VOID(write_npz(layout.gt_maps(v.name), entries, true));
+  }
+  log::info("ground truth: mesh with {} triangles and depth/normal maps for {} views", mesh.faces.size(), scene.views.size());
+  return ok();
+}
+
 Result<void> check_poses(const SourceScene& src) {
   std::set<std::string> names;
   for (const auto& v : src.views) {
@@ -226,6 +254,7 @@ Result<ImportSummary> run_import_impl(const ImportOptions& o, const ToolContext&
   }
   assign_split(scene, o.split);
   MVGSR_TRY_VOID(write_scene_files(layout, scene, o.neighbors));
+  MVGSR_TRY_VOID(import_ground_truth(o, scene, layout));
 
   ImportSummary s;
   s.kind = src.kind;

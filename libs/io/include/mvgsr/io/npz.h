@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "mvgsr/core/image.h"
 #include "mvgsr/core/result.h"
 
 namespace mvgsr {
@@ -34,6 +35,9 @@ enum class NpyDtype { kFloat32, kFloat64, kUint8 };
 [[nodiscard]] std::vector<std::uint8_t> encode_npy(std::span<const double> data, std::span<const std::size_t> shape,
                                                    NpyDtype dtype);
 [[nodiscard]] std::vector<std::uint8_t> encode_npy_f32(std::span<const float> data, std::span<const std::size_t> shape);
+
+/// An image as float32 `.npy`: shape (H, W) for one channel, (H, W, C) otherwise.
+[[nodiscard]] std::vector<std::uint8_t> encode_npy_image(const ImageF& image);
 
 struct NpzEntry {
   std::string name;                ///< without ".npy"

@@ -1,0 +1,74 @@
+// The committed sample is what its README says, and the demo chain runs on it with the real binaries.
+#include <doctest/doctest.h>
+
+#include "mvgsr/core/fs.h"
+#include "mvgsr/io/colmap.h"
+#include "mvgsr/io/image_io.h"
+#include "mvgsr/io/mesh_io.h"
+#include "mvgsr/io/npz.h"
+#include "mvgsr/tools/import.h"
+#include "test_util.h"
+
+using namespace mvgsr;
+namespace fs = std::filesystem;
+
+namespace {
+std::string bin(const char* tool) { return (test::bin_dir() / tool).string(); }
+}  // namespace
+
+TEST_CASE("tools/sample: data/sample is reproduced exactly by the command in data/README.md") {
+  test::ScratchDir dir("sample_regen");
+  const auto out = dir / "sample";
+  REQUIRE(test::run_command(bin("mvgsr-synth") + " -q -o " + out.string() +
+                            " --seed 1 --views 32 --width 256 --height 192 --sparse-points 2000 --no-gt-maps --colmap-binary") == 0);
+  const auto committed = test::source_dir() / "data" / "sample";
+  for (const char* f : {"0000", "0013", "0031"}) {
+    CHECK(read_image(committed / "images" / (std::string(f) + ".png")).value().rgb ==
+          read_image(out / "images" / (std::string(f) + ".png")).value().rgb);
+    CHECK(read_mask(committed / "masks" / (std::string(f) + ".png")).value() == read_mask(out / "masks" / (std::string(f) + ".png")).value());
+  }
+  CHECK(read_colmap_model(committed / "sparse" / "0").value() == read_colmap_model(out / "sparse" / "0").value());
+  const auto a = read_mesh_ply(committed / "gt" / "mesh.ply").value();
+  const auto b = read_mesh_ply(out / "gt" / "mesh.ply").value();
+  CHECK(a.vertices == b.vertices);
+  CHECK(a.faces == b.faces);
+}
+
+TEST_CASE("tools/sample: end to end with the real binaries — import, GT maps, robustify") {
+  test::ScratchDir dir("sample_e2e");
+  const auto sample = test::source_dir() / "data" / "sample";
+  REQUIRE(test::run_command(bin("mvgsr-import") + " -q " + sample.string() + " -o " + (dir / "clean").string()) == 0);
+  const RunDir clean(dir / "clean");
+  const auto scene = tools::load_scene(clean).value();
+  CHECK(scene.views.size() == 32);
+  CHECK(scene.indices(Split::kTest).size() == 4);
+  CHECK(scene.points.size() > 1000);
+  CHECK(scene.views[3].has_object_mask);
+  // GT maps rendered at import agree with the sparse points: every point lies on the GT surface and
+  // mvgsr-synth kept only points seen in >= 2 views, so >= 2 GT depth maps must match its depth.
+  std::vector<NpyArray> depths;
+  for (const auto& v : scene.views) {
+    auto maps = read_npz(clean.scene().gt_maps(v.name)).value();
+    REQUIRE(maps.at("depth").shape == std::vector<std::size_t>{192, 256});
+    REQUIRE(maps.at("normal").shape == std::vector<std::size_t>{192, 256, 3});
+    depths.push_back(std::move(maps.at("depth")));
+  }
+  std::size_t seen_twice = 0;
+  for (const auto& p : scene.points) {
+    int seen = 0;
+    for (std::size_t i = 0; i < scene.views.size(); ++i) {
+      const Vec3 uvz = scene.views[i].camera.project(p.position);
+      if (uvz.z() <= 0 || uvz.x() < 0 || uvz.y() < 0 || uvz.x() >= 256 || uvz.y() >= 192) continue;
+      const auto idx = static_cast<std::size_t>(uvz.y()) * 256 + static_cast<std::size_t>(uvz.x());
+      seen += std::abs(depths[i].data[idx] - uvz.z()) < 0.01 * uvz.z();
+    }
+    seen_twice += seen >= 2;
+  }
+  MESSAGE(seen_twice << " of " << scene.points.size() << " sparse points match the GT depth in >= 2 views");
+  CHECK(static_cast<double>(seen_twice) / static_cast<double>(scene.points.size()) > 0.97);
+  REQUIRE(test::run_command(bin("mvgsr-robustify") + " -q " + (dir / "clean").string() + " -o " + (dir / "robust").string() +
+                            " --rate 0.5 --seed 1") == 0);
+  const auto manifest = read_manifest(RunDir(dir / "robust"), "scene").value();
+  CHECK(manifest.summary["affected_views"].get<int>() == 14);
+  CHECK(manifest.summary["object_coverage"].get<double>() > 0.02);
+}
