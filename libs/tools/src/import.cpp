@@ -211,31 +211,23 @@ Result<ImportSummary> run_import_impl(const ImportOptions& o, const ToolContext&
   auto staging = MVGSR_TRY(StagingDir::create(run.scene().dir()));
   const SceneLayout layout(staging.path());
 
-  // Decode, undistort, resize and write every view in parallel; errors are reported for the
-  // first failing view in view order, so the message does not depend on thread timing.
+  // Decode, undistort, resize and write every view in parallel.
   const std::size_t n = src.views.size();
-  std::vector<std::optional<Error>> errors(n);
   std::vector<View> views(n);
   Progress progress("import", n, {.jsonl_path = run.progress_jsonl(), .style = ctx.progress_style});
-  std::atomic<std::size_t> done{0};
-  parallel_for(static_cast<std::int64_t>(n), o.threads, [&](std::int64_t i) {
-    const auto& sv = src.views[static_cast<std::size_t>(i)];
-    auto r = process_view(sv, o);
-    Result<void> w = ok();
-    if (r) {
-      w = write_image(layout.image(sv.name), r->image);
-      if (w && r->object_mask) w = write_mask(layout.mask(MaskKind::kObject, sv.name), *r->object_mask);
-      if (w && r->ignore_mask) w = write_mask(layout.mask(MaskKind::kIgnoreUser, sv.name), *r->ignore_mask);
-      views[static_cast<std::size_t>(i)] = std::move(r->view);
-    }
-    if (!r) errors[static_cast<std::size_t>(i)] = std::move(r).error();
-    else if (!w) errors[static_cast<std::size_t>(i)] = std::move(w).error();
-    const std::size_t d = ++done;
-#pragma omp critical(mvgsr_import_progress)
-    progress.update(d, sv.name);
-  });
-  for (auto& e : errors)
-    if (e) return fail(std::move(*e).with_context("importing " + src.path.string()));
+  MVGSR_TRY_VOID_CTX(parallel_try_for(
+                         static_cast<std::int64_t>(n), o.threads,
+                         [&](std::int64_t i) -> Result<void> {
+                           const auto& sv = src.views[static_cast<std::size_t>(i)];
+                           auto r = MVGSR_TRY(process_view(sv, o));
+                           MVGSR_TRY_VOID(write_image(layout.image(sv.name), r.image));
+                           if (r.object_mask) MVGSR_TRY_VOID(write_mask(layout.mask(MaskKind::kObject, sv.name), *r.object_mask));
+                           if (r.ignore_mask) MVGSR_TRY_VOID(write_mask(layout.mask(MaskKind::kIgnoreUser, sv.name), *r.ignore_mask));
+                           views[static_cast<std::size_t>(i)] = std::move(r.view);
+                           return ok();
+                         },
+                         [&](std::size_t d, std::int64_t i) { progress.update(d, src.views[static_cast<std::size_t>(i)].name); }),
+                     "importing " + src.path.string());
   progress.finish();
 
   Scene scene;
@@ -289,11 +281,7 @@ Result<ImportSummary> run_import_impl(const ImportOptions& o, const ToolContext&
 
 Result<ImportSummary> run_import(const ImportOptions& o, const ToolContext& ctx) {
   MVGSR_TRY_VOID(o.validate());
-  std::error_code ec;
-  const bool created_root = !fs::exists(o.run_dir, ec);
-  auto r = run_import_impl(o, ctx);
-  if (!r && created_root) fs::remove_all(o.run_dir, ec);  // leave nothing behind on failure
-  return r;
+  return remove_new_dir_on_failure(o.run_dir, [&] { return run_import_impl(o, ctx); });
 }
 
 }  // namespace mvgsr::tools

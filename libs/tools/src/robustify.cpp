@@ -198,41 +198,34 @@ Result<RobustifySummary> robustify_impl(const RobustifyOptions& o, const ToolCon
     bool has_object = false;
   };
   std::vector<Counts> counts(train.size());
-  std::vector<std::optional<Error>> errors(train.size());
   Progress progress("robustify", train.size(), {.jsonl_path = out.progress_jsonl(), .style = ctx.progress_style});
-  std::atomic<std::size_t> done{0};
-  parallel_for(static_cast<std::int64_t>(train.size()), o.threads, [&](std::int64_t t) {
+  const auto run_one = [&](std::int64_t t) -> Result<void> {
     const auto ti = static_cast<std::size_t>(t);
     const View& v = scene.views[train[ti].value()];
-    auto run_one = [&]() -> Result<void> {
-      ImageF img = MVGSR_TRY(read_image(in.scene().image(v.name))).rgb;
-      ImageU8 mask(img.width(), img.height(), 1);
-      if (affected[train[ti].value()]) {
-        Rng rng = Rng::for_item(o.seed, train[ti].value());
-        mask = o.mode == DistractorMode::kShapes ? draw_shapes(img, rng, o) : paste_sprites(img, rng, o, sprites);
-        MVGSR_TRY_VOID(write_image(layout.image(v.name), img));
+    ImageF img = MVGSR_TRY_CTX(read_image(in.scene().image(v.name)), "view " + v.name).rgb;
+    ImageU8 mask(img.width(), img.height(), 1);
+    if (affected[train[ti].value()]) {
+      Rng rng = Rng::for_item(o.seed, train[ti].value());
+      mask = o.mode == DistractorMode::kShapes ? draw_shapes(img, rng, o) : paste_sprites(img, rng, o, sprites);
+      MVGSR_TRY_VOID(write_image(layout.image(v.name), img));
+    }
+    MVGSR_TRY_VOID(write_mask(layout.mask(MaskKind::kDistractorGt, v.name), mask));
+    Counts& c = counts[ti];
+    c.pixels = mask.pixel_count();
+    for (auto m : mask.data()) c.covered += m != 0;
+    if (v.has_object_mask) {
+      const ImageU8 obj = MVGSR_TRY_CTX(read_mask(in.scene().mask(MaskKind::kObject, v.name)), "view " + v.name);
+      c.has_object = true;
+      for (std::size_t p = 0; p < obj.pixel_count(); ++p) {
+        c.object += obj.data()[p] != 0;
+        c.object_covered += obj.data()[p] != 0 && mask.data()[p] != 0;
       }
-      MVGSR_TRY_VOID(write_mask(layout.mask(MaskKind::kDistractorGt, v.name), mask));
-      Counts& c = counts[ti];
-      c.pixels = mask.pixel_count();
-      for (auto m : mask.data()) c.covered += m != 0;
-      if (v.has_object_mask) {
-        const ImageU8 obj = MVGSR_TRY(read_mask(in.scene().mask(MaskKind::kObject, v.name)));
-        c.has_object = true;
-        for (std::size_t p = 0; p < obj.pixel_count(); ++p) {
-          c.object += obj.data()[p] != 0;
-          c.object_covered += obj.data()[p] != 0 && mask.data()[p] != 0;
-        }
-      }
-      return ok();
-    };
-    if (auto r = run_one(); !r) errors[ti] = std::move(r).error().with_context("view " + v.name);
-    const std::size_t d = ++done;
-#pragma omp critical(mvgsr_robustify_progress)
-    progress.update(d, v.name);
-  });
-  for (auto& e : errors)
-    if (e) return fail(std::move(*e));
+    }
+    return ok();
+  };
+  MVGSR_TRY_VOID(parallel_try_for(static_cast<std::int64_t>(train.size()), o.threads, run_one, [&](std::size_t d, std::int64_t t) {
+    progress.update(d, scene.views[train[static_cast<std::size_t>(t)].value()].name);
+  }));
   progress.finish();
 
   for (const auto idx : train) scene.views[idx.value()].has_distractor_gt = true;
@@ -270,11 +263,7 @@ Result<RobustifySummary> robustify_impl(const RobustifyOptions& o, const ToolCon
 
 Result<RobustifySummary> run_robustify(const RobustifyOptions& o, const ToolContext& ctx) {
   MVGSR_TRY_VOID(o.validate());
-  std::error_code ec;
-  const bool created_root = !fs::exists(o.output_run, ec);
-  auto r = robustify_impl(o, ctx);
-  if (!r && created_root) fs::remove_all(o.output_run, ec);
-  return r;
+  return remove_new_dir_on_failure(o.output_run, [&] { return robustify_impl(o, ctx); });
 }
 
 }  // namespace mvgsr::tools

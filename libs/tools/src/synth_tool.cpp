@@ -57,27 +57,18 @@ Result<SynthSummary> synth_impl(const SynthToolOptions& o, const ToolContext& ct
   auto staging = MVGSR_TRY(StagingDir::create(o.output));
   const fs::path dir = staging.path();
   const std::size_t n = s.cameras.size();
-  std::vector<std::optional<Error>> errors(n);
   Progress progress("synth", n, {.style = ctx.progress_style});
-  std::atomic<std::size_t> done{0};
-  parallel_for(static_cast<std::int64_t>(n), o.synth.threads, [&](std::int64_t i) {
-    const auto vi = static_cast<std::size_t>(i);
-    auto write_one = [&]() -> Result<void> {
-      MVGSR_TRY_VOID(write_image(dir / "images" / (s.names[vi] + ".png"), s.images[vi]));
-      MVGSR_TRY_VOID(write_mask(dir / "masks" / (s.names[vi] + ".png"), s.object_masks[vi]));
-      if (o.gt_maps) {
+  MVGSR_TRY_VOID(parallel_try_for(
+      static_cast<std::int64_t>(n), o.synth.threads,
+      [&](std::int64_t i) -> Result<void> {
+        const auto vi = static_cast<std::size_t>(i);
+        MVGSR_TRY_VOID(write_image(dir / "images" / (s.names[vi] + ".png"), s.images[vi]));
+        MVGSR_TRY_VOID(write_mask(dir / "masks" / (s.names[vi] + ".png"), s.object_masks[vi]));
+        if (!o.gt_maps) return ok();
         const std::vector<NpzEntry> entries = {{"depth", encode_npy_image(s.depth[vi])}, {"normal", encode_npy_image(s.normals[vi])}};
-        MVGSR_TRY_VOID(write_npz(dir / "gt" / (s.names[vi] + ".npz"), entries, true));
-      }
-      return ok();
-    };
-    if (auto r = write_one(); !r) errors[vi] = std::move(r).error();
-    const std::size_t d = ++done;
-#pragma omp critical(mvgsr_synth_progress)
-    progress.update(d, s.names[vi]);
-  });
-  for (auto& e : errors)
-    if (e) return fail(std::move(*e));
+        return write_npz(dir / "gt" / (s.names[vi] + ".npz"), entries, true);
+      },
+      [&](std::size_t d, std::int64_t i) { progress.update(d, s.names[static_cast<std::size_t>(i)]); }));
   progress.finish();
 
   const ColmapModel model = to_colmap(s);

@@ -5,8 +5,13 @@
 /// per-call argument (`num_threads`) rather than global state. Work is always written to
 /// per-index output slots, so results never depend on the thread count or the schedule.
 
+#include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
+#include <vector>
+
+#include "mvgsr/core/result.h"
 
 namespace mvgsr {
 
@@ -22,6 +27,24 @@ template <typename Fn>
 void parallel_for(std::int64_t n, int threads, Fn&& fn, std::int64_t chunk = 1) {
 #pragma omp parallel for schedule(dynamic, chunk) num_threads(resolve_threads(threads))
   for (std::int64_t i = 0; i < n; ++i) fn(i);
+}
+
+/// Runs fn(i) -> Result<void> for i in [0, n) in parallel. Returns the error of the smallest
+/// failing index, so the message does not depend on thread timing. `on_done(count, i)` is called
+/// after each item inside a critical section (progress reporting); it may be a no-op lambda.
+template <typename Fn, typename OnDone>
+Result<void> parallel_try_for(std::int64_t n, int threads, Fn&& fn, OnDone&& on_done) {
+  std::vector<std::optional<Error>> errors(static_cast<std::size_t>(n));
+  std::atomic<std::size_t> done{0};
+  parallel_for(n, threads, [&](std::int64_t i) {
+    if (auto r = fn(i); !r) errors[static_cast<std::size_t>(i)] = std::move(r).error();
+    const std::size_t d = ++done;
+#pragma omp critical(mvgsr_parallel_try_for)
+    on_done(d, i);
+  });
+  for (auto& e : errors)
+    if (e) return tl::unexpected<Error>(std::move(*e));
+  return {};
 }
 
 }  // namespace mvgsr

@@ -74,34 +74,39 @@ inline Result<void> ok() { return {}; }
 #define MVGSR_CONCAT_INNER(a, b) a##b
 #define MVGSR_CONCAT(a, b) MVGSR_CONCAT_INNER(a, b)
 
+// Each expansion gets its own temporary (__COUNTER__), so TRYs nest (a TRY inside a lambda inside
+// a TRY) without shadowing.
+
 /// Evaluates a Result<void> expression; on error returns it from the enclosing function.
-#define MVGSR_TRY_VOID(expr)                                                         \
-  do {                                                                               \
-    auto&& mvgsr_try_r_ = (expr);                                                    \
-    if (!mvgsr_try_r_) return ::tl::unexpected<::mvgsr::Error>(std::move(mvgsr_try_r_).error()); \
+#define MVGSR_TRY_VOID(expr) MVGSR_TRY_VOID_IMPL(expr, MVGSR_CONCAT(mvgsr_try_r_, __COUNTER__))
+#define MVGSR_TRY_VOID_IMPL(expr, tmp)                                             \
+  do {                                                                             \
+    auto&& tmp = (expr);                                                           \
+    if (!tmp) return ::tl::unexpected<::mvgsr::Error>(std::move(tmp).error());     \
   } while (false)
 
 /// Same, adding a context line to the error.
-#define MVGSR_TRY_VOID_CTX(expr, ctx)                                                \
-  do {                                                                               \
-    auto&& mvgsr_try_r_ = (expr);                                                    \
-    if (!mvgsr_try_r_)                                                               \
-      return ::tl::unexpected<::mvgsr::Error>(std::move(mvgsr_try_r_).error().with_context(ctx)); \
+#define MVGSR_TRY_VOID_CTX(expr, ctx) MVGSR_TRY_VOID_CTX_IMPL(expr, ctx, MVGSR_CONCAT(mvgsr_try_r_, __COUNTER__))
+#define MVGSR_TRY_VOID_CTX_IMPL(expr, ctx, tmp)                                                         \
+  do {                                                                                                  \
+    auto&& tmp = (expr);                                                                                \
+    if (!tmp) return ::tl::unexpected<::mvgsr::Error>(std::move(tmp).error().with_context(ctx));       \
   } while (false)
 
 /// `auto x = MVGSR_TRY(read_thing());` — unwraps a Result<T> or returns its error.
-#define MVGSR_TRY(expr)                                                              \
-  __extension__({                                                                                 \
-    auto mvgsr_try_r_ = (expr);                                                      \
-    if (!mvgsr_try_r_) return ::tl::unexpected<::mvgsr::Error>(std::move(mvgsr_try_r_).error()); \
-    std::move(*mvgsr_try_r_);                                                        \
+#define MVGSR_TRY(expr) MVGSR_TRY_IMPL(expr, MVGSR_CONCAT(mvgsr_try_r_, __COUNTER__))
+#define MVGSR_TRY_IMPL(expr, tmp)                                                  \
+  __extension__({                                                                  \
+    auto tmp = (expr);                                                             \
+    if (!tmp) return ::tl::unexpected<::mvgsr::Error>(std::move(tmp).error());     \
+    std::move(*tmp);                                                               \
   })
 
 /// Same, adding a context line to the error.
-#define MVGSR_TRY_CTX(expr, ctx)                                                     \
-  __extension__({                                                                                 \
-    auto mvgsr_try_r_ = (expr);                                                      \
-    if (!mvgsr_try_r_)                                                               \
-      return ::tl::unexpected<::mvgsr::Error>(std::move(mvgsr_try_r_).error().with_context(ctx)); \
-    std::move(*mvgsr_try_r_);                                                        \
+#define MVGSR_TRY_CTX(expr, ctx) MVGSR_TRY_CTX_IMPL(expr, ctx, MVGSR_CONCAT(mvgsr_try_r_, __COUNTER__))
+#define MVGSR_TRY_CTX_IMPL(expr, ctx, tmp)                                                              \
+  __extension__({                                                                                       \
+    auto tmp = (expr);                                                                                  \
+    if (!tmp) return ::tl::unexpected<::mvgsr::Error>(std::move(tmp).error().with_context(ctx));       \
+    std::move(*tmp);                                                                                    \
   })
