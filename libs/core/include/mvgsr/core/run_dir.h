@@ -70,9 +70,6 @@ class RunDir {
   [[nodiscard]] std::filesystem::path manifest(std::string_view stage) const {
     return stage_dir(stage) / "manifest.json";
   }
-  [[nodiscard]] std::filesystem::path options_json(std::string_view stage) const {
-    return stage_dir(stage) / "options.json";
-  }
   [[nodiscard]] SceneLayout scene() const { return SceneLayout(stage_dir("scene")); }
 
  private:
