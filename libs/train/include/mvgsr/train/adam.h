@@ -1,0 +1,43 @@
+#pragma once
+/// Adam (Kingma & Ba) over flat float arrays, as 3DGS uses it (β1 0.9, β2 0.999, ε 1e-15,
+/// bias-corrected), with one step counter per element so that Gaussians created by densification
+/// start their own bias correction (3DGS keeps per-tensor steps; per-element is the exact form).
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+namespace mvgsr::train {
+
+struct AdamOptions {
+  float beta1 = 0.9f;
+  float beta2 = 0.999f;
+  float eps = 1e-15f;
+};
+
+/// First and second moments and step counts of one parameter group (same length as the group).
+struct AdamState {
+  std::vector<float> m;
+  std::vector<float> v;
+  std::vector<std::uint32_t> steps;
+
+  void resize(std::size_t n) {
+    m.resize(n, 0.f);
+    v.resize(n, 0.f);
+    steps.resize(n, 0);
+  }
+  [[nodiscard]] std::size_t size() const { return m.size(); }
+  bool operator==(const AdamState&) const = default;
+};
+
+/// One Adam step: params -= lr · m̂ / (√v̂ + ε). Elements with `stride` consecutive entries per
+/// Gaussian share nothing: each entry has its own moments. `touched` (optional, one flag per
+/// Gaussian of `stride` entries) limits the update to Gaussians that were visible, like 3DGS's
+/// sparse Adam / visibility-masked updates; empty = all.
+void adam_step(std::span<float> params, std::span<const float> grads, AdamState& state, float lr,
+               const AdamOptions& options = {}, std::span<const std::uint8_t> touched = {}, int stride = 1);
+
+/// 3DGS's exponential (log-linear) learning-rate decay from lr_init to lr_final over max_steps.
+[[nodiscard]] double exponential_lr(int step, double lr_init, double lr_final, int max_steps);
+
+}  // namespace mvgsr::train

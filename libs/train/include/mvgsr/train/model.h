@@ -1,0 +1,64 @@
+#pragma once
+/// A Gaussian model being optimised: parameters, Adam state per group, and the statistics
+/// densification needs (3DGS / PGSR adaptive density control), kept in step by every structural
+/// change (prune, clone, split) so optimiser moments always belong to the right Gaussian.
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "mvgsr/core/random.h"
+#include "mvgsr/geometry/mesh.h"
+#include "mvgsr/train/adam.h"
+
+namespace mvgsr::train {
+
+struct TrainState {
+  GaussianSet params;
+  AdamState means, log_scales, quats, opacity, sh;
+  /// Per Gaussian since the last densification: Σ‖∂L/∂μ2d‖ over views where it was visible, in
+  /// 3DGS's NDC units (pixel gradient × (W/2, H/2)), the same for the absolute (AbsGS/PGSR)
+  /// gradient, the number of those views, the largest screen radius (px).
+  std::vector<float> grad_accum, abs_grad_accum, max_radius;
+  std::vector<std::uint32_t> denom;
+
+  [[nodiscard]] std::size_t size() const { return params.size(); }
+  /// Sizes every optimiser/statistic array to the parameters (new entries zero).
+  void sync_sizes();
+  void reset_stats();
+  bool operator==(const TrainState&) const = default;
+};
+
+[[nodiscard]] TrainState make_train_state(GaussianSet params);
+
+/// Keeps Gaussians with keep[i] != 0 (parameters, moments, statistics).
+void keep_only(TrainState& s, std::span<const std::uint8_t> keep);
+/// Appends exact copies of the listed Gaussians with fresh optimiser state (3DGS clone).
+void clone_gaussians(TrainState& s, std::span<const std::uint32_t> idx);
+/// Replaces each listed Gaussian by `n` Gaussians whose means are sampled from it and whose
+/// scales are divided by 1.6 (3DGS split). New entries get fresh optimiser state.
+void split_gaussians(TrainState& s, std::span<const std::uint32_t> idx, int n, Rng& rng);
+
+struct DensifyOptions {
+  float grad_threshold = 0.0002f;      ///< mean ‖∂L/∂μ2d‖ (NDC units as 3DGS) to clone/split
+  float abs_grad_threshold = 0.0008f;  ///< PGSR's absolute-gradient split threshold
+  float percent_dense = 0.001f;        ///< clone if max scale ≤ this × scene extent, else split
+  float min_opacity = 0.005f;          ///< prune below
+  float max_screen_radius = 20.f;      ///< px; prune above (after the first opacity reset), 0 = off
+  float max_world_scale = 0.1f;        ///< × scene extent; prune above (with max_screen_radius)
+  std::size_t max_gaussians = 3'000'000;  ///< no densification beyond this count
+};
+
+struct DensifyReport {
+  std::size_t cloned = 0, split = 0, pruned = 0;
+};
+
+/// One densification + pruning step from the accumulated statistics (thresholds in NDC units as
+/// 3DGS/PGSR state them). `prune_large` adds the screen-size / world-size pruning 3DGS enables
+/// after the first opacity reset. Resets the statistics.
+DensifyReport densify_and_prune(TrainState& s, const DensifyOptions& o, double scene_extent, bool prune_large, Rng& rng);
+
+/// Sets every opacity to min(current, reset_to) (3DGS opacity reset) and zeroes its moments.
+void reset_opacity(TrainState& s, float reset_to = 0.01f);
+
+}  // namespace mvgsr::train

@@ -1,0 +1,33 @@
+#include "mvgsr/train/adam.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "mvgsr/core/check.h"
+
+namespace mvgsr::train {
+
+void adam_step(std::span<float> params, std::span<const float> grads, AdamState& state, float lr, const AdamOptions& o,
+               std::span<const std::uint8_t> touched, int stride) {
+  MVGSR_CHECK(params.size() == grads.size() && params.size() == state.size(), "adam: size mismatch");
+  MVGSR_CHECK(touched.empty() || touched.size() * static_cast<std::size_t>(stride) == params.size(), "adam: touched size");
+  const std::size_t n = params.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!touched.empty() && !touched[i / static_cast<std::size_t>(stride)]) continue;
+    const float g = grads[i];
+    const std::uint32_t t = ++state.steps[i];
+    state.m[i] = o.beta1 * state.m[i] + (1 - o.beta1) * g;
+    state.v[i] = o.beta2 * state.v[i] + (1 - o.beta2) * g * g;
+    const float mhat = state.m[i] / (1 - std::pow(o.beta1, static_cast<float>(t)));
+    const float vhat = state.v[i] / (1 - std::pow(o.beta2, static_cast<float>(t)));
+    params[i] -= lr * mhat / (std::sqrt(vhat) + o.eps);
+  }
+}
+
+double exponential_lr(int step, double lr_init, double lr_final, int max_steps) {
+  if (max_steps <= 0) return lr_final;
+  const double t = std::clamp(static_cast<double>(step) / max_steps, 0.0, 1.0);
+  return std::exp(std::log(lr_init) * (1 - t) + std::log(lr_final) * t);
+}
+
+}  // namespace mvgsr::train

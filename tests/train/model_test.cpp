@@ -1,0 +1,104 @@
+#include <doctest/doctest.h>
+
+#include <cmath>
+
+#include "mvgsr/train/adam.h"
+#include "mvgsr/train/init.h"
+#include "mvgsr/train/model.h"
+
+using namespace mvgsr;
+using namespace mvgsr::train;
+
+TEST_CASE("train/adam: matches the closed form of the first steps and minimises a quadratic") {
+  // First step of Adam moves every parameter by exactly lr · sign(g) (bias correction).
+  std::vector<float> p = {1.f, -2.f, 3.f};
+  const std::vector<float> g = {0.5f, -4.f, 1e-3f};
+  AdamState st;
+  st.resize(3);
+  adam_step(p, g, st, 0.1f);
+  CHECK(p[0] == doctest::Approx(0.9f));
+  CHECK(p[1] == doctest::Approx(-1.9f));
+  CHECK(p[2] == doctest::Approx(2.9f));
+  // Converges on f(x) = Σ (x - c)².
+  std::vector<float> x = {5.f, -5.f};
+  AdamState s2;
+  s2.resize(2);
+  for (int it = 0; it < 2000; ++it) {
+    const std::vector<float> grad = {2 * (x[0] - 1.f), 2 * (x[1] + 0.5f)};
+    adam_step(x, grad, s2, 0.05f);
+  }
+  CHECK(x[0] == doctest::Approx(1.f).epsilon(1e-3));
+  CHECK(x[1] == doctest::Approx(-0.5f).epsilon(1e-3));
+  // Untouched Gaussians keep parameters and moments.
+  std::vector<float> q = {1.f, 1.f, 2.f, 2.f};
+  AdamState s3;
+  s3.resize(4);
+  const std::vector<std::uint8_t> touched = {0, 1};
+  adam_step(q, std::vector<float>{1.f, 1.f, 1.f, 1.f}, s3, 0.1f, {}, touched, 2);
+  CHECK(q[0] == 1.f);
+  CHECK(s3.steps[1] == 0);
+  CHECK(q[2] == doctest::Approx(1.9f));
+}
+
+TEST_CASE("train/schedule: exponential learning rate hits both ends log-linearly") {
+  CHECK(exponential_lr(0, 1.6e-4, 1.6e-6, 30000) == doctest::Approx(1.6e-4));
+  CHECK(exponential_lr(30000, 1.6e-4, 1.6e-6, 30000) == doctest::Approx(1.6e-6));
+  CHECK(exponential_lr(15000, 1.6e-4, 1.6e-6, 30000) == doctest::Approx(1.6e-5));
+}
+
+TEST_CASE("train/init: Gaussians at the points with scales from the 3 nearest neighbours") {
+  // A regular grid with spacing 0.1: every interior point has 6 neighbours at 0.1.
+  std::vector<ScenePoint> pts;
+  for (int x = 0; x < 5; ++x)
+    for (int y = 0; y < 5; ++y)
+      for (int z = 0; z < 5; ++z) pts.push_back({Vec3(0.1 * x, 0.1 * y, 0.1 * z), Eigen::Vector3f(0.75f, 0.5f, 0.25f)});
+  const auto g = init_from_points(pts, {}).value();
+  REQUIRE(g.size() == 125);
+  const std::size_t centre = 2 * 25 + 2 * 5 + 2;
+  CHECK(std::exp(g.log_scales[3 * centre]) == doctest::Approx(0.1).epsilon(1e-5));
+  CHECK(g.means[3 * centre + 2] == doctest::Approx(0.2f));
+  CHECK(0.5f + kShC0 * g.sh[centre * 48] == doctest::Approx(0.75f));
+  CHECK(1 / (1 + std::exp(-g.opacity_logits[0])) == doctest::Approx(0.1f));
+  CHECK(g.quats[4 * centre] == 1.f);
+  const auto rnd = random_init_points({.random_points = 1000, .random_radius = 2.0});
+  for (const auto& p : rnd) CHECK(p.position.norm() <= 2.0);
+}
+
+TEST_CASE("train/densify: clone, split and prune keep parameters and optimiser state aligned") {
+  GaussianSet g;
+  g.sh_degree = 0;
+  g.resize(4);
+  for (std::size_t i = 0; i < 4; ++i) {
+    g.means[3 * i] = static_cast<float>(i);
+    g.quats[4 * i] = 1.f;
+    g.opacity_logits[i] = 2.f;
+    g.sh[3 * i] = static_cast<float>(10 * i);
+  }
+  g.log_scales[3 * 1] = g.log_scales[3 * 1 + 1] = g.log_scales[3 * 1 + 2] = std::log(0.0005f);  // small: clone
+  g.log_scales[3 * 2] = g.log_scales[3 * 2 + 1] = g.log_scales[3 * 2 + 2] = std::log(0.05f);    // big: split
+  g.opacity_logits[3] = -8.f;                                                                    // transparent: prune
+  auto s = make_train_state(g);
+  for (std::size_t i = 0; i < 4; ++i) {
+    s.denom[i] = 2;
+    s.grad_accum[i] = i == 1 || i == 2 ? 0.001f : 0.f;
+    s.sh.m[3 * i] = static_cast<float>(i);  // tag the moments to follow them
+  }
+  Rng rng(1);
+  const auto rep = densify_and_prune(s, {}, 1.0, false, rng);
+  CHECK(rep.cloned == 1);
+  CHECK(rep.split == 1);
+  CHECK(rep.pruned == 1);
+  // Left: 0, 1, clone of 1, two halves of 2 (3 pruned).
+  REQUIRE(s.size() == 5);
+  CHECK(s.params.means[0] == 0.f);
+  CHECK(s.params.means[3] == 1.f);
+  CHECK(s.sh.m[3] == 1.f);         // moments moved with Gaussian 1
+  CHECK(s.params.means[6] == 1.f);  // the clone sits on its parent
+  CHECK(s.sh.m[6] == 0.f);          // with fresh state
+  CHECK(s.params.sh[9] == 20.f);    // split children keep the colour of 2
+  CHECK(std::exp(s.params.log_scales[9]) == doctest::Approx(0.05f / 1.6f));
+  CHECK(s.grad_accum == std::vector<float>(5, 0.f));
+  // Opacity reset clamps and clears the moments.
+  reset_opacity(s, 0.01f);
+  for (std::size_t i = 0; i < s.size(); ++i) CHECK(1 / (1 + std::exp(-s.params.opacity_logits[i])) <= doctest::Approx(0.01f));
+}
