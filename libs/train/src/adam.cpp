@@ -8,7 +8,8 @@
 namespace mvgsr::train {
 
 void adam_step(std::span<float> params, std::span<const float> grads, AdamState& state, float lr, const AdamOptions& o,
-               std::span<const std::uint8_t> touched, int stride) {
+               std::span<const std::uint8_t> touched, int stride, std::span<const float> column_lr_scale) {
+  MVGSR_CHECK(column_lr_scale.empty() || column_lr_scale.size() == static_cast<std::size_t>(stride), "adam: lr scale size");
   MVGSR_CHECK(params.size() == grads.size() && params.size() == state.size(), "adam: size mismatch");
   MVGSR_CHECK(touched.empty() || touched.size() * static_cast<std::size_t>(stride) == params.size(), "adam: touched size");
   const std::size_t n = params.size();
@@ -20,7 +21,8 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
     state.v[i] = o.beta2 * state.v[i] + (1 - o.beta2) * g * g;
     const float mhat = state.m[i] / (1 - std::pow(o.beta1, static_cast<float>(t)));
     const float vhat = state.v[i] / (1 - std::pow(o.beta2, static_cast<float>(t)));
-    params[i] -= lr * mhat / (std::sqrt(vhat) + o.eps);
+    const float rate = column_lr_scale.empty() ? lr : lr * column_lr_scale[i % static_cast<std::size_t>(stride)];
+    params[i] -= rate * mhat / (std::sqrt(vhat) + o.eps);
   }
 }
 

@@ -1,0 +1,1 @@
+mvgsr_add_app(mvgsr-bench DEPS mvgsr::tools)

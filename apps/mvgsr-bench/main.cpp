@@ -1,0 +1,75 @@
+// mvgsr-bench: performance benchmarks. `mvgsr-bench raster`: the differentiable rasterizer's
+// forward and backward on Gaussians sampled on the mvgsr-synth ground-truth mesh.
+#include <algorithm>
+#include <fstream>
+#include <sstream>
+
+#include "mvgsr/core/fs.h"
+#include "mvgsr/core/log.h"
+#include "mvgsr/core/parallel.h"
+#include "mvgsr/splat/bench.h"
+#include "mvgsr/splat/cpu_rasterizer.h"
+#include "mvgsr/synth/synth.h"
+#include "mvgsr/tools/cli.h"
+
+namespace {
+
+std::string cpu_model() {
+  std::ifstream in("/proc/cpuinfo");
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
+  return "unknown CPU";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace mvgsr;
+  using namespace mvgsr::tools;
+  CLI::App app{"mvgsr performance benchmarks", "mvgsr-bench"};
+  CommonFlags flags;
+  add_common_flags(app, flags);
+  app.require_subcommand(1);
+  CLI::App* raster = app.add_subcommand("raster", "Rasterizer forward/backward time and G evaluations/s");
+  splat::RasterBenchOptions o;
+  fs::path output;
+  std::uint64_t scene_seed = 1;
+  int view = 0;
+  raster->add_option("--gaussians", o.gaussian_counts, "Gaussian counts")->default_str("100000 300000");
+  raster->add_option("--widths", o.widths, "Image widths (4:3)")->default_str("400 800");
+  raster->add_option("--threads", o.threads, "Thread counts")->default_str("1 2");
+  raster->add_option("--repeats", o.repeats, "Timed runs per row (median)")->default_val(o.repeats);
+  raster->add_option("--warmup", o.warmup, "Untimed runs per row")->default_val(o.warmup);
+  raster->add_option("--sh-degree", o.sh_degree, "SH degree of the model")->default_val(o.sh_degree);
+  raster->add_flag("!--no-geometry", o.geometry, "Render RGB and alpha only");
+  raster->add_option("--seed", o.seed, "Seed of the Gaussian sampling")->default_val(o.seed);
+  raster->add_option("--scene.seed", scene_seed, "mvgsr-synth scene seed")->default_val(scene_seed);
+  raster->add_option("--scene.view", view, "mvgsr-synth view used as the camera")->default_val(view);
+  raster->add_option("-o,--output", output, "Also write the tables to this Markdown file");
+  return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
+    // The GT mesh and cameras only: tiny images, no sparse points.
+    const SynthScene scene = MVGSR_TRY(generate_synth(SynthOptions{
+        .seed = scene_seed, .num_views = std::max(2, view + 1), .width = 64, .height = 48, .supersample = 1, .sparse_points = 0}));
+    log::info("synth mesh: {} triangles; camera view {}; blend kernel {}", scene.mesh.faces.size(), view,
+              splat::CpuRasterizer::kernel_isa());
+    const auto rows = MVGSR_TRY(splat::run_raster_bench(scene.mesh, scene.cameras[static_cast<std::size_t>(view)], o));
+    const std::string tables = splat::format_raster_bench(rows, o);
+    std::printf("%s", tables.c_str());
+    if (!output.empty()) {
+      std::ostringstream doc;
+      doc << "# Rasterizer benchmark\n\nProduced by\n\n```\n";
+      for (std::size_t i = 0; i < ctx.argv.size(); ++i) doc << (i ? " " : "") << ctx.argv[i];
+      doc << "\n```\n\non " << cpu_model() << " (" << hardware_threads() << " hardware threads), blend kernel `"
+          << splat::CpuRasterizer::kernel_isa() << "`. Gaussians: flat surface splats sampled on the mvgsr-synth "
+          << "ground-truth mesh (scene seed " << scene_seed << ", view " << view << "), opacities 0.3–0.999, SH degree "
+          << o.sh_degree << (o.geometry ? ", all PGSR geometry maps rendered and differentiated" : ", RGB and alpha only")
+          << ". Times are medians of " << o.repeats << " runs after " << o.warmup << " warm-up. Ratios are to "
+          << o.reference_forward << " G eval/s forward and " << o.reference_forward_backward
+          << " G eval/s forward+backward (hand-tuned AVX-512 blend micro-kernel, 2 threads).\n\n"
+          << tables;
+      MVGSR_TRY_VOID(write_file_atomic(output, doc.str()));
+      log::info("wrote {}", output.string());
+    }
+    return ok();
+  });
+}

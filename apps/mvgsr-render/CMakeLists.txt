@@ -1,0 +1,1 @@
+mvgsr_add_app(mvgsr-render DEPS mvgsr::tools)

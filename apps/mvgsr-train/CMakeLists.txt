@@ -1,0 +1,1 @@
+mvgsr_add_app(mvgsr-train DEPS mvgsr::tools)

@@ -1,0 +1,50 @@
+#include "mvgsr/splat/rasterizer.h"
+
+#include <cmath>
+#include <string>
+
+#include "mvgsr/splat/cpu_rasterizer.h"
+
+namespace mvgsr::splat {
+
+Result<void> RenderOptions::validate() const {
+  if (sh_degree < -1 || sh_degree > 3)
+    return fail(ErrorCode::kInvalidArgument,
+                "sh_degree must be -1 (model's) or 0..3, got " + std::to_string(sh_degree));
+  if (!(near_plane > 0.0f) || !std::isfinite(near_plane))
+    return fail(ErrorCode::kInvalidArgument,
+                "near_plane must be positive and finite, got " + std::to_string(near_plane));
+  if (!background.allFinite())
+    return fail(ErrorCode::kInvalidArgument, "background colour must be finite");
+  if (threads < 0)
+    return fail(ErrorCode::kInvalidArgument,
+                "threads must be >= 0 (0 = all cores), got " + std::to_string(threads));
+  return ok();
+}
+
+float GaussianGradients::mean2d_norm(std::size_t i) const {
+  return std::hypot(mean2d[2 * i], mean2d[2 * i + 1]);
+}
+
+float GaussianGradients::mean2d_abs_norm(std::size_t i) const {
+  return std::hypot(mean2d_abs[2 * i], mean2d_abs[2 * i + 1]);
+}
+
+Rasterizer::~Rasterizer() = default;
+
+Result<ForwardOutput> Rasterizer::forward(const GaussianSet& model, const Camera& camera,
+                                          const RenderOptions& options) {
+  ForwardOutput out;
+  MVGSR_TRY_VOID(forward(model, camera, options, out));
+  return out;
+}
+
+Result<std::unique_ptr<Rasterizer>> make_rasterizer(Backend backend) {
+  switch (backend) {
+    case Backend::kCpu:
+      return std::unique_ptr<Rasterizer>(std::make_unique<CpuRasterizer>());
+  }
+  return fail(ErrorCode::kUnsupported, "rasterizer backend not built in");
+}
+
+}  // namespace mvgsr::splat

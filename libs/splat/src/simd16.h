@@ -1,0 +1,546 @@
+#pragma once
+// 16-lane float vectors for the blend kernels: one lane per pixel of a 16-pixel tile row.
+//
+// Two implementations of the same small vocabulary: AVX-512 intrinsics when the build targets it
+// (__AVX512F__), otherwise plain 16-element arrays whose element loops GCC/Clang vectorise for
+// whatever ISA the build targets (AVX2, SSE2, NEON). Written by hand rather than with xsimd
+// because the kernels need exactly 16 lanes on every ISA (one tile row), AVX-512 write-masks for
+// the per-pixel state, and a cheap exp2; the operation set is tiny. Both paths compute the same
+// formulas; they may differ in the last bits (FMA vs separate multiply-add), never in decisions
+// that matter across a forward/backward pair, because forward and backward use the same functions.
+//
+// Conventions: fmadd(a, b, c) = a·b + c, fnmadd(a, b, c) = c − a·b. Masks select lanes; masked
+// compares return (mask AND compare).
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <utility>
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
+namespace mvgsr::splat::simd {
+
+inline constexpr int kLanes = 16;
+
+// Coefficients of 2^r on [−0.5, 0.5], degree 5, relative error 1.6e-7 in float (a weighted least
+// squares fit iterated to near minimax; computed once, see the splat tests' exp2 check).
+inline constexpr float kExp2C1 = 6.931469775e-01f;
+inline constexpr float kExp2C2 = 2.402224197e-01f;
+inline constexpr float kExp2C3 = 5.550733770e-02f;
+inline constexpr float kExp2C4 = 9.671520395e-03f;
+inline constexpr float kExp2C5 = 1.326474610e-03f;
+
+#if defined(__AVX512F__)
+
+inline constexpr const char* kIsa = "avx512";
+
+struct F {
+  __m512 v;
+};
+using M = __mmask16;
+
+inline F set1(float x) { return {_mm512_set1_ps(x)}; }
+inline F zero() { return {_mm512_setzero_ps()}; }
+inline F load(const float* p) { return {_mm512_loadu_ps(p)}; }
+inline void store(float* p, F a) { _mm512_storeu_ps(p, a.v); }
+inline F iota() {
+  return {_mm512_set_ps(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0)};
+}
+inline F operator+(F a, F b) { return {_mm512_add_ps(a.v, b.v)}; }
+inline F operator-(F a, F b) { return {_mm512_sub_ps(a.v, b.v)}; }
+inline F operator*(F a, F b) { return {_mm512_mul_ps(a.v, b.v)}; }
+inline F operator/(F a, F b) { return {_mm512_div_ps(a.v, b.v)}; }
+inline F fmadd(F a, F b, F c) { return {_mm512_fmadd_ps(a.v, b.v, c.v)}; }
+inline F fnmadd(F a, F b, F c) { return {_mm512_fnmadd_ps(a.v, b.v, c.v)}; }
+// Full-mask forms with an explicit pass-through: GCC 12 warns (-Wuninitialized, PR105593) about
+// the _mm512_undefined_ps() inside the unmasked intrinsics.
+inline F min(F a, F b) { return {_mm512_mask_min_ps(a.v, 0xFFFF, a.v, b.v)}; }
+inline F max(F a, F b) { return {_mm512_mask_max_ps(a.v, 0xFFFF, a.v, b.v)}; }
+inline F abs(F a) { return {_mm512_abs_ps(a.v)}; }
+
+inline M all_lanes() { return 0xFFFF; }
+inline M first_lanes(int n) { return n >= 16 ? M(0xFFFF) : M((1u << n) - 1u); }
+inline M cmp_ge(F a, F b) { return _mm512_cmp_ps_mask(a.v, b.v, _CMP_GE_OQ); }
+inline M cmp_ge(M k, F a, F b) { return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_GE_OQ); }
+inline M cmp_gt(M k, F a, F b) { return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_GT_OQ); }
+inline M cmp_lt(M k, F a, F b) { return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_LT_OQ); }
+inline M mask_and(M a, M b) { return static_cast<M>(a & b); }
+inline M mask_andnot(M a, M b) { return static_cast<M>(a & ~b); }  // a AND NOT b
+inline bool none(M k) { return k == 0; }
+inline int popcount(M k) { return __builtin_popcount(static_cast<unsigned>(k)); }
+
+inline F select(M k, F if_true, F if_false) { return {_mm512_mask_blend_ps(k, if_false.v, if_true.v)}; }
+inline F zero_unless(M k, F a) { return {_mm512_maskz_mov_ps(k, a.v)}; }
+
+/// 2^x in the lanes of k (x ≥ −126 there), 0 elsewhere.
+inline F exp2_masked(M k, F x) {
+  const __m512 n = _mm512_mask_roundscale_ps(x.v, 0xFFFF, x.v, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  const __m512 r = _mm512_sub_ps(x.v, n);
+  __m512 p = _mm512_fmadd_ps(_mm512_set1_ps(kExp2C5), r, _mm512_set1_ps(kExp2C4));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(kExp2C3));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(kExp2C2));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(kExp2C1));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.0f));
+  return {_mm512_maskz_scalef_ps(k, p, n)};
+}
+
+inline float reduce_add(F a) { return _mm512_reduce_add_ps(a.v); }
+inline float reduce_max(F a) { return _mm512_reduce_max_ps(a.v); }
+
+/// out[j] = Σ_lanes v[j] for j in 0..15, by a fixed butterfly of lane permutations.
+inline void transpose_sum(const F (&v)[16], float* out) {
+  // Level 1: pair (v[2j], v[2j+1]) -> lanes 0..7 hold v[2j] folded in half, 8..15 v[2j+1].
+  const __m512i lo8 = _mm512_set_epi32(23, 22, 21, 20, 19, 18, 17, 16, 7, 6, 5, 4, 3, 2, 1, 0);
+  const __m512i hi8 = _mm512_set_epi32(31, 30, 29, 28, 27, 26, 25, 24, 15, 14, 13, 12, 11, 10, 9, 8);
+  __m512 a[8];
+  for (int j = 0; j < 8; ++j)
+    a[j] = _mm512_add_ps(_mm512_permutex2var_ps(v[2 * j].v, lo8, v[2 * j + 1].v),
+                         _mm512_permutex2var_ps(v[2 * j].v, hi8, v[2 * j + 1].v));
+  // Level 2: each 8-lane half folds into 4: lanes [0..3]=x, [4..7]=y of (x = a[2j], y = a[2j+1]).
+  const __m512i lo4 = _mm512_set_epi32(27, 26, 25, 24, 11, 10, 9, 8, 19, 18, 17, 16, 3, 2, 1, 0);
+  const __m512i hi4 = _mm512_set_epi32(31, 30, 29, 28, 15, 14, 13, 12, 23, 22, 21, 20, 7, 6, 5, 4);
+  __m512 b[4];
+  for (int j = 0; j < 4; ++j)
+    b[j] = _mm512_add_ps(_mm512_permutex2var_ps(a[2 * j], lo4, a[2 * j + 1]),
+                         _mm512_permutex2var_ps(a[2 * j], hi4, a[2 * j + 1]));
+  // Level 3: groups of 4 fold into 2.
+  const __m512i lo2 = _mm512_set_epi32(29, 28, 13, 12, 25, 24, 9, 8, 21, 20, 5, 4, 17, 16, 1, 0);
+  const __m512i hi2 = _mm512_set_epi32(31, 30, 15, 14, 27, 26, 11, 10, 23, 22, 7, 6, 19, 18, 3, 2);
+  __m512 c[2];
+  for (int j = 0; j < 2; ++j)
+    c[j] = _mm512_add_ps(_mm512_permutex2var_ps(b[2 * j], lo2, b[2 * j + 1]),
+                         _mm512_permutex2var_ps(b[2 * j], hi2, b[2 * j + 1]));
+  // Level 4: pairs fold into 1.
+  const __m512i lo1 = _mm512_set_epi32(30, 14, 28, 12, 26, 10, 24, 8, 22, 6, 20, 4, 18, 2, 16, 0);
+  const __m512i hi1 = _mm512_set_epi32(31, 15, 29, 13, 27, 11, 25, 9, 23, 7, 21, 5, 19, 3, 17, 1);
+  const __m512 d = _mm512_add_ps(_mm512_permutex2var_ps(c[0], lo1, c[1]),
+                                 _mm512_permutex2var_ps(c[0], hi1, c[1]));
+  // Lane order after the butterfly is a fixed permutation of 0..15; undo it.
+  alignas(64) float tmp[16];
+  _mm512_store_ps(tmp, d);
+  // Level 1 puts v[2j] in lanes 0..7 and v[2j+1] in 8..15 of a[j]; level 2 puts a[2j]'s halves in
+  // lanes {0..3, 8..11} and a[2j+1]'s in {4..7, 12..15} of b[j]; levels 3 and 4 likewise.
+  // The resulting lane of vector index k = 8·a + 4·b + 2·c + d (bits of k: k0 ∈ level 1 pair, …):
+  for (int k = 0; k < 16; ++k) {
+    const int l1 = k & 1;         // which of v[2j], v[2j+1]
+    const int j1 = k >> 1;        // a[j1]
+    const int l2 = j1 & 1;        // which of a[2j], a[2j+1]
+    const int j2 = j1 >> 1;       // b[j2]
+    const int l3 = j2 & 1;        // which of b[2j], b[2j+1]
+    const int j3 = j2 >> 1;       // c[j3]
+    // Lane in d: level-4 input c[j3] occupies interleaved even (c[0]) / odd (c[1]) lanes of each
+    // pair; within c, the level-3 sources are at lanes {0,1,4,5,8,9,12,13} (b even) and
+    // {2,3,6,7,10,11,14,15} (b odd), and so on. Composite lane index:
+    const int lane = j3 + 2 * l3 + 4 * l2 + 8 * l1;
+    out[k] = tmp[lane];
+  }
+}
+
+
+// --- Additions for the per-Gaussian batch code (16 Gaussians per vector). ---
+inline F operator-(F a) { return {_mm512_sub_ps(_mm512_setzero_ps(), a.v)}; }
+inline F sqrt(F a) { return {_mm512_mask_sqrt_ps(a.v, 0xFFFF, a.v)}; }
+inline F ceil(F a) { return {_mm512_mask_roundscale_ps(a.v, 0xFFFF, a.v, _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC)}; }
+inline F floor(F a) { return {_mm512_mask_roundscale_ps(a.v, 0xFFFF, a.v, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC)}; }
+inline M cmp_gt(F a, F b) { return _mm512_cmp_ps_mask(a.v, b.v, _CMP_GT_OQ); }
+inline M cmp_lt(F a, F b) { return _mm512_cmp_ps_mask(a.v, b.v, _CMP_LT_OQ); }
+inline M cmp_le(F a, F b) { return _mm512_cmp_ps_mask(a.v, b.v, _CMP_LE_OQ); }
+inline M cmp_le(M k, F a, F b) { return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_LE_OQ); }
+/// Lanes that are finite (not NaN or ±inf).
+inline M finite(F a) { return _mm512_cmp_ps_mask(_mm512_abs_ps(a.v), _mm512_set1_ps(3.4028235e38f), _CMP_LE_OQ); }
+inline M mask_or(M a, M b) { return static_cast<M>(a | b); }
+inline M mask_not(M a) { return static_cast<M>(~a); }
+inline bool lane_set(M k, int l) { return (k >> l) & 1u; }
+inline std::uint32_t mask_bits(M k) { return k; }
+/// Non-temporal store of a full, 64-byte aligned line (no read for ownership).
+inline void stream(float* p, F a) { _mm512_stream_ps(p, a.v); }
+/// Orders earlier non-temporal stores before later stores (other threads read them next).
+inline void stream_fence() { _mm_sfence(); }
+inline M mask_from_bits(std::uint32_t bits) { return static_cast<M>(bits); }
+inline F load_first(const float* p, int n) { return {_mm512_maskz_loadu_ps(first_lanes(n), p)}; }
+inline void store_first(float* p, F a, int n) { _mm512_mask_storeu_ps(p, first_lanes(n), a.v); }
+inline float lane(F a, int l) {
+  alignas(64) float t[16];
+  _mm512_store_ps(t, a.v);
+  return t[l];
+}
+
+/// e^x for x in about [−87, 88] (2^(x·log2 e) by exp2_masked).
+inline F exp(F x) {
+  const F y = min(max(x * set1(1.4426950408889634f), set1(-126.0f)), set1(126.0f));
+  return exp2_masked(all_lanes(), y);
+}
+
+/// In-place 16×16 transpose: m[j] lane l ↔ m[l] lane j.
+inline void transpose16(F (&m)[16]) {
+  __m512 t[16], r[16];
+  for (int i = 0; i < 16; ++i) r[i] = m[i].v;
+  for (int i = 0; i < 8; ++i) {
+    t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+  for (int i = 0; i < 4; ++i) {
+    r[4 * i] = _mm512_shuffle_ps(t[4 * i], t[4 * i + 2], 0x44);
+    r[4 * i + 1] = _mm512_shuffle_ps(t[4 * i], t[4 * i + 2], 0xEE);
+    r[4 * i + 2] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], 0x44);
+    r[4 * i + 3] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], 0xEE);
+  }
+  for (int h = 0; h < 2; ++h)
+    for (int i = 0; i < 4; ++i) {
+      t[8 * h + i] = _mm512_shuffle_f32x4(r[8 * h + i], r[8 * h + 4 + i], 0x88);
+      t[8 * h + 4 + i] = _mm512_shuffle_f32x4(r[8 * h + i], r[8 * h + 4 + i], 0xDD);
+    }
+  for (int i = 0; i < 8; ++i) {
+    r[i] = _mm512_shuffle_f32x4(t[i], t[8 + i], 0x88);
+    r[8 + i] = _mm512_shuffle_f32x4(t[i], t[8 + i], 0xDD);
+  }
+  for (int i = 0; i < 16; ++i) m[i].v = r[i];
+}
+
+/// De-interleaves `count` (≤ 16) consecutive xyz triples at p into x, y, z (zero past count).
+inline void load_stride3(const float* p, int count, F& x, F& y, F& z) {
+  const int total = 3 * count;
+  const __m512 a = _mm512_maskz_loadu_ps(first_lanes(total), p);
+  const __m512 b = _mm512_maskz_loadu_ps(first_lanes(std::max(0, total - 16)), p + 16);
+  const __m512 c = _mm512_maskz_loadu_ps(first_lanes(std::max(0, total - 32)), p + 32);
+  F* out[3] = {&x, &y, &z};
+  for (int k = 0; k < 3; ++k) {
+    alignas(64) std::int32_t i1[16], i2[16];
+    for (int l = 0; l < 16; ++l) {
+      const int e = 3 * l + k;
+      i1[l] = e < 32 ? e : 0;
+      i2[l] = e < 32 ? l : 16 + (e - 32);
+    }
+    const __m512 ab = _mm512_permutex2var_ps(a, _mm512_load_si512(i1), b);
+    out[k]->v = _mm512_permutex2var_ps(ab, _mm512_load_si512(i2), c);
+  }
+}
+
+/// De-interleaves `count` (≤ 16) consecutive quadruples at p (zero past count).
+inline void load_stride4(const float* p, int count, F& w, F& x, F& y, F& z) {
+  const int total = 4 * count;
+  const __m512 a = _mm512_maskz_loadu_ps(first_lanes(total), p);
+  const __m512 b = _mm512_maskz_loadu_ps(first_lanes(std::max(0, total - 16)), p + 16);
+  const __m512 c = _mm512_maskz_loadu_ps(first_lanes(std::max(0, total - 32)), p + 32);
+  const __m512 d = _mm512_maskz_loadu_ps(first_lanes(std::max(0, total - 48)), p + 48);
+  F* out[4] = {&w, &x, &y, &z};
+  for (int k = 0; k < 4; ++k) {
+    alignas(64) std::int32_t i1[16];
+    for (int l = 0; l < 16; ++l) i1[l] = (4 * l + k) & 31;
+    const __m512i idx = _mm512_load_si512(i1);
+    out[k]->v = _mm512_mask_blend_ps(0xFF00, _mm512_permutex2var_ps(a, idx, b), _mm512_permutex2var_ps(c, idx, d));
+  }
+}
+
+
+/// log2(x) for positive normal x (relative error ~1e-7): exponent and mantissa in [√½, √2), then
+/// the atanh series of ln m = 2·atanh((m − 1)/(m + 1)).
+inline F log2(F x) {
+  __m512 e = _mm512_getexp_ps(x.v);
+  __m512 m = _mm512_getmant_ps(x.v, _MM_MANT_NORM_1_2, _MM_MANT_SIGN_src);
+  const __mmask16 big = _mm512_cmp_ps_mask(m, _mm512_set1_ps(1.41421356f), _CMP_GT_OQ);
+  m = _mm512_mask_mul_ps(m, big, m, _mm512_set1_ps(0.5f));
+  e = _mm512_mask_add_ps(e, big, e, _mm512_set1_ps(1.0f));
+  const __m512 f = _mm512_div_ps(_mm512_sub_ps(m, _mm512_set1_ps(1.0f)), _mm512_add_ps(m, _mm512_set1_ps(1.0f)));
+  const __m512 f2 = _mm512_mul_ps(f, f);
+  __m512 p = _mm512_fmadd_ps(f2, _mm512_set1_ps(1.0f / 9.0f), _mm512_set1_ps(1.0f / 7.0f));
+  p = _mm512_fmadd_ps(p, f2, _mm512_set1_ps(1.0f / 5.0f));
+  p = _mm512_fmadd_ps(p, f2, _mm512_set1_ps(1.0f / 3.0f));
+  p = _mm512_fmadd_ps(p, f2, _mm512_set1_ps(1.0f));
+  const __m512 ln_m = _mm512_mul_ps(_mm512_mul_ps(f, p), _mm512_set1_ps(2.0f));
+  return {_mm512_fmadd_ps(ln_m, _mm512_set1_ps(1.4426950408889634f), e)};
+}
+
+#else  // portable
+
+inline constexpr const char* kIsa = "portable";
+
+struct F {
+  float v[16];
+};
+struct M {
+  std::int32_t m[16];
+};
+
+inline F set1(float x) {
+  F r;
+  for (int l = 0; l < 16; ++l) r.v[l] = x;
+  return r;
+}
+inline F zero() { return set1(0.0f); }
+inline F load(const float* p) {
+  F r;
+  std::memcpy(r.v, p, sizeof(r.v));
+  return r;
+}
+inline void store(float* p, F a) { std::memcpy(p, a.v, sizeof(a.v)); }
+inline F iota() {
+  F r;
+  for (int l = 0; l < 16; ++l) r.v[l] = static_cast<float>(l);
+  return r;
+}
+#define MVGSR_SIMD_BINOP(op)                        \
+  inline F operator op(F a, F b) {                  \
+    F r;                                            \
+    for (int l = 0; l < 16; ++l) r.v[l] = a.v[l] op b.v[l]; \
+    return r;                                       \
+  }
+MVGSR_SIMD_BINOP(+)
+MVGSR_SIMD_BINOP(-)
+MVGSR_SIMD_BINOP(*)
+MVGSR_SIMD_BINOP(/)
+#undef MVGSR_SIMD_BINOP
+// Not fused: the splat target builds with -ffp-contract=off so these stay two roundings on every
+// ISA (std::fma would be a library call where the target has no FMA).
+inline F fmadd(F a, F b, F c) {
+  F r;
+  for (int l = 0; l < 16; ++l) r.v[l] = a.v[l] * b.v[l] + c.v[l];
+  return r;
+}
+inline F fnmadd(F a, F b, F c) {
+  F r;
+  for (int l = 0; l < 16; ++l) r.v[l] = c.v[l] - a.v[l] * b.v[l];
+  return r;
+}
+inline F min(F a, F b) {
+  F r;
+  for (int l = 0; l < 16; ++l) r.v[l] = a.v[l] < b.v[l] ? a.v[l] : b.v[l];
+  return r;
+}
+inline F max(F a, F b) {
+  F r;
+  for (int l = 0; l < 16; ++l) r.v[l] = a.v[l] > b.v[l] ? a.v[l] : b.v[l];
+  return r;
+}
+inline F abs(F a) {
+  F r;
+  for (int l = 0; l < 16; ++l) r.v[l] = a.v[l] < 0.0f ? -a.v[l] : a.v[l];
+  return r;
+}
+
+inline M all_lanes() {
+  M r;
+  for (int l = 0; l < 16; ++l) r.m[l] = -1;
+  return r;
+}
+inline M first_lanes(int n) {
+  M r;
+  for (int l = 0; l < 16; ++l) r.m[l] = l < n ? -1 : 0;
+  return r;
+}
+inline M cmp_ge(F a, F b) {
+  M r;
+  for (int l = 0; l < 16; ++l) r.m[l] = a.v[l] >= b.v[l] ? -1 : 0;
+  return r;
+}
+inline M cmp_ge(M k, F a, F b) {
+  M r;
+  for (int l = 0; l < 16; ++l) r.m[l] = k.m[l] & (a.v[l] >= b.v[l] ? -1 : 0);
+  return r;
+}
+inline M cmp_gt(M k, F a, F b) {
+  M r;
+  for (int l = 0; l < 16; ++l) r.m[l] = k.m[l] & (a.v[l] > b.v[l] ? -1 : 0);
+  return r;
+}
+inline M cmp_lt(M k, F a, F b) {
+  M r;
+  for (int l = 0; l < 16; ++l) r.m[l] = k.m[l] & (a.v[l] < b.v[l] ? -1 : 0);
+  return r;
+}
+inline M mask_and(M a, M b) {
+  M r;
+  for (int l = 0; l < 16; ++l) r.m[l] = a.m[l] & b.m[l];
+  return r;
+}
+inline M mask_andnot(M a, M b) {
+  M r;
+  for (int l = 0; l < 16; ++l) r.m[l] = a.m[l] & ~b.m[l];
+  return r;
+}
+inline bool none(M k) {
+  std::int32_t acc = 0;
+  for (int l = 0; l < 16; ++l) acc |= k.m[l];
+  return acc == 0;
+}
+inline int popcount(M k) {
+  int n = 0;
+  for (int l = 0; l < 16; ++l) n += k.m[l] & 1;
+  return n;
+}
+
+inline F select(M k, F if_true, F if_false) {
+  F r;
+  for (int l = 0; l < 16; ++l) r.v[l] = k.m[l] ? if_true.v[l] : if_false.v[l];
+  return r;
+}
+inline F zero_unless(M k, F a) { return select(k, a, zero()); }
+
+/// 2^x in the lanes of k (x ≥ −126 there), 0 elsewhere.
+inline F exp2_masked(M k, F x) {
+  F r;
+  for (int l = 0; l < 16; ++l) {
+    const float xl = x.v[l] < -126.0f ? -126.0f : (x.v[l] > 127.0f ? 127.0f : x.v[l]);
+    // Round to nearest by the 1.5·2^23 trick (exact for |x| < 2^22; no library call).
+    const float n = (xl + 12582912.0f) - 12582912.0f;
+    const float rr = xl - n;
+    float p = kExp2C5 * rr + kExp2C4;
+    p = p * rr + kExp2C3;
+    p = p * rr + kExp2C2;
+    p = p * rr + kExp2C1;
+    p = p * rr + 1.0f;
+    const std::int32_t bits = (static_cast<std::int32_t>(n) + 127) << 23;
+    float scale;
+    std::memcpy(&scale, &bits, sizeof(scale));
+    r.v[l] = k.m[l] ? p * scale : 0.0f;
+  }
+  return r;
+}
+
+inline float reduce_add(F a) {
+  // Pairwise, fixed order.
+  float t[8];
+  for (int l = 0; l < 8; ++l) t[l] = a.v[l] + a.v[l + 8];
+  for (int l = 0; l < 4; ++l) t[l] = t[l] + t[l + 4];
+  for (int l = 0; l < 2; ++l) t[l] = t[l] + t[l + 2];
+  return t[0] + t[1];
+}
+inline float reduce_max(F a) {
+  float m = a.v[0];
+  for (int l = 1; l < 16; ++l) m = a.v[l] > m ? a.v[l] : m;
+  return m;
+}
+inline void transpose_sum(const F (&v)[16], float* out) {
+  for (int k = 0; k < 16; ++k) out[k] = reduce_add(v[k]);
+}
+
+
+// --- Additions for the per-Gaussian batch code (16 Gaussians per vector). ---
+inline F operator-(F a) {
+  F r;
+  for (int l = 0; l < 16; ++l) r.v[l] = -a.v[l];
+  return r;
+}
+inline F sqrt(F a) {
+  F r;
+  for (int l = 0; l < 16; ++l) r.v[l] = std::sqrt(a.v[l]);
+  return r;
+}
+inline F ceil(F a) {
+  F r;
+  for (int l = 0; l < 16; ++l) r.v[l] = std::ceil(a.v[l]);
+  return r;
+}
+inline F floor(F a) {
+  F r;
+  for (int l = 0; l < 16; ++l) r.v[l] = std::floor(a.v[l]);
+  return r;
+}
+inline M cmp_gt(F a, F b) { return cmp_gt(all_lanes(), a, b); }
+inline M cmp_lt(F a, F b) { return cmp_lt(all_lanes(), a, b); }
+inline M cmp_le(M k, F a, F b) {
+  M r;
+  for (int l = 0; l < 16; ++l) r.m[l] = k.m[l] & (a.v[l] <= b.v[l] ? -1 : 0);
+  return r;
+}
+inline M cmp_le(F a, F b) { return cmp_le(all_lanes(), a, b); }
+inline M finite(F a) {
+  M r;
+  for (int l = 0; l < 16; ++l) r.m[l] = std::isfinite(a.v[l]) ? -1 : 0;
+  return r;
+}
+inline M mask_or(M a, M b) {
+  M r;
+  for (int l = 0; l < 16; ++l) r.m[l] = a.m[l] | b.m[l];
+  return r;
+}
+inline M mask_not(M a) {
+  M r;
+  for (int l = 0; l < 16; ++l) r.m[l] = ~a.m[l];
+  return r;
+}
+inline bool lane_set(M k, int l) { return k.m[l] != 0; }
+inline std::uint32_t mask_bits(M k) {
+  std::uint32_t b = 0;
+  for (int l = 0; l < 16; ++l) b |= static_cast<std::uint32_t>(k.m[l] & 1) << l;
+  return b;
+}
+inline M mask_from_bits(std::uint32_t bits) {
+  M r;
+  for (int l = 0; l < 16; ++l) r.m[l] = (bits >> l) & 1u ? -1 : 0;
+  return r;
+}
+inline F load_first(const float* p, int n) {
+  F r = zero();
+  for (int l = 0; l < n && l < 16; ++l) r.v[l] = p[l];
+  return r;
+}
+inline void store_first(float* p, F a, int n) {
+  for (int l = 0; l < n && l < 16; ++l) p[l] = a.v[l];
+}
+inline float lane(F a, int l) { return a.v[l]; }
+inline void stream(float* p, F a) { store(p, a); }
+inline void stream_fence() {}
+
+/// e^x (2^(x·log2 e) by exp2_masked).
+inline F exp(F x) {
+  const F y = min(max(x * set1(1.4426950408889634f), set1(-126.0f)), set1(126.0f));
+  return exp2_masked(all_lanes(), y);
+}
+
+inline void transpose16(F (&m)[16]) {
+  for (int j = 0; j < 16; ++j)
+    for (int l = j + 1; l < 16; ++l) std::swap(m[j].v[l], m[l].v[j]);
+}
+
+inline void load_stride3(const float* p, int count, F& x, F& y, F& z) {
+  x = y = z = zero();
+  for (int l = 0; l < count; ++l) {
+    x.v[l] = p[3 * l];
+    y.v[l] = p[3 * l + 1];
+    z.v[l] = p[3 * l + 2];
+  }
+}
+
+inline void load_stride4(const float* p, int count, F& w, F& x, F& y, F& z) {
+  w = x = y = z = zero();
+  for (int l = 0; l < count; ++l) {
+    w.v[l] = p[4 * l];
+    x.v[l] = p[4 * l + 1];
+    y.v[l] = p[4 * l + 2];
+    z.v[l] = p[4 * l + 3];
+  }
+}
+
+
+/// log2(x) for positive normal x (relative error ~1e-7); same method as the AVX-512 form.
+inline F log2(F x) {
+  F r;
+  for (int l = 0; l < 16; ++l) {
+    std::uint32_t bits;
+    std::memcpy(&bits, &x.v[l], sizeof(bits));
+    float e = static_cast<float>(static_cast<std::int32_t>((bits >> 23) & 255u) - 127);
+    const std::uint32_t mb = (bits & 0x7FFFFFu) | 0x3F800000u;
+    float m;
+    std::memcpy(&m, &mb, sizeof(m));
+    if (m > 1.41421356f) {
+      m *= 0.5f;
+      e += 1.0f;
+    }
+    const float f = (m - 1.0f) / (m + 1.0f), f2 = f * f;
+    float p = f2 * (1.0f / 9.0f) + (1.0f / 7.0f);
+    p = p * f2 + (1.0f / 5.0f);
+    p = p * f2 + (1.0f / 3.0f);
+    p = p * f2 + 1.0f;
+    r.v[l] = (f * p * 2.0f) * 1.4426950408889634f + e;
+  }
+  return r;
+}
+
+#endif
+
+}  // namespace mvgsr::splat::simd

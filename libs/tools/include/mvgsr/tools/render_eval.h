@@ -1,0 +1,80 @@
+#pragma once
+/// `mvgsr-render`: renders a trained model for train, test or all views, or along an orbit:
+///   <run>/<out>/<set>/<name>_rgb.png, _alpha.png, _normal.png (camera-space normal as colour),
+///   _depth.png (colour-mapped for viewing) and _depth.tiff (planar depth, 32-bit float, lossless).
+/// `mvgsr-eval images`: PSNR and SSIM (scikit-image convention) of the test views against the
+/// scene's images, per view and mean, as eval/images.csv and eval/images.json.
+/// `mvgsr-eval geometry`: Chamfer / F1 of a mesh against the scene's GT mesh (libs/recon).
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "mvgsr/core/result.h"
+#include "mvgsr/geometry/camera.h"
+#include "mvgsr/tools/tool.h"
+
+namespace mvgsr::tools {
+
+enum class ViewSet { kTrain, kTest, kAll, kOrbit };
+
+struct RenderToolOptions {
+  std::filesystem::path run_dir;
+  std::filesystem::path model;        ///< .ply; empty = <run>/<model_stage>/point_cloud.ply
+  std::string model_stage = "train";
+  std::string out_stage = "render";
+  ViewSet views = ViewSet::kTest;
+  int orbit_frames = 60;              ///< orbit: frames around the scene's up axis
+  int threads = 0;
+  Eigen::Vector3f background = Eigen::Vector3f::Zero();
+  [[nodiscard]] Result<void> validate() const;
+};
+
+struct RenderSummary {
+  std::size_t frames = 0;
+  double ms_per_frame = 0;
+};
+
+[[nodiscard]] Result<RenderSummary> run_render(const RenderToolOptions& options, const ToolContext& ctx);
+
+/// Cameras on a circle through the training cameras' mean height, looking at the origin, with the
+/// first training view's intrinsics; the up axis is the mean of the training cameras' −y axes.
+[[nodiscard]] std::vector<Camera> orbit_cameras(std::span<const Camera> train_cameras, int frames);
+
+struct EvalImagesOptions {
+  std::filesystem::path run_dir;
+  std::filesystem::path model;
+  std::string model_stage = "train";
+  int threads = 0;
+  Eigen::Vector3f background = Eigen::Vector3f::Zero();
+};
+
+struct ViewScore {
+  std::string name;
+  double psnr = 0, ssim = 0;
+};
+
+struct EvalImagesSummary {
+  std::vector<ViewScore> views;
+  double mean_psnr = 0, mean_ssim = 0;
+};
+
+[[nodiscard]] Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& options, const ToolContext& ctx);
+
+struct EvalGeometryOptions {
+  std::filesystem::path run_dir;
+  std::filesystem::path mesh;  ///< prediction (.ply or .glb)
+  std::filesystem::path gt;    ///< empty = <run>/scene/gt/mesh.ply
+  double spacing = 0.002;      ///< surface sampling spacing (normalised units)
+  double max_distance = 0.05;  ///< clamp
+  double f1_threshold = 0.005;
+  int threads = 0;
+};
+
+struct EvalGeometrySummary {
+  double accuracy = 0, completeness = 0, chamfer = 0, precision = 0, recall = 0, f1 = 0;
+};
+
+[[nodiscard]] Result<EvalGeometrySummary> run_eval_geometry(const EvalGeometryOptions& options, const ToolContext& ctx);
+
+}  // namespace mvgsr::tools

@@ -1,0 +1,157 @@
+#include "mvgsr/tools/train_tool.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <deque>
+
+#include "mvgsr/core/fs.h"
+#include "mvgsr/core/log.h"
+#include "mvgsr/io/gaussian_ply.h"
+#include "mvgsr/io/image_io.h"
+#include "mvgsr/tools/import.h"
+
+namespace mvgsr::tools {
+
+Result<void> TrainToolOptions::validate() const {
+  if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
+  if (stage.empty() || stage == "scene") return fail(ErrorCode::kInvalidArgument, "stage name must not be empty or 'scene'");
+  if (snapshot_every < 0 || checkpoint_every < 0 || log_every < 1) return fail(ErrorCode::kInvalidArgument, "bad snapshot/checkpoint/log interval");
+  MVGSR_TRY_VOID(train.validate());
+  return init.validate();
+}
+
+namespace {
+
+fs::path checkpoint_path(const fs::path& dir, int iteration) {
+  char name[32];
+  std::snprintf(name, sizeof name, "ckpt_%06d.bin", iteration);
+  return dir / name;
+}
+
+std::vector<fs::path> list_checkpoints(const fs::path& dir) {
+  std::vector<fs::path> out;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const auto name = e.path().filename().string();
+    if (name.starts_with("ckpt_") && name.ends_with(".bin")) out.push_back(e.path());
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+Result<std::vector<train::TrainView>> load_views(const RunDir& run, const Scene& scene, TrainMasks masks) {
+  std::vector<train::TrainView> views;
+  for (const auto idx : scene.indices(Split::kTrain)) {
+    const View& v = scene.view(idx);
+    train::TrainView tv;
+    tv.camera = v.camera;
+    tv.image = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
+    std::optional<MaskKind> kind;
+    if (masks == TrainMasks::kIgnore || (masks == TrainMasks::kAuto && v.has_ignore_mask)) kind = MaskKind::kIgnoreUser;
+    if (masks == TrainMasks::kDistractorGt) kind = MaskKind::kDistractorGt;
+    if (kind) {
+      const bool present = *kind == MaskKind::kIgnoreUser ? v.has_ignore_mask : v.has_distractor_gt;
+      if (!present)
+        return fail(ErrorCode::kNotFound, run.scene().mask(*kind, v.name).string() + ": the scene has no such mask for view " + v.name);
+      tv.ignore_mask = MVGSR_TRY(read_mask(run.scene().mask(*kind, v.name)));
+    }
+    views.push_back(std::move(tv));
+  }
+  if (views.empty()) return fail(ErrorCode::kInvalidArgument, run.scene().scene_json().string() + ": no training views");
+  return views;
+}
+
+}  // namespace
+
+Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx) {
+  MVGSR_TRY_VOID(o.validate());
+  const Stopwatch timer;
+  const RunDir run(o.run_dir);
+  const Scene scene = MVGSR_TRY(load_scene(run));
+  auto views = MVGSR_TRY(load_views(run, scene, o.masks));
+  const fs::path out_dir = run.stage_dir(o.stage);
+  const fs::path ckpt_dir = out_dir / "checkpoints";
+  MVGSR_TRY_VOID(ensure_dir(ckpt_dir));
+  remove_stale_temps(out_dir);
+  remove_stale_temps(ckpt_dir);
+
+  std::vector<ScenePoint> init_points = scene.points;
+  if (init_points.empty()) {
+    train::InitOptions io = o.init;
+    io.random_radius = o.init.random_radius;
+    init_points = train::random_init_points(io);
+    log::info("{}: no sparse points; {} random points in a sphere of radius {}", ctx.tool, init_points.size(), io.random_radius);
+  }
+  GaussianSet initial = MVGSR_TRY(train::init_from_points(init_points, o.init));
+  const double extent = scene.normalization.camera_radius;
+  auto trainer = MVGSR_TRY(train::Trainer::create(std::move(views), std::move(initial), extent, o.train));
+  TrainSummary sum;
+  if (o.resume) {
+    const auto ckpts = list_checkpoints(ckpt_dir);
+    if (!ckpts.empty()) {
+      MVGSR_TRY_VOID(trainer.load_checkpoint(ckpts.back()));
+      sum.resumed_from = trainer.iteration();
+      log::info("{}: resumed from {} (iteration {})", ctx.tool, ckpts.back().string(), trainer.iteration());
+    }
+  }
+  log::info("{}: {} training views, {} Gaussians, {} iterations, extent {:.3f}", ctx.tool, scene.indices(Split::kTrain).size(),
+            trainer.state().size(), o.train.iterations, extent);
+
+  Progress progress(o.stage, static_cast<std::size_t>(o.train.iterations),
+                    {.jsonl_path = run.progress_jsonl(), .min_interval_s = 0.5, .style = ctx.progress_style});
+  std::deque<double> recent_psnr;
+  Stopwatch rate_timer;
+  int rate_start = trainer.iteration();
+  while (trainer.iteration() < o.train.iterations) {
+    const auto st = MVGSR_TRY(trainer.step());
+    recent_psnr.push_back(st.psnr);
+    if (recent_psnr.size() > 100) recent_psnr.pop_front();
+    const int it = st.iteration;
+    if (it % o.log_every == 0 || it == o.train.iterations) {
+      const double its = (it - rate_start) / std::max(1e-9, rate_timer.seconds());
+      char note[160];
+      std::snprintf(note, sizeof note, "loss %.4f psnr %.2f gaussians %zu %.1f it/s", st.loss, st.psnr, st.gaussians, its);
+      progress.update(static_cast<std::size_t>(it), note,
+                      Json{{"iteration", it}, {"loss", st.loss}, {"l1", st.l1}, {"ssim", st.ssim}, {"flatten", st.flatten},
+                           {"normal", st.normal}, {"psnr", st.psnr}, {"gaussians", st.gaussians}, {"it_per_s", its},
+                           {"forward_ms", st.forward_ms}, {"backward_ms", st.backward_ms}});
+    }
+    if (o.snapshot_every > 0 && it % o.snapshot_every == 0) MVGSR_TRY_VOID(write_gaussian_ply(out_dir / "latest.ply", trainer.model()));
+    if (o.checkpoint_every > 0 && it % o.checkpoint_every == 0 && it < o.train.iterations) {
+      MVGSR_TRY_VOID(trainer.save_checkpoint(checkpoint_path(ckpt_dir, it)));
+      auto ckpts = list_checkpoints(ckpt_dir);
+      for (std::size_t k = 0; k + 2 < ckpts.size(); ++k) fs::remove(ckpts[k]);
+    }
+  }
+  progress.finish();
+  MVGSR_TRY_VOID(write_gaussian_ply(out_dir / "point_cloud.ply", trainer.model()));
+  MVGSR_TRY_VOID(write_gaussian_ply(out_dir / "latest.ply", trainer.model()));
+  sum.iterations = trainer.iteration();
+  sum.gaussians = trainer.state().size();
+  sum.seconds = timer.seconds();
+  for (double p : recent_psnr) sum.mean_psnr_last += p / static_cast<double>(recent_psnr.size());
+
+  Manifest m;
+  m.stage = o.stage;
+  m.tool = ctx.tool;
+  m.argv = ctx.argv;
+  m.inputs = {"scene/scene.json"};
+  m.outputs = {o.stage + "/point_cloud.ply"};
+  const auto& t = o.train;
+  m.options = {{"iterations", t.iterations}, {"seed", t.seed}, {"lambda_dssim", t.lambda_dssim}, {"flatten_weight", t.flatten_weight},
+               {"normal_weight", t.normal_weight}, {"normal_from", t.normal_from_iteration}, {"densify_from", t.densify_from},
+               {"densify_until", t.densify_until}, {"densify_every", t.densify_every}, {"opacity_reset_every", t.opacity_reset_every},
+               {"grad_threshold", t.densify.grad_threshold}, {"abs_grad_threshold", t.densify.abs_grad_threshold},
+               {"max_gaussians", t.densify.max_gaussians},
+               {"masks", o.masks == TrainMasks::kNone ? "none" : o.masks == TrainMasks::kIgnore ? "ignore"
+                         : o.masks == TrainMasks::kDistractorGt ? "distractor_gt" : "auto"}};
+  m.summary = {{"iterations", sum.iterations}, {"gaussians", sum.gaussians}, {"seconds", sum.seconds},
+               {"mean_train_psnr_last100", sum.mean_psnr_last}, {"resumed_from", sum.resumed_from}};
+  m.elapsed_s = sum.seconds;
+  MVGSR_TRY_VOID(write_manifest(out_dir, m));
+  // The final model supersedes the checkpoints.
+  for (const auto& c : list_checkpoints(ckpt_dir)) fs::remove(c);
+  return sum;
+}
+
+}  // namespace mvgsr::tools

@@ -1,0 +1,119 @@
+#pragma once
+/// The planar-Gaussian trainer (3DGS optimisation + PGSR's planar terms), one iteration at a time,
+/// so that the CLI, the MVGSR pipeline stages and tests drive the same loop.
+///
+/// Loss per iteration on one training view:
+///   L = (1 − λ)·L1 + λ·(1 − SSIM)                          photometric, ignored pixels excluded
+///     + w_flat · mean_visible(min scale)                    PGSR flattening (log-scale gradient)
+///     + w_normal · mean(edge · (1 − ⟨N̂_render, N̂_depth⟩))   after normal_from_iteration
+/// N̂_depth is the normal of the back-projected planar depth map (finite differences); it is held
+/// constant in the gradient (the rendered normal is pulled towards it), a simplification of PGSR,
+/// which differentiates both. Edge weight (1 − |∇I|)² as PGSR (grey image gradient, clamped).
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <span>
+#include <vector>
+
+#include "mvgsr/core/image.h"
+#include "mvgsr/core/result.h"
+#include "mvgsr/geometry/camera.h"
+#include "mvgsr/metrics/image_metrics.h"
+#include "mvgsr/scene/scene.h"
+#include "mvgsr/splat/rasterizer.h"
+#include "mvgsr/train/init.h"
+#include "mvgsr/train/model.h"
+
+namespace mvgsr::train {
+
+/// Every schedule number with the 3DGS/PGSR default (REFERENCE.md).
+struct TrainOptions {
+  int iterations = 30000;
+  // Learning rates. Positions: exponential decay, scaled by the scene extent (3DGS).
+  double lr_position_init = 1.6e-4;
+  double lr_position_final = 1.6e-6;
+  double lr_sh_dc = 2.5e-3;
+  double lr_sh_rest = 2.5e-3 / 20;
+  double lr_opacity = 0.05;
+  double lr_scaling = 5e-3;
+  double lr_rotation = 1e-3;
+  int sh_increase_every = 1000;  ///< active SH degree +1 every this many iterations
+  int max_sh_degree = 3;
+  double lambda_dssim = 0.2;
+  double flatten_weight = 100.0;       ///< PGSR's smallest-scale loss weight
+  double normal_weight = 0.015;        ///< single-view normal consistency weight
+  int normal_from_iteration = 7000;
+  // Densification (iterations inclusive ranges as 3DGS).
+  int densify_from = 500;
+  int densify_until = 15000;
+  int densify_every = 100;
+  int opacity_reset_every = 3000;
+  DensifyOptions densify;
+  Eigen::Vector3f background = Eigen::Vector3f::Zero();
+  std::uint64_t seed = 0;
+  int threads = 0;
+  [[nodiscard]] Result<void> validate() const;
+};
+
+/// One training image with its optional ignore mask (255 = pixel gives no gradient).
+struct TrainView {
+  Camera camera;
+  ImageF image;
+  std::optional<ImageU8> ignore_mask;
+};
+
+/// Losses and counters of one iteration.
+struct IterationStats {
+  int iteration = 0;  ///< 1-based, after the step
+  double loss = 0, l1 = 0, ssim = 0, flatten = 0, normal = 0, psnr = 0;
+  std::size_t gaussians = 0;
+  std::size_t view = 0;
+  double forward_ms = 0, backward_ms = 0, step_ms = 0;
+  std::optional<DensifyReport> densified;
+};
+
+class Trainer {
+ public:
+  /// `extent`: 3DGS's cameras_extent (normalised camera radius); scales position LRs and the
+  /// densification size tests.
+  static Result<Trainer> create(std::vector<TrainView> views, GaussianSet initial, double extent, const TrainOptions& options);
+  Trainer(Trainer&&) noexcept;
+  Trainer& operator=(Trainer&&) noexcept;
+  ~Trainer();
+
+  /// Runs one iteration (the next view of a seeded per-epoch permutation).
+  [[nodiscard]] Result<IterationStats> step();
+  [[nodiscard]] int iteration() const { return iteration_; }
+  [[nodiscard]] const TrainState& state() const { return state_; }
+  [[nodiscard]] const GaussianSet& model() const { return state_.params; }
+  [[nodiscard]] int active_sh_degree() const { return active_sh_; }
+
+  /// Checkpoint: the whole optimisation state (parameters, Adam moments, statistics, iteration).
+  /// Randomness is derived from (seed, iteration), so no RNG state needs saving and a resumed run
+  /// continues bit-identically.
+  [[nodiscard]] Result<void> save_checkpoint(const std::filesystem::path& path) const;
+  [[nodiscard]] Result<void> load_checkpoint(const std::filesystem::path& path);
+
+ private:
+  Trainer() = default;
+  std::vector<TrainView> views_;
+  TrainState state_;
+  TrainOptions options_;
+  double extent_ = 1;
+  int iteration_ = 0;
+  int active_sh_ = 0;
+  std::unique_ptr<splat::Rasterizer> raster_;
+  splat::ForwardOutput fwd_;
+  splat::MapGradients map_grads_;
+  splat::GaussianGradients grads_;
+  // Per-iteration buffers reused across steps (no allocation once warm).
+  SsimLoss ssim_;
+  ImageF l1_grad_;
+  std::vector<ImageU8> valid_masks_;  ///< complement of each view's ignore mask (for PSNR)
+  std::vector<float> sh_lr_columns_;
+};
+
+}  // namespace mvgsr::train

@@ -1,0 +1,292 @@
+#include "mvgsr/train/trainer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <numeric>
+
+#include "mvgsr/core/fs.h"
+#include "mvgsr/core/parallel.h"
+#include "mvgsr/core/random.h"
+#include "mvgsr/metrics/image_metrics.h"
+
+namespace mvgsr::train {
+
+Result<void> TrainOptions::validate() const {
+  if (iterations < 1) return fail(ErrorCode::kInvalidArgument, "iterations must be >= 1");
+  if (max_sh_degree < 0 || max_sh_degree > 3) return fail(ErrorCode::kInvalidArgument, "max SH degree must be 0..3");
+  if (!(lambda_dssim >= 0 && lambda_dssim <= 1)) return fail(ErrorCode::kInvalidArgument, "lambda-dssim must be in [0, 1]");
+  if (densify_every < 1 || sh_increase_every < 1) return fail(ErrorCode::kInvalidArgument, "intervals must be >= 1");
+  for (double lr : {lr_position_init, lr_position_final, lr_sh_dc, lr_sh_rest, lr_opacity, lr_scaling, lr_rotation})
+    if (!(lr >= 0)) return fail(ErrorCode::kInvalidArgument, "learning rates must be >= 0");
+  return ok();
+}
+
+Trainer::Trainer(Trainer&&) noexcept = default;
+Trainer& Trainer::operator=(Trainer&&) noexcept = default;
+Trainer::~Trainer() = default;
+
+Result<Trainer> Trainer::create(std::vector<TrainView> views, GaussianSet initial, double extent, const TrainOptions& options) {
+  MVGSR_TRY_VOID(options.validate());
+  if (views.empty()) return fail(ErrorCode::kInvalidArgument, "no training views");
+  if (initial.size() == 0) return fail(ErrorCode::kInvalidArgument, "no initial Gaussians");
+  if (initial.sh_degree < options.max_sh_degree)
+    return fail(ErrorCode::kInvalidArgument, "the model stores SH degree " + std::to_string(initial.sh_degree) + " < max " +
+                                                 std::to_string(options.max_sh_degree));
+  for (const auto& v : views) {
+    if (v.image.width() != v.camera.intrinsics.width || v.image.height() != v.camera.intrinsics.height || v.image.channels() != 3)
+      return fail(ErrorCode::kInconsistent, "a training image does not match its camera size");
+    if (v.ignore_mask && (v.ignore_mask->width() != v.image.width() || v.ignore_mask->height() != v.image.height()))
+      return fail(ErrorCode::kInconsistent, "a training mask does not match its image size");
+  }
+  Trainer t;
+  t.views_ = std::move(views);
+  t.state_ = make_train_state(std::move(initial));
+  t.options_ = options;
+  t.extent_ = extent;
+  t.raster_ = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
+  t.ssim_ = SsimLoss(options.threads);
+  t.valid_masks_.resize(t.views_.size());
+  for (std::size_t i = 0; i < t.views_.size(); ++i) {
+    const auto& m = t.views_[i].ignore_mask;
+    if (!m) continue;
+    t.valid_masks_[i] = ImageU8(m->width(), m->height(), 1);
+    for (std::size_t p = 0; p < m->pixel_count(); ++p) t.valid_masks_[i].data()[p] = m->data()[p] ? 0 : 255;
+  }
+  const int K = t.state_.params.coeffs();
+  t.sh_lr_columns_.assign(static_cast<std::size_t>(K) * 3, static_cast<float>(options.lr_sh_rest / options.lr_sh_dc));
+  t.sh_lr_columns_[0] = t.sh_lr_columns_[1] = t.sh_lr_columns_[2] = 1.f;
+  return t;
+}
+
+namespace {
+
+/// View order: a fresh seeded permutation per epoch, a pure function of (seed, iteration).
+std::size_t view_for_iteration(std::uint64_t seed, int iteration, std::size_t n) {
+  const auto epoch = static_cast<std::uint64_t>(iteration) / n;
+  std::vector<std::size_t> perm(n);
+  std::iota(perm.begin(), perm.end(), 0);
+  Rng rng = Rng::for_item(seed ^ 0x5EEDull, epoch);
+  for (std::size_t i = n; i > 1; --i) std::swap(perm[i - 1], perm[static_cast<std::size_t>(rng.uniform_int(0, static_cast<std::int64_t>(i) - 1))]);
+  return perm[static_cast<std::size_t>(iteration) % n];
+}
+
+/// PGSR-style single-view normal consistency: value and ∂/∂(rendered normal map).
+double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, double weight, ImageF& grad_normal) {
+  const int w = f.depth.width(), h = f.depth.height();
+  const auto& K = v.camera.intrinsics;
+  grad_normal = ImageF(w, h, 3);
+  const auto point = [&](int x, int y) {
+    const double z = f.depth.at(x, y);
+    return Vec3(z * (x + 0.5 - K.cx) / K.fx, z * (y + 0.5 - K.cy) / K.fy, z);
+  };
+  const auto grey = [&](int x, int y) {
+    return 0.299 * v.image.at(x, y, 0) + 0.587 * v.image.at(x, y, 1) + 0.114 * v.image.at(x, y, 2);
+  };
+  double sum = 0;
+  std::size_t count = 0;
+  std::vector<float> per_pixel(static_cast<std::size_t>(w) * h, 0.f);
+  std::vector<Eigen::Vector3d> dir(static_cast<std::size_t>(w) * h, Eigen::Vector3d::Zero());
+  for (int y = 1; y + 1 < h; ++y)
+    for (int x = 1; x + 1 < w; ++x) {
+      if (v.ignore_mask && v.ignore_mask->at(x, y)) continue;
+      if (f.depth.at(x - 1, y) <= 0 || f.depth.at(x + 1, y) <= 0 || f.depth.at(x, y - 1) <= 0 || f.depth.at(x, y + 1) <= 0 ||
+          f.depth.at(x, y) <= 0)
+        continue;
+      Vec3 nd = (point(x + 1, y) - point(x - 1, y)).cross(point(x, y + 1) - point(x, y - 1));
+      if (nd.norm() < 1e-12) continue;
+      nd.normalize();
+      if (nd.dot(point(x, y)) > 0) nd = -nd;  // face the camera like the rendered normals
+      const Vec3 N(f.normal.at(x, y, 0), f.normal.at(x, y, 1), f.normal.at(x, y, 2));
+      const double len = N.norm();
+      if (len < 1e-8) continue;
+      const double g = 0.5 * (std::abs(grey(x + 1, y) - grey(x - 1, y)) + std::abs(grey(x, y + 1) - grey(x, y - 1)));
+      const double edge = std::pow(std::clamp(1.0 - g, 0.0, 1.0), 2.0);
+      const Vec3 n_hat = N / len;
+      const double c = n_hat.dot(nd);
+      sum += edge * (1 - c);
+      ++count;
+      // d(1 - n̂·nd)/dN = -(nd - c n̂) / |N|
+      const Vec3 gN = -(nd - c * n_hat) / len * edge;
+      per_pixel[static_cast<std::size_t>(y) * w + x] = 1.f;
+      dir[static_cast<std::size_t>(y) * w + x] = gN;
+    }
+  if (count == 0) return 0;
+  const double scale = weight / static_cast<double>(count);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      if (per_pixel[static_cast<std::size_t>(y) * w + x] != 0)
+        for (int c = 0; c < 3; ++c) grad_normal.at(x, y, c) = static_cast<float>(scale * dir[static_cast<std::size_t>(y) * w + x][c]);
+  return weight * sum / static_cast<double>(count);
+}
+
+}  // namespace
+
+Result<IterationStats> Trainer::step() {
+  using Clock = std::chrono::steady_clock;
+  const auto& o = options_;
+  IterationStats st;
+  const int it = iteration_ + 1;  // 3DGS counts from 1
+  st.iteration = it;
+  if (it % o.sh_increase_every == 0) active_sh_ = std::min(active_sh_ + 1, o.max_sh_degree);
+  const std::size_t vi = view_for_iteration(o.seed, iteration_, views_.size());
+  st.view = vi;
+  const TrainView& view = views_[vi];
+  const bool geometry = o.normal_weight > 0 && it > o.normal_from_iteration;
+
+  const auto t0 = Clock::now();
+  splat::RenderOptions ro;
+  ro.background = o.background;
+  ro.sh_degree = active_sh_;
+  ro.threads = o.threads;
+  ro.geometry = geometry;
+  MVGSR_TRY_VOID(raster_->forward(state_.params, view.camera, ro, fwd_));
+  const auto t1 = Clock::now();
+
+  // Photometric loss and its gradient with respect to the rendered RGB.
+  const ImageU8* ignore = view.ignore_mask ? &*view.ignore_mask : nullptr;
+  st.l1 = l1_with_grad(fwd_.rgb, view.image, ignore, &l1_grad_, o.threads);
+  const SsimLossResult& ss = ssim_.compute(fwd_.rgb, view.image, ignore);
+  st.ssim = ss.value;
+  if (map_grads_.rgb.width() != fwd_.rgb.width() || map_grads_.rgb.height() != fwd_.rgb.height())
+    map_grads_.rgb = ImageF(fwd_.rgb.width(), fwd_.rgb.height(), 3);
+  map_grads_.normal = ImageF();
+  {
+    auto g = map_grads_.rgb.data();
+    const auto a = l1_grad_.data();
+    const auto b = ss.grad.data();
+    const float wl1 = static_cast<float>(1 - o.lambda_dssim), wss = static_cast<float>(o.lambda_dssim);
+    for (std::size_t i = 0; i < g.size(); ++i) g[i] = wl1 * a[i] - wss * b[i];
+  }
+  st.loss = (1 - o.lambda_dssim) * st.l1 + o.lambda_dssim * (1 - st.ssim);
+  if (geometry) {
+    st.normal = normal_consistency(fwd_, view, o.normal_weight, map_grads_.normal);
+    st.loss += st.normal;
+  }
+  st.psnr = psnr(fwd_.rgb, view.image, ignore ? &valid_masks_[vi] : nullptr, o.threads);
+
+  MVGSR_TRY_VOID(raster_->backward(map_grads_, grads_));
+  const auto t2 = Clock::now();
+
+  auto& g = state_.params;
+  const std::size_t n = g.size();
+  // Flattening: mean over visible Gaussians of the smallest scale (gradient on its log-scale).
+  std::size_t n_visible = 0;
+  for (std::size_t i = 0; i < n; ++i) n_visible += fwd_.visible[i] != 0;
+  if (o.flatten_weight > 0 && n_visible > 0) {
+    double flat = 0;
+    const float k = static_cast<float>(o.flatten_weight / static_cast<double>(n_visible));
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!fwd_.visible[i]) continue;
+      std::size_t a = 3 * i;
+      for (std::size_t b = 3 * i + 1; b < 3 * i + 3; ++b)
+        if (g.log_scales[b] < g.log_scales[a]) a = b;
+      const float s = std::exp(g.log_scales[a]);
+      flat += s;
+      grads_.log_scales[a] += k * s;
+    }
+    st.flatten = o.flatten_weight * flat / static_cast<double>(n_visible);
+    st.loss += st.flatten;
+  }
+
+  // Densification statistics in 3DGS's NDC units.
+  const double half_w = 0.5 * fwd_.rgb.width(), half_h = 0.5 * fwd_.rgb.height();
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!fwd_.visible[i]) continue;
+    state_.grad_accum[i] += static_cast<float>(std::hypot(grads_.mean2d[2 * i] * half_w, grads_.mean2d[2 * i + 1] * half_h));
+    state_.abs_grad_accum[i] += static_cast<float>(std::hypot(grads_.mean2d_abs[2 * i] * half_w, grads_.mean2d_abs[2 * i + 1] * half_h));
+    state_.denom[i] += 1;
+    state_.max_radius[i] = std::max(state_.max_radius[i], fwd_.radius[i]);
+  }
+
+  // Adam steps with the per-group learning rates.
+  const float lr_pos = static_cast<float>(exponential_lr(iteration_, o.lr_position_init * extent_, o.lr_position_final * extent_, o.iterations));
+  adam_step(g.means, grads_.means, state_.means, lr_pos);
+  adam_step(g.log_scales, grads_.log_scales, state_.log_scales, static_cast<float>(o.lr_scaling));
+  adam_step(g.quats, grads_.quats, state_.quats, static_cast<float>(o.lr_rotation));
+  adam_step(g.opacity_logits, grads_.opacity_logits, state_.opacity, static_cast<float>(o.lr_opacity));
+  adam_step(g.sh, grads_.sh, state_.sh, static_cast<float>(o.lr_sh_dc), {}, {}, g.coeffs() * 3, sh_lr_columns_);
+
+  // Adaptive density control.
+  if (it < o.densify_until) {
+    if (it > o.densify_from && it % o.densify_every == 0) {
+      Rng rng = Rng::for_item(o.seed ^ 0xDE45ull, static_cast<std::uint64_t>(it));
+      st.densified = densify_and_prune(state_, o.densify, extent_, it > o.opacity_reset_every, rng);
+    }
+    if (it % o.opacity_reset_every == 0) reset_opacity(state_);
+  }
+  const auto t3 = Clock::now();
+  iteration_ = it;
+  st.gaussians = state_.size();
+  st.forward_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
+  st.backward_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
+  st.step_ms = std::chrono::duration<double, std::milli>(t3 - t2).count();
+  return st;
+}
+
+namespace {
+constexpr char kMagic[8] = {'M', 'V', 'G', 'S', 'R', 'C', 'K', '1'};
+
+template <typename T>
+void put_vec(std::vector<std::uint8_t>& out, const std::vector<T>& v) {
+  const std::uint64_t n = v.size();
+  const auto* p = reinterpret_cast<const std::uint8_t*>(&n);
+  out.insert(out.end(), p, p + 8);
+  const auto* q = reinterpret_cast<const std::uint8_t*>(v.data());
+  out.insert(out.end(), q, q + n * sizeof(T));
+}
+
+template <typename T>
+bool get_vec(std::span<const std::uint8_t>& in, std::vector<T>& v) {
+  if (in.size() < 8) return false;
+  std::uint64_t n;
+  std::memcpy(&n, in.data(), 8);
+  in = in.subspan(8);
+  if (in.size() / sizeof(T) < n) return false;
+  v.resize(n);
+  std::memcpy(v.data(), in.data(), n * sizeof(T));
+  in = in.subspan(n * sizeof(T));
+  return true;
+}
+
+template <typename F>
+void for_each_array(TrainState& s, F&& f) {
+  f(s.params.means), f(s.params.log_scales), f(s.params.quats), f(s.params.opacity_logits), f(s.params.sh);
+  for (AdamState* a : {&s.means, &s.log_scales, &s.quats, &s.opacity, &s.sh}) f(a->m), f(a->v), f(a->steps);
+  f(s.grad_accum), f(s.abs_grad_accum), f(s.max_radius), f(s.denom);
+}
+}  // namespace
+
+Result<void> Trainer::save_checkpoint(const std::filesystem::path& path) const {
+  std::vector<std::uint8_t> out(kMagic, kMagic + 8);
+  const std::int32_t header[3] = {iteration_, active_sh_, state_.params.sh_degree};
+  const auto* h = reinterpret_cast<const std::uint8_t*>(header);
+  out.insert(out.end(), h, h + sizeof header);
+  auto& s = const_cast<TrainState&>(state_);  // for_each_array only reads here
+  for_each_array(s, [&](auto& v) { put_vec(out, v); });
+  return write_file_atomic(path, out);
+}
+
+Result<void> Trainer::load_checkpoint(const std::filesystem::path& path) {
+  const auto bytes = MVGSR_TRY(read_file_bytes(path));
+  std::span<const std::uint8_t> in(bytes);
+  if (in.size() < 20 || std::memcmp(in.data(), kMagic, 8) != 0) return fail(ErrorCode::kParse, path.string() + ": not an mvgsr checkpoint");
+  std::int32_t header[3];
+  std::memcpy(header, in.data() + 8, sizeof header);
+  in = in.subspan(20);
+  TrainState s;
+  s.params.sh_degree = header[2];
+  bool good = true;
+  for_each_array(s, [&](auto& v) { good = good && get_vec(in, v); });
+  if (!good || !in.empty()) return fail(ErrorCode::kParse, path.string() + ": truncated or corrupt checkpoint");
+  const std::size_t n = s.params.opacity_logits.size();
+  if (s.params.means.size() != 3 * n || s.means.size() != 3 * n || s.denom.size() != n)
+    return fail(ErrorCode::kParse, path.string() + ": inconsistent array sizes");
+  state_ = std::move(s);
+  iteration_ = header[0];
+  active_sh_ = header[1];
+  return ok();
+}
+
+}  // namespace mvgsr::train

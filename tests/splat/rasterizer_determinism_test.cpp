@@ -1,0 +1,167 @@
+// Thread-count independence and workspace reuse: renders and gradients must be bit-identical.
+#include <doctest/doctest.h>
+
+#include "mvgsr/splat/cpu_rasterizer.h"
+#include "mvgsr/splat/rasterizer.h"
+#include "mvgsr/splat/surface_gaussians.h"
+#include "splat/scenes.h"
+
+using namespace mvgsr;
+using namespace mvgsr::splat;
+using namespace mvgsr::test;
+
+namespace {
+
+MapGradients all_map_gradients(int w, int h, std::uint64_t seed) {
+  MapGradients g;
+  g.rgb = random_weights(w, h, 3, seed);
+  g.alpha = random_weights(w, h, 1, seed + 1);
+  g.normal = random_weights(w, h, 3, seed + 2);
+  g.distance = random_weights(w, h, 1, seed + 3);
+  g.depth = random_weights(w, h, 1, seed + 4);
+  g.expected_depth = random_weights(w, h, 1, seed + 5);
+  return g;
+}
+
+void check_same(const ForwardOutput& a, const ForwardOutput& b) {
+  CHECK(a.rgb == b.rgb);
+  CHECK(a.alpha == b.alpha);
+  CHECK(a.normal == b.normal);
+  CHECK(a.distance == b.distance);
+  CHECK(a.depth == b.depth);
+  CHECK(a.expected_depth == b.expected_depth);
+  CHECK(a.radius == b.radius);
+  CHECK(a.visible == b.visible);
+  CHECK(a.max_weight == b.max_weight);
+  CHECK(a.counters.evaluations == b.counters.evaluations);
+  CHECK(a.counters.tile_pairs == b.counters.tile_pairs);
+}
+
+void check_same(const GaussianGradients& a, const GaussianGradients& b) {
+  CHECK(a.means == b.means);
+  CHECK(a.log_scales == b.log_scales);
+  CHECK(a.quats == b.quats);
+  CHECK(a.opacity_logits == b.opacity_logits);
+  CHECK(a.sh == b.sh);
+  CHECK(a.mean2d == b.mean2d);
+  CHECK(a.mean2d_abs == b.mean2d_abs);
+}
+
+/// A surface-like scene: flat Gaussians on a bumpy sheet and a box, seen obliquely.
+GaussianSet surface_scene(std::size_t count) {
+  TriangleMesh mesh;
+  const int n = 40;
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i) {
+      const float x = -1.5f + 3.0f * i / n, y = -1.5f + 3.0f * j / n;
+      mesh.vertices.emplace_back(x, y, 0.15f * std::sin(3 * x) * std::cos(2 * y));
+      mesh.colors.emplace_back(0.5f + 0.4f * std::sin(5 * x), 0.5f, 0.5f + 0.4f * std::cos(4 * y));
+    }
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      const int a = j * (n + 1) + i;
+      mesh.faces.emplace_back(a, a + 1, a + n + 2);
+      mesh.faces.emplace_back(a, a + n + 2, a + n + 1);
+    }
+  SurfaceGaussianOptions o;
+  o.count = count;
+  o.seed = 4;
+  return sample_surface_gaussians(mesh, o).value();
+}
+
+Camera oblique_camera(int w, int h) {
+  Camera cam;
+  cam.intrinsics = {w, h, 0.9 * w, 0.9 * w, 0.5 * w, 0.5 * h};
+  cam.cam_from_world = look_at(Vec3(0.3, -2.6, 1.6), Vec3(0, 0, 0), Vec3(0, 0, 1));
+  return cam;
+}
+
+}  // namespace
+
+TEST_CASE("splat/rasterizer: renders and gradients are bit-identical for 1 2 and 3 threads") {
+  const int W = 200, H = 150;
+  const Camera cam = oblique_camera(W, H);
+  GaussianSet g = surface_scene(20000);
+  // Add random clutter in front (overlapping depth order across tiles).
+  const GaussianSet extra = random_scene(cam, 400, 8);
+  for (std::size_t i = 0; i < extra.size(); ++i) {
+    const std::size_t j = g.size();
+    g.resize(j + 1);
+    std::copy_n(&extra.means[3 * i], 3, &g.means[3 * j]);
+    std::copy_n(&extra.log_scales[3 * i], 3, &g.log_scales[3 * j]);
+    std::copy_n(&extra.quats[4 * i], 4, &g.quats[4 * j]);
+    g.opacity_logits[j] = extra.opacity_logits[i];
+    std::copy_n(&extra.sh[48 * i], 48, &g.sh[48 * j]);
+  }
+  const MapGradients mg = all_map_gradients(W, H, 31);
+  RenderOptions opt;
+  opt.background = Eigen::Vector3f(0.1f, 0.1f, 0.2f);
+  ForwardOutput out[3];
+  GaussianGradients grads[3];
+  for (int t = 0; t < 3; ++t) {
+    auto rast = make_rasterizer(Backend::kCpu).value();
+    opt.threads = t + 1;
+    REQUIRE(rast->forward(g, cam, opt, out[t]));
+    REQUIRE(rast->backward(mg, grads[t]));
+  }
+  CHECK(out[0].counters.visible > 15000);
+  CHECK(out[0].alpha.at(W / 2, H / 2) > 0.9f);  // the surface covers the centre
+  for (int t = 1; t < 3; ++t) {
+    CAPTURE(t + 1);
+    check_same(out[0], out[t]);
+    check_same(grads[0], grads[t]);
+  }
+}
+
+TEST_CASE("splat/rasterizer: a reused rasterizer gives the same bits as a fresh one") {
+  const Camera big_cam = oblique_camera(160, 120);
+  const GaussianSet big = surface_scene(8000);
+  const Camera small_cam = test_camera(45, 37);
+  const GaussianSet small = random_scene(small_cam, 120, 21, 1);
+  const MapGradients mg = all_map_gradients(45, 37, 5);
+  auto fresh = make_rasterizer(Backend::kCpu).value();
+  ForwardOutput expected;
+  GaussianGradients expected_grads;
+  REQUIRE(fresh->forward(small, small_cam, RenderOptions{}, expected));
+  REQUIRE(fresh->backward(mg, expected_grads));
+
+  auto reused = make_rasterizer(Backend::kCpu).value();
+  ForwardOutput out;
+  GaussianGradients grads;
+  REQUIRE(reused->forward(big, big_cam, RenderOptions{}, out));
+  REQUIRE(reused->backward(all_map_gradients(160, 120, 9), grads));
+  for (int rep = 0; rep < 2; ++rep) {
+    REQUIRE(reused->forward(small, small_cam, RenderOptions{}, out));
+    REQUIRE(reused->backward(mg, grads));
+    check_same(expected, out);
+    check_same(expected_grads, grads);
+  }
+}
+
+TEST_CASE("splat/surface_gaussians: flat Gaussians tangent to the mesh") {
+  TriangleMesh mesh;
+  mesh.vertices = {{0, 0, 1}, {2, 0, 1}, {2, 2, 1}, {0, 2, 1}};
+  mesh.faces = {{0, 1, 2}, {0, 2, 3}};
+  SurfaceGaussianOptions o;
+  o.count = 500;
+  o.sh_degree = 2;
+  const GaussianSet g = sample_surface_gaussians(mesh, o).value();
+  REQUIRE(g.size() == 500);
+  CHECK(g.sh_degree == 2);
+  for (std::size_t i = 0; i < g.size(); ++i) {
+    CHECK(g.means[3 * i + 2] == doctest::Approx(1.0f));
+    CHECK(g.means[3 * i] >= 0.0f);
+    CHECK(g.means[3 * i] <= 2.0f);
+    // Smallest scale is the third, along the normal (world z).
+    CHECK(g.log_scales[3 * i + 2] < g.log_scales[3 * i]);
+    const Eigen::Quaternionf q(g.quats[4 * i], g.quats[4 * i + 1], g.quats[4 * i + 2], g.quats[4 * i + 3]);
+    CHECK(std::abs((q.normalized() * Eigen::Vector3f::UnitZ()).z()) == doctest::Approx(1.0f).epsilon(1e-5));
+    const float o_i = 1.0f / (1.0f + std::exp(-g.opacity_logits[i]));
+    CHECK(o_i >= 0.3f - 1e-5f);
+    CHECK(o_i <= 0.999f + 1e-5f);
+  }
+  CHECK(sample_surface_gaussians(mesh, o).value() == g);  // a pure function of the inputs
+  o.count = 0;
+  CHECK(!sample_surface_gaussians(mesh, o));
+  CHECK(!sample_surface_gaussians(TriangleMesh{}, SurfaceGaussianOptions{}));
+}

@@ -1,0 +1,172 @@
+// Trainer behaviour on the sample scene at 64x48: learning, determinism, masks, checkpoints, SIGKILL.
+#include <doctest/doctest.h>
+
+#include <unistd.h>
+
+#include <chrono>
+#include <thread>
+
+#include "mvgsr/core/fs.h"
+#include "mvgsr/io/gaussian_ply.h"
+#include "mvgsr/io/image_io.h"
+#include "mvgsr/tools/import.h"
+#include "mvgsr/train/trainer.h"
+#include "test_util.h"
+
+using namespace mvgsr;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string bin(const char* tool) { return (test::bin_dir() / tool).string(); }
+
+/// The sample imported at 64x48 once per test process (ctest runs test cases as parallel
+/// processes, so the folder is per process).
+const fs::path& small_run() {
+  static const test::ScratchDir scratch("train_sample64-" + std::to_string(::getpid()));
+  static const fs::path dir = [] {
+    const fs::path d = scratch.path() / "run";
+    fs::remove_all(d);
+    tools::ImportOptions o;
+    o.input = test::source_dir() / "data" / "sample";
+    o.run_dir = d;
+    o.downscale = 4;
+    REQUIRE(tools::run_import(o, {.tool = "test", .progress_style = ProgressOptions::Style::kSilent}));
+    return d;
+  }();
+  return dir;
+}
+
+struct Setup {
+  std::vector<train::TrainView> views;
+  GaussianSet init;
+  double extent = 1;
+};
+
+Setup make_setup() {
+  const RunDir run(small_run());
+  const auto scene = tools::load_scene(run).value();
+  Setup s;
+  for (const auto idx : scene.indices(Split::kTrain)) {
+    const auto& v = scene.view(idx);
+    s.views.push_back({v.camera, read_image(run.scene().image(v.name)).value().rgb, std::nullopt});
+  }
+  s.init = train::init_from_points(scene.points, {}).value();
+  s.extent = scene.normalization.camera_radius;
+  return s;
+}
+
+train::TrainOptions quick_options(int iterations) {
+  train::TrainOptions o;
+  o.iterations = iterations;
+  o.densify_from = 20;
+  o.densify_every = 20;
+  o.densify_until = iterations;
+  o.opacity_reset_every = 1000000;
+  o.normal_from_iteration = iterations / 2;
+  o.sh_increase_every = 25;
+  o.threads = 2;
+  return o;
+}
+
+GaussianSet train_for(Setup s, const train::TrainOptions& o, double* first_psnr = nullptr, double* last_psnr = nullptr) {
+  auto t = train::Trainer::create(std::move(s.views), std::move(s.init), s.extent, o).value();
+  double first = 0, last = 0;
+  for (int i = 0; i < o.iterations; ++i) {
+    const auto st = t.step().value();
+    if (i < 20) first += st.psnr / 20;
+    if (i >= o.iterations - 20) last += st.psnr / 20;
+  }
+  if (first_psnr) *first_psnr = first;
+  if (last_psnr) *last_psnr = last;
+  return t.model();
+}
+
+}  // namespace
+
+TEST_CASE("train/trainer: it learns the sample scene and densifies") {
+  double first = 0, last = 0;
+  const auto setup = make_setup();
+  const std::size_t n0 = setup.init.size();
+  const auto model = train_for(setup, quick_options(200), &first, &last);
+  MESSAGE("train PSNR first 20 its " << first << " dB, last 20 its " << last << " dB; Gaussians " << n0 << " -> " << model.size());
+  CHECK(last > first + 3.0);
+  CHECK(model.size() != n0);
+}
+
+TEST_CASE("train/trainer: deterministic for a seed and bit-identical after a checkpoint resume") {
+  const auto o = quick_options(80);
+  const auto a = train_for(make_setup(), o);
+  const auto b = train_for(make_setup(), o);
+  CHECK(a == b);
+  test::ScratchDir dir("ckpt");
+  auto s = make_setup();
+  auto t1 = train::Trainer::create(std::move(s.views), std::move(s.init), s.extent, o).value();
+  for (int i = 0; i < 50; ++i) REQUIRE(t1.step());
+  REQUIRE(t1.save_checkpoint(dir / "c.bin"));
+  auto s2 = make_setup();
+  auto t2 = train::Trainer::create(std::move(s2.views), std::move(s2.init), s2.extent, o).value();
+  REQUIRE(t2.load_checkpoint(dir / "c.bin"));
+  CHECK(t2.iteration() == 50);
+  CHECK(t2.state() == t1.state());
+  while (t2.iteration() < o.iterations) REQUIRE(t2.step());
+  CHECK(t2.model() == a);
+  // A damaged checkpoint is refused with the file named.
+  auto bytes = read_file_bytes(dir / "c.bin").value();
+  bytes.resize(bytes.size() / 2);
+  REQUIRE(write_file_atomic(dir / "bad.bin", bytes));
+  const auto r = t2.load_checkpoint(dir / "bad.bin");
+  REQUIRE_FALSE(r);
+  CHECK(r.error().what().find("bad.bin") != std::string::npos);
+}
+
+TEST_CASE("train/trainer: pixels under an ignore mask give no gradient") {
+  // Changing the target deep inside ignored regions (beyond the 5 px SSIM window and the 1 px
+  // normal-loss stencil of any counted pixel) must not change a single bit of the trained model.
+  auto base = make_setup();
+  for (auto& v : base.views) {
+    ImageU8 m(v.image.width(), v.image.height(), 1);
+    for (int y = 8; y < 40; ++y)
+      for (int x = 10; x < 50; ++x) m.at(x, y) = 255;
+    v.ignore_mask = m;
+  }
+  auto changed = base;
+  for (auto& v : changed.views)
+    for (int y = 8 + 6; y < 40 - 6; ++y)
+      for (int x = 10 + 6; x < 50 - 6; ++x)
+        for (int c = 0; c < 3; ++c) v.image.at(x, y, c) = 1.0f - v.image.at(x, y, c);
+  const auto o = quick_options(60);
+  CHECK(train_for(base, o) == train_for(changed, o));
+}
+
+TEST_CASE("tools/train: SIGKILL then --resume gives the uninterrupted model and latest.ply is always whole") {
+  test::ScratchDir dir("sigkill");
+  const std::string run = small_run().string();
+  const std::string common = " -q --iterations 160 --checkpoint-every 40 --snapshot-every 20 --densify.from 20 --densify.every 20 "
+                             "--densify.until 160 --loss.normal-from 80 -j 2 --stage ";
+  REQUIRE(test::run_command(bin("mvgsr-train") + " " + run + common + "straight") == 0);
+  // Start the same run, kill it hard once a checkpoint exists, resume.
+  const fs::path ckpts = small_run() / "killed" / "checkpoints";
+  fs::remove_all(small_run() / "killed");
+  REQUIRE(test::run_command(bin("mvgsr-train") + " " + run + common + "killed & echo $! > " + (dir / "pid").string()) == 0);
+  const std::string pid = read_file_text(dir / "pid").value();
+  bool killed = false;
+  for (int wait = 0; wait < 600 && !killed; ++wait) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    if (fs::exists(ckpts / "ckpt_000080.bin")) {
+      REQUIRE(test::run_command("kill -9 " + pid) == 0);
+      killed = true;
+    }
+  }
+  REQUIRE(killed);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  CHECK_FALSE(fs::exists(small_run() / "killed" / "manifest.json"));
+  const auto snapshot = read_gaussian_ply(small_run() / "killed" / "latest.ply");
+  CHECK_MESSAGE(snapshot, "latest.ply must be a whole file after SIGKILL");
+  REQUIRE(test::run_command(bin("mvgsr-train") + " " + run + common + "killed --resume") == 0);
+  const auto a = read_gaussian_ply(small_run() / "straight" / "point_cloud.ply").value();
+  const auto b = read_gaussian_ply(small_run() / "killed" / "point_cloud.ply").value();
+  CHECK(a == b);
+  const auto m = read_manifest(RunDir(small_run()), "killed").value();
+  CHECK(m.summary["resumed_from"].get<int>() >= 80);
+}
