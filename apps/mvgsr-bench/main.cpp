@@ -10,6 +10,7 @@
 #include "mvgsr/splat/bench.h"
 #include "mvgsr/splat/cpu_rasterizer.h"
 #include "mvgsr/synth/synth.h"
+#include "mvgsr/tools/bench_train.h"
 #include "mvgsr/tools/cli.h"
 
 namespace {
@@ -46,7 +47,19 @@ int main(int argc, char** argv) {
   raster->add_option("--scene.seed", scene_seed, "mvgsr-synth scene seed")->default_val(scene_seed);
   raster->add_option("--scene.view", view, "mvgsr-synth view used as the camera")->default_val(view);
   raster->add_option("-o,--output", output, "Also write the tables to this Markdown file");
+  CLI::App* train = app.add_subcommand("train", "ms per training iteration at OpenSplat's benchmark sizes");
+  TrainBenchOptions to;
+  train->add_option("--widths", to.widths, "Image widths (4:3)")->default_str("256 512");
+  train->add_option("--gaussians", to.gaussians, "Gaussian count (fixed: no densification)")->default_val(to.gaussians);
+  train->add_option("--threads", to.threads, "Thread counts")->default_str("1 2");
+  train->add_option("--iterations", to.iterations, "Timed iterations (median)")->default_val(to.iterations);
+  train->add_option("--warmup", to.warmup, "Untimed iterations")->default_val(to.warmup);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
+    if (train->parsed()) {
+      const auto rows = MVGSR_TRY(run_train_bench(to));
+      std::printf("%s", format_train_bench(rows).c_str());
+      return ok();
+    }
     // The GT mesh and cameras only: tiny images, no sparse points.
     const SynthScene scene = MVGSR_TRY(generate_synth(SynthOptions{
         .seed = scene_seed, .num_views = std::max(2, view + 1), .width = 64, .height = 48, .supersample = 1, .sparse_points = 0}));

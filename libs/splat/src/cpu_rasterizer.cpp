@@ -38,8 +38,8 @@ double ms_since(Clock::time_point t0) {
 }
 
 /// What the blend kernels read per Gaussian: one 64-byte cache line. The exponent in log2 units
-/// is e = a2·dx² + b2·dx·dy + c2·dy² with dx = u − px, dy = v − py; the pair is inside the 3σ
-/// ellipse when e ≥ −4.5·log2(e), and α = min(0.99, 2^(e + log2 o)).
+/// is q = a2·dx² + b2·dx·dy + c2·dy² with dx = u − px, dy = v − py (q = −½ dᵀΣ2d⁻¹d · log2 e); the
+/// pair is inside the 3σ ellipse when q ≥ kCutoff2, and α = min(0.99, 2^(q + log2 o)).
 struct alignas(64) Record {
   float u, v;
   float a2, b2, c2;  // −½·a·log2e, −b·log2e, −½·c·log2e for the conic [[a, b], [b, c]]
@@ -48,7 +48,7 @@ struct alignas(64) Record {
   float nx, ny, nz;
   float dist, depth;
   float ext_y;  // 3σ half-extent in y: rows with |v − py| > ext_y are outside the ellipse
-  float pad;
+  float pad;    // in a tile's gathered copy: float(entry index + 1), for the last-contributor map
 };
 static_assert(sizeof(Record) == 64);
 
@@ -104,7 +104,7 @@ void radix_sort(std::vector<std::uint32_t>& keys, std::vector<std::uint32_t>& va
   tmp_vals.resize(n);
   constexpr int kBits = 11;
   constexpr int kBuckets = 1 << kBits;
-  const int chunks = n < 65536 ? 1 : 2 * threads;
+  const int chunks = n < 8192 ? 1 : 2 * threads;
   hist.resize(static_cast<std::size_t>(chunks) * kBuckets);
   for (int pass = 0; pass < 3; ++pass) {
     const int shift = pass * kBits;
@@ -151,8 +151,10 @@ struct TileGeom {
 struct TileScratch {
   std::vector<Record> records;        // the tile's records, front to back
   std::vector<std::uint16_t> rows;    // per entry: bit r = tile row r meets the 3σ y-extent
-  std::vector<std::uint32_t> lists;   // 16 × capacity: per row, entries meeting it
+  std::vector<std::uint32_t> list;    // capacity + 16: the entries meeting the current row
   std::vector<float> entry_max;       // 16 × capacity: per entry, per column max of T·α
+  // Structure-of-arrays copies for the per-row scalars of the forward kernel (capacity + 16 each).
+  std::vector<float> v, b2, c2, lo, row_b, row_c;
   std::size_t capacity = 0;
 
   void reserve(std::size_t n) {
@@ -160,8 +162,9 @@ struct TileScratch {
     capacity = n;
     records.resize(n);
     rows.resize(n);
-    lists.resize(16 * n);
+    list.resize(n + 16);
     entry_max.resize(16 * n);
+    for (auto* a : {&v, &b2, &c2, &lo, &row_b, &row_c}) a->resize(n + 16);
   }
 };
 
@@ -183,6 +186,22 @@ void gather_tile(const Record* records, const std::uint32_t* list, int n, const 
     s.records[i].pad = static_cast<float>(i + 1);  // the entry's 1-based index, for `last`
     const M m = cmp_le(rows_in, abs(set1(r.v) - row_y), set1(r.ext_y));
     s.rows[i] = static_cast<std::uint16_t>(mask_bits(m));
+    s.v[i] = r.v;
+    s.b2[i] = r.b2;
+    s.c2[i] = r.c2;
+    s.lo[i] = r.log2_opacity;
+  }
+}
+
+/// For one tile row at pixel-centre height py: per entry the row's scalars of the exponent,
+/// B = b2·dy and C = c2·dy² + log2 o with dy = v − py, computed 16 entries per vector. The kernels
+/// compute the same products in the same order, so forward and backward see the same bits.
+void row_scalars(TileScratch& s, int n, float py) {
+  using namespace simd;
+  for (int i = 0; i < n; i += 16) {
+    const F dy = load(&s.v[i]) - set1(py);
+    store(&s.row_b[i], load(&s.b2[i]) * dy);
+    store(&s.row_c[i], fmadd(load(&s.c2[i]), dy * dy, load(&s.lo[i])));
   }
 }
 
@@ -208,18 +227,6 @@ template <bool kGeom>
 void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
   using namespace simd;
   const int n = io.n;
-  // Per-row candidate lists (front to back).
-  int row_count[kTileSize] = {};
-  std::uint32_t* lists = scratch.lists.data();
-  const std::size_t cap = scratch.capacity;
-  for (int i = 0; i < n; ++i) {
-    unsigned bits = scratch.rows[i];
-    while (bits) {
-      const int r = __builtin_ctz(bits);
-      lists[r * cap + row_count[r]++] = static_cast<std::uint32_t>(i);
-      bits &= bits - 1;
-    }
-  }
   // Per-entry running maximum of T·α, one lane per pixel column (reduced once per tile).
   float* const entry_max = scratch.entry_max.data();
   std::memset(entry_max, 0, sizeof(float) * 16 * static_cast<std::size_t>(n));
@@ -229,29 +236,30 @@ void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
   const F min_alpha = set1(kMinAlpha);
   const F min_T = set1(kMinTransmittance);
   const Record* const rec = scratch.records.data();
+  const float* const row_b = scratch.row_b.data();
+  const float* const row_c = scratch.row_c.data();
   const CameraF& cam = *io.cam;
   std::uint64_t evals = 0, traversed = 0;
   alignas(64) float o_T[16], o_r[16], o_g[16], o_b[16], o_nx[16], o_ny[16], o_nz[16], o_d[16],
       o_z[16], o_last[16];
   for (int row = 0; row < tg.h; ++row) {
     const float py = static_cast<float>(tg.y0 + row) + 0.5f;
+    row_scalars(scratch, n, py);
     F T = set1(1.0f);
     F cr = zero(), cg = zero(), cb = zero();
     F nx = zero(), ny = zero(), nz = zero(), dd = zero(), zz = zero();
     F last = zero();
     M active = in_image;
-    const std::uint32_t* list = lists + row * cap;
-    const int m = row_count[row];
-    int k = 0;
-    for (; k < m; ++k) {
+    // The row's candidates, front to back.
+    std::uint32_t* list = scratch.list.data();
+    const int m = compress_indices(scratch.rows.data(), n, row, 1u, list);
+    for (int k = 0; k < m; ++k) {
       const int i = static_cast<int>(list[k]);
       const Record& r = rec[i];
-      const float dy = r.v - py;
       const F dx = set1(r.u) - px;
-      // Exponent with log2(o) folded in; the cut-off moves by the same constant.
-      const F pw = fmadd(dx, fmadd(dx, set1(r.a2), set1(r.b2 * dy)), set1(r.c2 * dy * dy + r.log2_opacity));
+      // Exponent with log2(o) folded in (see Record); the cut-off moves by the same constant.
+      const F pw = fmadd(dx, fmadd(dx, set1(r.a2), set1(row_b[i])), set1(row_c[i]));
       const M inside = cmp_ge(pw, set1(kCutoff2 + r.log2_opacity));  // not masked by `active`: off the T chain
-      if (none(mask_and(inside, active))) continue;
       const F alpha = min(max_alpha, exp2_masked(inside, pw));
       const M valid = mask_and(cmp_ge(inside, alpha, min_alpha), active);
       const F test_T = fnmadd(T, alpha, T);
@@ -272,14 +280,16 @@ void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
       last = select(ok, set1(r.pad), last);  // pad holds float(i + 1)
       float* em = entry_max + 16 * static_cast<std::size_t>(i);
       store(em, max(load(em), w));
-      if (!none(stop)) {  // rare: up to 16 times per row
+      if (!none(stop)) {  // rare: at most 16 times per row
         active = mask_andnot(active, stop);
-        // A stopped pixel evaluated the candidates 0..k of its row (and traversed entries 0..i).
-        evals += static_cast<std::uint64_t>(popcount(stop)) * static_cast<std::uint64_t>(k + 1);
-        traversed += static_cast<std::uint64_t>(popcount(stop)) * static_cast<std::uint64_t>(i + 1);
+        // A stopped pixel evaluated the row's candidates 0..k and traversed the entries 0..i.
+        const auto c = static_cast<std::uint64_t>(popcount(stop));
+        evals += c * static_cast<std::uint64_t>(k + 1);
+        traversed += c * static_cast<std::uint64_t>(i + 1);
         if (none(active)) break;
       }
     }
+    // Pixels still active evaluated all the row's candidates and traversed all n entries.
     evals += static_cast<std::uint64_t>(popcount(active)) * static_cast<std::uint64_t>(m);
     traversed += static_cast<std::uint64_t>(popcount(active)) * static_cast<std::uint64_t>(n);
     store(o_T, T);
@@ -319,9 +329,9 @@ void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
         ez[l] = o_z[l];
         const float rx = (static_cast<float>(tg.x0 + l) + 0.5f - cam.cx) / cam.fx;
         const float den = -(o_nx[l] * rx + o_ny[l] * ry + o_nz[l]);
-        const bool ok = den > kMinDepthDenominator;
-        const float inv = ok ? 1.0f / den : 0.0f;
-        depth[l] = ok ? o_d[l] * inv : 0.0f;
+        const bool dok = den > kMinDepthDenominator;
+        const float inv = dok ? 1.0f / den : 0.0f;
+        depth[l] = dok ? o_d[l] * inv : 0.0f;
         io.inv_den[base + l] = inv;
         io.pdepth[base + l] = depth[l];
       }
@@ -415,6 +425,7 @@ void backward_tile(const TileGeom& tg, BackwardTileIo& io, const TileScratch& sc
   }
 
   const F px = set1(static_cast<float>(tg.x0) + 0.5f) + iota();
+  const F row_y = set1(static_cast<float>(tg.y0) + 0.5f) + iota();
   const F max_alpha = set1(kMaxAlpha);
   const F min_alpha = set1(kMinAlpha);
   const F one = set1(1.0f);
@@ -424,6 +435,14 @@ void backward_tile(const TileGeom& tg, BackwardTileIo& io, const TileScratch& sc
     float* slot = io.slots[io.pair_q[i]].v;
     const float fi = static_cast<float>(i);
     const F inv_opacity = set1(std::exp2(-r.log2_opacity));
+    // The forward's row scalars for this entry, all 16 rows at once (same products and order as
+    // row_scalars, so the exponent and every decision match bit for bit).
+    alignas(64) float rb[16], rc[16];
+    {
+      const F dyv = set1(r.v) - row_y;
+      store(rb, set1(r.b2) * dyv);
+      store(rc, fmadd(set1(r.c2), dyv * dyv, set1(r.log2_opacity)));
+    }
     unsigned bits = scratch.rows[i];
     F acc[16];
     bool touched = false;
@@ -437,7 +456,7 @@ void backward_tile(const TileGeom& tg, BackwardTileIo& io, const TileScratch& sc
       const F Lv = load(L + base);
       const F dx = set1(r.u) - px;
       // Exactly the forward's exponent and decisions (see forward_tile).
-      const F pw = fmadd(dx, fmadd(dx, set1(r.a2), set1(r.b2 * dy)), set1(r.c2 * dy * dy + r.log2_opacity));
+      const F pw = fmadd(dx, fmadd(dx, set1(r.a2), set1(rb[row])), set1(rc[row]));
       const M inside = cmp_ge(cmp_gt(all_lanes(), Lv, set1(fi)), pw, set1(kCutoff2 + r.log2_opacity));
       if (none(inside)) continue;
       const F og = exp2_masked(inside, pw);  // o·G
@@ -479,7 +498,7 @@ void backward_tile(const TileGeom& tg, BackwardTileIo& io, const TileScratch& sc
       acc[kSxx] = fmadd(t, dx, acc[kSxx]);
       acc[kSxy] = fmadd(t, dyv, acc[kSxy]);
       acc[kSyy] = fmadd(dpow, set1(dy * dy), acc[kSyy]);
-      acc[kAbsU] = acc[kAbsU] + abs(dpow * fmadd(dx, set1(2.0f * r.a2), set1(r.b2 * dy)));
+      acc[kAbsU] = acc[kAbsU] + abs(dpow * fmadd(dx, set1(2.0f * r.a2), set1(rb[row])));
       acc[kAbsV] = acc[kAbsV] + abs(dpow * fmadd(dx, set1(r.b2), set1(2.0f * r.c2 * dy)));
       acc[kDog] = fmadd(dog, G, acc[kDog]);
       const F w = zero_unless(valid, alpha * Ti);
@@ -719,7 +738,7 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
   t0 = Clock::now();
   // (a) Visible Gaussians in model order, and pair numbering in Gaussian order. All steps are
   // chunked for threads; every array they produce is independent of the chunk count.
-  const int chunks = n < 65536 ? 1 : 2 * threads;
+  const int chunks = n < 8192 ? 1 : 2 * threads;
   ws.chunk_counts.assign(2 * static_cast<std::size_t>(chunks) + 2, 0);
   parallel_for(chunks, threads, [&](std::int64_t c) {
     std::uint64_t vis = 0, pr = 0;
@@ -760,7 +779,7 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
   // (b) Front-to-back order (stable: equal depths keep model order).
   radix_sort(ws.sort_keys, ws.sort_vals, ws.tmp_keys, ws.tmp_vals, ws.hist, threads);
   // (c) Per-chunk tile histograms of the sorted sequence, then each chunk's write cursors.
-  const int tchunks = visible < 65536 ? 1 : 2 * threads;
+  const int tchunks = visible < 8192 ? 1 : 2 * threads;
   const std::size_t T = static_cast<std::size_t>(num_tiles);
   ws.tile_hist.assign(static_cast<std::size_t>(tchunks) * T, 0);
   parallel_for(tchunks, threads, [&](std::int64_t c) {

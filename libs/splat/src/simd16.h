@@ -20,6 +20,8 @@
 
 #if defined(__AVX512F__)
 #include <immintrin.h>
+#elif defined(__SSE__)
+#include <xmmintrin.h>
 #endif
 
 namespace mvgsr::splat::simd {
@@ -68,9 +70,11 @@ inline M cmp_ge(F a, F b) { return _mm512_cmp_ps_mask(a.v, b.v, _CMP_GE_OQ); }
 inline M cmp_ge(M k, F a, F b) { return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_GE_OQ); }
 inline M cmp_gt(M k, F a, F b) { return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_GT_OQ); }
 inline M cmp_lt(M k, F a, F b) { return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_LT_OQ); }
-inline M mask_and(M a, M b) { return static_cast<M>(a & b); }
-inline M mask_andnot(M a, M b) { return static_cast<M>(a & ~b); }  // a AND NOT b
-inline bool none(M k) { return k == 0; }
+// Mask logic through the k-register intrinsics: plain integer operators make GCC move masks to
+// general registers and back (kmovw), which costs several cycles each on AMD cores.
+inline M mask_and(M a, M b) { return _kand_mask16(a, b); }
+inline M mask_andnot(M a, M b) { return _kandn_mask16(b, a); }  // a AND NOT b
+inline bool none(M k) { return _kortestz_mask16_u8(k, k) != 0; }
 inline int popcount(M k) { return __builtin_popcount(static_cast<unsigned>(k)); }
 
 inline F select(M k, F if_true, F if_false) { return {_mm512_mask_blend_ps(k, if_false.v, if_true.v)}; }
@@ -93,14 +97,14 @@ inline float reduce_max(F a) { return _mm512_reduce_max_ps(a.v); }
 
 /// out[j] = Σ_lanes v[j] for j in 0..15, by a fixed butterfly of lane permutations.
 inline void transpose_sum(const F (&v)[16], float* out) {
-  // Level 1: pair (v[2j], v[2j+1]) -> lanes 0..7 hold v[2j] folded in half, 8..15 v[2j+1].
+  // Level 1: for the pair (v[2j], v[2j+1]), lanes 0..7 hold v[2j] folded in half, 8..15 v[2j+1].
   const __m512i lo8 = _mm512_set_epi32(23, 22, 21, 20, 19, 18, 17, 16, 7, 6, 5, 4, 3, 2, 1, 0);
   const __m512i hi8 = _mm512_set_epi32(31, 30, 29, 28, 27, 26, 25, 24, 15, 14, 13, 12, 11, 10, 9, 8);
   __m512 a[8];
   for (int j = 0; j < 8; ++j)
     a[j] = _mm512_add_ps(_mm512_permutex2var_ps(v[2 * j].v, lo8, v[2 * j + 1].v),
                          _mm512_permutex2var_ps(v[2 * j].v, hi8, v[2 * j + 1].v));
-  // Level 2: each 8-lane half folds into 4: lanes [0..3]=x, [4..7]=y of (x = a[2j], y = a[2j+1]).
+  // Level 2: each 8-lane half folds into 4 lanes, interleaving a[2j] and a[2j+1] in groups of 4.
   const __m512i lo4 = _mm512_set_epi32(27, 26, 25, 24, 11, 10, 9, 8, 19, 18, 17, 16, 3, 2, 1, 0);
   const __m512i hi4 = _mm512_set_epi32(31, 30, 29, 28, 15, 14, 13, 12, 23, 22, 21, 20, 7, 6, 5, 4);
   __m512 b[4];
@@ -119,23 +123,12 @@ inline void transpose_sum(const F (&v)[16], float* out) {
   const __m512i hi1 = _mm512_set_epi32(31, 15, 29, 13, 27, 11, 25, 9, 23, 7, 21, 5, 19, 3, 17, 1);
   const __m512 d = _mm512_add_ps(_mm512_permutex2var_ps(c[0], lo1, c[1]),
                                  _mm512_permutex2var_ps(c[0], hi1, c[1]));
-  // Lane order after the butterfly is a fixed permutation of 0..15; undo it.
+  // The butterfly leaves the sum of v[k] in the lane whose index is k with its 4 bits reversed
+  // (each level's pair choice becomes one bit of the lane, in the opposite order); undo that.
   alignas(64) float tmp[16];
   _mm512_store_ps(tmp, d);
-  // Level 1 puts v[2j] in lanes 0..7 and v[2j+1] in 8..15 of a[j]; level 2 puts a[2j]'s halves in
-  // lanes {0..3, 8..11} and a[2j+1]'s in {4..7, 12..15} of b[j]; levels 3 and 4 likewise.
-  // The resulting lane of vector index k = 8·a + 4·b + 2·c + d (bits of k: k0 ∈ level 1 pair, …):
   for (int k = 0; k < 16; ++k) {
-    const int l1 = k & 1;         // which of v[2j], v[2j+1]
-    const int j1 = k >> 1;        // a[j1]
-    const int l2 = j1 & 1;        // which of a[2j], a[2j+1]
-    const int j2 = j1 >> 1;       // b[j2]
-    const int l3 = j2 & 1;        // which of b[2j], b[2j+1]
-    const int j3 = j2 >> 1;       // c[j3]
-    // Lane in d: level-4 input c[j3] occupies interleaved even (c[0]) / odd (c[1]) lanes of each
-    // pair; within c, the level-3 sources are at lanes {0,1,4,5,8,9,12,13} (b even) and
-    // {2,3,6,7,10,11,14,15} (b odd), and so on. Composite lane index:
-    const int lane = j3 + 2 * l3 + 4 * l2 + 8 * l1;
+    const int lane = ((k & 1) << 3) | ((k & 2) << 1) | ((k & 4) >> 1) | ((k & 8) >> 3);
     out[k] = tmp[lane];
   }
 }
@@ -152,8 +145,8 @@ inline M cmp_le(F a, F b) { return _mm512_cmp_ps_mask(a.v, b.v, _CMP_LE_OQ); }
 inline M cmp_le(M k, F a, F b) { return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_LE_OQ); }
 /// Lanes that are finite (not NaN or ±inf).
 inline M finite(F a) { return _mm512_cmp_ps_mask(_mm512_abs_ps(a.v), _mm512_set1_ps(3.4028235e38f), _CMP_LE_OQ); }
-inline M mask_or(M a, M b) { return static_cast<M>(a | b); }
-inline M mask_not(M a) { return static_cast<M>(~a); }
+inline M mask_or(M a, M b) { return _kor_mask16(a, b); }
+inline M mask_not(M a) { return _knot_mask16(a); }
 inline bool lane_set(M k, int l) { return (k >> l) & 1u; }
 inline std::uint32_t mask_bits(M k) { return k; }
 /// Non-temporal store of a full, 64-byte aligned line (no read for ownership).
@@ -253,6 +246,26 @@ inline F log2(F x) {
   p = _mm512_fmadd_ps(p, f2, _mm512_set1_ps(1.0f));
   const __m512 ln_m = _mm512_mul_ps(_mm512_mul_ps(f, p), _mm512_set1_ps(2.0f));
   return {_mm512_fmadd_ps(ln_m, _mm512_set1_ps(1.4426950408889634f), e)};
+}
+
+
+/// Writes the indices i < n with any bit of (bits << shift) set in masks[i] to out, in order,
+/// and returns their count; out must have room for n + 16 (whole vectors are stored).
+inline int compress_indices(const std::uint16_t* masks, int n, int shift, unsigned bits, std::uint32_t* out) {
+  int count = 0;
+  __m512i idx = _mm512_set_epi32(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0);
+  const __m512i sixteen = _mm512_set1_epi32(16);
+  const __m512i b = _mm512_set1_epi32(static_cast<int>((bits << shift) & 0xFFFFu));
+  for (int i = 0; i < n; i += 16) {
+    const __mmask16 valid = first_lanes(n - i);
+    const __m512i m = _mm512_cvtepu16_epi32(_mm256_maskz_loadu_epi16(valid, masks + i));
+    const __mmask16 k = _mm512_test_epi32_mask(m, b);
+    // Register-form compress (the memory form is microcoded on some cores), then a full store.
+    _mm512_storeu_si512(out + count, _mm512_maskz_compress_epi32(k, idx));
+    count += __builtin_popcount(static_cast<unsigned>(k));
+    idx = _mm512_add_epi32(idx, sixteen);
+  }
+  return count;
 }
 
 #else  // portable
@@ -483,8 +496,16 @@ inline void store_first(float* p, F a, int n) {
   for (int l = 0; l < n && l < 16; ++l) p[l] = a.v[l];
 }
 inline float lane(F a, int l) { return a.v[l]; }
+#if defined(__SSE__)
+/// Non-temporal store of a full, 64-byte aligned line (no read for ownership).
+inline void stream(float* p, F a) {
+  for (int k = 0; k < 16; k += 4) _mm_stream_ps(p + k, _mm_loadu_ps(a.v + k));
+}
+inline void stream_fence() { _mm_sfence(); }
+#else
 inline void stream(float* p, F a) { store(p, a); }
 inline void stream_fence() {}
+#endif
 
 /// e^x (2^(x·log2 e) by exp2_masked).
 inline F exp(F x) {
@@ -539,6 +560,15 @@ inline F log2(F x) {
     r.v[l] = (f * p * 2.0f) * 1.4426950408889634f + e;
   }
   return r;
+}
+
+
+inline int compress_indices(const std::uint16_t* masks, int n, int shift, unsigned bits, std::uint32_t* out) {
+  int count = 0;
+  const unsigned b = (bits << shift) & 0xFFFFu;
+  for (int i = 0; i < n; ++i)
+    if (masks[i] & b) out[count++] = static_cast<std::uint32_t>(i);
+  return count;
 }
 
 #endif

@@ -202,11 +202,11 @@ Result<IterationStats> Trainer::step() {
 
   // Adam steps with the per-group learning rates.
   const float lr_pos = static_cast<float>(exponential_lr(iteration_, o.lr_position_init * extent_, o.lr_position_final * extent_, o.iterations));
-  adam_step(g.means, grads_.means, state_.means, lr_pos);
-  adam_step(g.log_scales, grads_.log_scales, state_.log_scales, static_cast<float>(o.lr_scaling));
-  adam_step(g.quats, grads_.quats, state_.quats, static_cast<float>(o.lr_rotation));
-  adam_step(g.opacity_logits, grads_.opacity_logits, state_.opacity, static_cast<float>(o.lr_opacity));
-  adam_step(g.sh, grads_.sh, state_.sh, static_cast<float>(o.lr_sh_dc), {}, {}, g.coeffs() * 3, sh_lr_columns_);
+  adam_step(g.means, grads_.means, state_.means, lr_pos, {}, {}, 1, {}, o.threads);
+  adam_step(g.log_scales, grads_.log_scales, state_.log_scales, static_cast<float>(o.lr_scaling), {}, {}, 1, {}, o.threads);
+  adam_step(g.quats, grads_.quats, state_.quats, static_cast<float>(o.lr_rotation), {}, {}, 1, {}, o.threads);
+  adam_step(g.opacity_logits, grads_.opacity_logits, state_.opacity, static_cast<float>(o.lr_opacity), {}, {}, 1, {}, o.threads);
+  adam_step(g.sh, grads_.sh, state_.sh, static_cast<float>(o.lr_sh_dc), {}, {}, g.coeffs() * 3, sh_lr_columns_, o.threads);
 
   // Adaptive density control.
   if (it < o.densify_until) {

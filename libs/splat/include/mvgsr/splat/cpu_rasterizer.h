@@ -1,11 +1,31 @@
 #pragma once
-/// The CPU backend of Rasterizer: OpenMP threads over 16×16 tiles, a 16-lane SIMD blend kernel
-/// over the pixels of a tile row (AVX-512 when the build targets it, a portable 16-wide loop form
-/// the compiler vectorises for any other ISA).
+/// The CPU backend of Rasterizer.
 ///
-/// Determinism: every tile writes only its own pixels and its own (tile, Gaussian) gradient slots;
-/// per-Gaussian sums then add those slots in a fixed order (tiles in row-major order), so renders
-/// and gradients are bit-identical for any thread count and schedule. There are no atomics.
+/// Pipeline. Forward: (1) preprocess, 16 Gaussians per SIMD vector: projection, SH colour,
+/// normal, 3σ box, tile rectangle, one 64-byte record per Gaussian; (2) a stable radix sort by
+/// camera z and a counting scatter into per-tile lists (front to back); (3) per 16×16 tile: the
+/// tile's records are gathered into a contiguous per-thread buffer, each entry gets the mask of
+/// tile rows its 3σ y-extent meets, and the blend kernel walks each row's candidates with one
+/// SIMD lane per pixel of the row, keeping T and the accumulated maps in registers; (4) the
+/// per-Gaussian maximum of T·α. Backward: per tile, entries back to front (T recovered by division
+/// from the saved final T, the saved last-contributor index bounding the walk), one vector of 16
+/// per-(tile, Gaussian) sums per entry; then per 16 Gaussians the sums of their tiles and the chain
+/// rule (recomputing the forward projection with the same code, so every clamp/axis/flip decision
+/// is identical).
+///
+/// SIMD: hand-written 16-lane vectors (src/simd16.h) with two implementations — AVX-512
+/// intrinsics when the build targets AVX-512F, otherwise plain 16-element loops that the compiler
+/// vectorises for the target ISA (AVX2, SSE2, NEON). Both pass the same tests; they may differ in
+/// the last bits (fused vs separate multiply-add).
+///
+/// Determinism: every tile writes only its own pixels and its own (tile, Gaussian) slots;
+/// per-Gaussian sums then add a Gaussian's slots in a fixed order (its tiles in row-major order),
+/// and the sort is stable, so renders and gradients are bit-identical for any thread count and
+/// schedule. There are no atomics.
+///
+/// Memory: the workspace grows to the largest scene seen (about 64 bytes per Gaussian for the
+/// records, 72 bytes per (tile, Gaussian) pair, 16 bytes per pixel) and is reused; forward and
+/// backward allocate nothing once warm. One instance must not be used from two threads at once.
 
 #include <memory>
 

@@ -144,7 +144,8 @@ struct GaussianGradients {
 };
 
 /// A rasterizer owns its workspace: buffers grow to the largest scene seen and are reused, so
-/// repeated calls allocate nothing once warm.
+/// repeated calls allocate nothing once warm (pass the same ForwardOutput / GaussianGradients).
+/// An instance is not safe to use from two threads at once; use one per thread.
 class Rasterizer {
  public:
   virtual ~Rasterizer();
