@@ -88,32 +88,7 @@ void swap_bytes(std::uint8_t* p, std::size_t n) {
 }
 
 /// Value of a stored scalar (native byte order) as double; exact for every PLY type.
-double as_double(const std::uint8_t* p, Type type) {
-  auto load = [p]<typename S>(S) {
-    S v;
-    std::memcpy(&v, p, sizeof(S));
-    return static_cast<double>(v);
-  };
-  switch (type) {
-    case Type::kInt8:
-      return load(std::int8_t{});
-    case Type::kUInt8:
-      return load(std::uint8_t{});
-    case Type::kInt16:
-      return load(std::int16_t{});
-    case Type::kUInt16:
-      return load(std::uint16_t{});
-    case Type::kInt32:
-      return load(std::int32_t{});
-    case Type::kUInt32:
-      return load(std::uint32_t{});
-    case Type::kFloat32:
-      return load(float{});
-    case Type::kFloat64:
-      return load(double{});
-  }
-  return 0.0;
-}
+double as_double(const std::uint8_t* p, Type type) { return load_scalar<double>(p, type); }
 
 /// Parses one ascii token as `type` and stores it in native byte order at `out`.
 bool parse_ascii_value(std::string_view tok, Type type, std::uint8_t* out) {
