@@ -12,17 +12,26 @@ namespace mvgsr::test {
 
 namespace fs = std::filesystem;
 
-inline fs::path source_dir() { return MVGSR_SOURCE_DIR; }
-inline fs::path bin_dir() { return fs::path(MVGSR_BINARY_DIR) / "bin"; }
-inline fs::path shared_data() { return MVGSR_SHARED_DATA_DIR; }
-inline fs::path dtu_scan24() { return shared_data() / "dtu_scan24"; }
+inline fs::path source_dir() {
+  return MVGSR_SOURCE_DIR;
+}
+inline fs::path bin_dir() {
+  return fs::path(MVGSR_BINARY_DIR) / "bin";
+}
+inline fs::path shared_data() {
+  return MVGSR_SHARED_DATA_DIR;
+}
+inline fs::path dtu_scan24() {
+  return shared_data() / "dtu_scan24";
+}
 
 /// A fresh empty folder under the build tree, removed when the test ends.
 class ScratchDir {
  public:
   explicit ScratchDir(const std::string& name) {
     static thread_local std::mt19937_64 rng{std::random_device{}()};
-    path_ = fs::path(MVGSR_BINARY_DIR) / "test_scratch" / (name + "-" + std::to_string(rng() % 1000000000));
+    path_ = fs::path(MVGSR_BINARY_DIR) / "test_scratch" /
+            (name + "-" + std::to_string(rng() % 1000000000));
     fs::remove_all(path_);
     fs::create_directories(path_);
   }

@@ -31,28 +31,37 @@ int main(int argc, char** argv) {
   CommonFlags flags;
   add_common_flags(app, flags);
   app.require_subcommand(1);
-  CLI::App* raster = app.add_subcommand("raster", "Rasterizer forward/backward time and G evaluations/s");
+  CLI::App* raster =
+      app.add_subcommand("raster", "Rasterizer forward/backward time and G evaluations/s");
   splat::RasterBenchOptions o;
   fs::path output;
   std::uint64_t scene_seed = 1;
   int view = 0;
-  raster->add_option("--gaussians", o.gaussian_counts, "Gaussian counts")->default_str("100000 300000");
+  raster->add_option("--gaussians", o.gaussian_counts, "Gaussian counts")
+      ->default_str("100000 300000");
   raster->add_option("--widths", o.widths, "Image widths (4:3)")->default_str("400 800");
   raster->add_option("--threads", o.threads, "Thread counts")->default_str("1 2");
   raster->add_option("--repeats", o.repeats, "Timed runs per row (median)")->default_val(o.repeats);
   raster->add_option("--warmup", o.warmup, "Untimed runs per row")->default_val(o.warmup);
-  raster->add_option("--sh-degree", o.sh_degree, "SH degree of the model")->default_val(o.sh_degree);
-  raster->add_flag("!--no-geometry", o.geometry, "Render RGB and alpha only");
+  raster->add_option("--sh-degree", o.sh_degree, "SH degree of the model")
+      ->default_val(o.sh_degree);
+  bool geometry = true, rgb_only_too = false;
+  raster->add_flag("!--no-geometry", geometry, "Render RGB and alpha only (no PGSR geometry maps)");
+  raster->add_flag("--rgb-only-too", rgb_only_too, "Also run every row with RGB and alpha only");
   raster->add_option("--seed", o.seed, "Seed of the Gaussian sampling")->default_val(o.seed);
   raster->add_option("--scene.seed", scene_seed, "mvgsr-synth scene seed")->default_val(scene_seed);
-  raster->add_option("--scene.view", view, "mvgsr-synth view used as the camera")->default_val(view);
+  raster->add_option("--scene.view", view, "mvgsr-synth view used as the camera")
+      ->default_val(view);
   raster->add_option("-o,--output", output, "Also write the tables to this Markdown file");
-  CLI::App* train = app.add_subcommand("train", "ms per training iteration at OpenSplat's benchmark sizes");
+  CLI::App* train =
+      app.add_subcommand("train", "ms per training iteration at OpenSplat's benchmark sizes");
   TrainBenchOptions to;
   train->add_option("--widths", to.widths, "Image widths (4:3)")->default_str("256 512");
-  train->add_option("--gaussians", to.gaussians, "Gaussian count (fixed: no densification)")->default_val(to.gaussians);
+  train->add_option("--gaussians", to.gaussians, "Gaussian count (fixed: no densification)")
+      ->default_val(to.gaussians);
   train->add_option("--threads", to.threads, "Thread counts")->default_str("1 2");
-  train->add_option("--iterations", to.iterations, "Timed iterations (median)")->default_val(to.iterations);
+  train->add_option("--iterations", to.iterations, "Timed iterations (median)")
+      ->default_val(to.iterations);
   train->add_option("--warmup", to.warmup, "Untimed iterations")->default_val(to.warmup);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     if (train->parsed()) {
@@ -60,24 +69,37 @@ int main(int argc, char** argv) {
       std::printf("%s", format_train_bench(rows).c_str());
       return ok();
     }
+    o.geometry = {geometry};
+    if (rgb_only_too && geometry) o.geometry.push_back(false);
     // The GT mesh and cameras only: tiny images, no sparse points.
-    const SynthScene scene = MVGSR_TRY(generate_synth(SynthOptions{
-        .seed = scene_seed, .num_views = std::max(2, view + 1), .width = 64, .height = 48, .supersample = 1, .sparse_points = 0}));
-    log::info("synth mesh: {} triangles; camera view {}; blend kernel {}", scene.mesh.faces.size(), view,
-              splat::CpuRasterizer::kernel_isa());
-    const auto rows = MVGSR_TRY(splat::run_raster_bench(scene.mesh, scene.cameras[static_cast<std::size_t>(view)], o));
+    const SynthScene scene =
+        MVGSR_TRY(generate_synth(SynthOptions{.seed = scene_seed,
+                                              .num_views = std::max(2, view + 1),
+                                              .width = 64,
+                                              .height = 48,
+                                              .supersample = 1,
+                                              .sparse_points = 0}));
+    log::info("synth mesh: {} triangles; camera view {}; blend kernel {}", scene.mesh.faces.size(),
+              view, splat::CpuRasterizer::kernel_isa());
+    const auto rows = MVGSR_TRY(
+        splat::run_raster_bench(scene.mesh, scene.cameras[static_cast<std::size_t>(view)], o));
     const std::string tables = splat::format_raster_bench(rows, o);
     std::printf("%s", tables.c_str());
     if (!output.empty()) {
       std::ostringstream doc;
       doc << "# Rasterizer benchmark\n\nProduced by\n\n```\n";
       for (std::size_t i = 0; i < ctx.argv.size(); ++i) doc << (i ? " " : "") << ctx.argv[i];
-      doc << "\n```\n\non " << cpu_model() << " (" << hardware_threads() << " hardware threads), blend kernel `"
-          << splat::CpuRasterizer::kernel_isa() << "`. Gaussians: flat surface splats sampled on the mvgsr-synth "
-          << "ground-truth mesh (scene seed " << scene_seed << ", view " << view << "), opacities 0.3–0.999, SH degree "
-          << o.sh_degree << (o.geometry ? ", all PGSR geometry maps rendered and differentiated" : ", RGB and alpha only")
-          << ". Times are medians of " << o.repeats << " runs after " << o.warmup << " warm-up. Ratios are to "
-          << o.reference_forward << " G eval/s forward and " << o.reference_forward_backward
+      doc << "\n```\n\non " << cpu_model() << " (" << hardware_threads()
+          << " hardware threads), blend kernel `" << splat::CpuRasterizer::kernel_isa()
+          << "`. Gaussians: flat surface splats sampled on the mvgsr-synth "
+          << "ground-truth mesh (scene seed " << scene_seed << ", view " << view
+          << "), opacities 0.3–0.999, SH degree " << o.sh_degree
+          << "; maps \"all\" = RGB, alpha and the PGSR geometry maps (normal, distance, planar and "
+          << "expected depth) rendered and differentiated, \"rgb+α\" = RGB and alpha only. Random "
+             "loss gradients on every "
+          << "rendered map. Times are medians of " << o.repeats << " runs after " << o.warmup
+          << " warm-up. Ratios are to " << o.reference_forward << " G eval/s forward and "
+          << o.reference_forward_backward
           << " G eval/s forward+backward (hand-tuned AVX-512 blend micro-kernel, 2 threads).\n\n"
           << tables;
       MVGSR_TRY_VOID(write_file_atomic(output, doc.str()));

@@ -6,23 +6,31 @@
 int main(int argc, char** argv) {
   using namespace mvgsr;
   using namespace mvgsr::tools;
-  CLI::App app{"Evaluate a reconstruction: images (PSNR/SSIM on test views) or geometry (Chamfer/F1)", "mvgsr-eval"};
+  CLI::App app{
+      "Evaluate a reconstruction: images (PSNR/SSIM on test views) or geometry (Chamfer/F1)",
+      "mvgsr-eval"};
   CommonFlags flags;
   add_common_flags(app, flags);
   app.require_subcommand(1);
   EvalImagesOptions io;
-  auto* images = app.add_subcommand("images", "PSNR and SSIM of the test views -> eval/images.csv, eval/images.json");
+  auto* images = app.add_subcommand(
+      "images", "PSNR and SSIM of the test views -> eval/images.csv, eval/images.json");
   images->add_option("run_dir", io.run_dir, "Run directory")->required();
-  images->add_option("--model", io.model, "Model .ply (default <run>/<model-stage>/point_cloud.ply)");
-  images->add_option("--model-stage", io.model_stage, "Stage folder holding point_cloud.ply")->default_val(io.model_stage);
+  images->add_option("--model", io.model,
+                     "Model .ply (default <run>/<model-stage>/point_cloud.ply)");
+  images->add_option("--model-stage", io.model_stage, "Stage folder holding point_cloud.ply")
+      ->default_val(io.model_stage);
   images->add_option("-j,--threads", io.threads, "Threads (0: all cores)");
   EvalGeometryOptions go;
-  auto* geometry = app.add_subcommand("geometry", "Chamfer distance and F1 of a mesh against the GT mesh -> eval/geometry.json");
+  auto* geometry = app.add_subcommand(
+      "geometry", "Chamfer distance and F1 of a mesh against the GT mesh -> eval/geometry.json");
   geometry->add_option("run_dir", go.run_dir, "Run directory")->required();
   geometry->add_option("--mesh", go.mesh, "Mesh to evaluate (.ply/.glb)")->required();
   geometry->add_option("--gt", go.gt, "GT mesh (default <run>/scene/gt/mesh.ply)");
-  geometry->add_option("--spacing", go.spacing, "Surface sampling spacing")->default_val(go.spacing);
-  geometry->add_option("--max-distance", go.max_distance, "Distance clamp")->default_val(go.max_distance);
+  geometry->add_option("--spacing", go.spacing, "Surface sampling spacing")
+      ->default_val(go.spacing);
+  geometry->add_option("--max-distance", go.max_distance, "Distance clamp")
+      ->default_val(go.max_distance);
   geometry->add_option("--tau", go.f1_threshold, "F1 threshold")->default_val(go.f1_threshold);
   geometry->add_option("-j,--threads", go.threads, "Threads (0: all cores)");
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {

@@ -6,7 +6,9 @@
 int main(int argc, char** argv) {
   using namespace mvgsr;
   using namespace mvgsr::tools;
-  CLI::App app{"Generate a synthetic scene with GT mesh, depth and normals (COLMAP + transforms.json)", "mvgsr-synth"};
+  CLI::App app{
+      "Generate a synthetic scene with GT mesh, depth and normals (COLMAP + transforms.json)",
+      "mvgsr-synth"};
   CommonFlags flags;
   add_common_flags(app, flags);
   SynthToolOptions o;
@@ -16,20 +18,29 @@ int main(int argc, char** argv) {
   app.add_option("--views", s.num_views, "Number of views")->default_val(s.num_views);
   app.add_option("--width", s.width, "Image width (px)")->default_val(s.width);
   app.add_option("--height", s.height, "Image height (px)")->default_val(s.height);
-  app.add_option("--focal-scale", s.focal_scale, "Focal length / image width")->default_val(s.focal_scale);
-  app.add_option("--camera-distance", s.camera_distance, "Camera distance from the origin")->default_val(s.camera_distance);
-  app.add_option("--min-elevation", s.min_elevation_deg, "Min camera elevation (deg)")->default_val(s.min_elevation_deg);
-  app.add_option("--max-elevation", s.max_elevation_deg, "Max camera elevation (deg)")->default_val(s.max_elevation_deg);
-  app.add_option("--supersample", s.supersample, "RGB samples per pixel and axis")->default_val(s.supersample);
-  app.add_option("--sparse-points", s.sparse_points, "Surface samples before the visibility filter")->default_val(s.sparse_points);
-  app.add_option("--background", s.background, "Background grey level 0..1")->default_val(s.background);
+  app.add_option("--focal-scale", s.focal_scale, "Focal length / image width")
+      ->default_val(s.focal_scale);
+  app.add_option("--camera-distance", s.camera_distance, "Camera distance from the origin")
+      ->default_val(s.camera_distance);
+  app.add_option("--min-elevation", s.min_elevation_deg, "Min camera elevation (deg)")
+      ->default_val(s.min_elevation_deg);
+  app.add_option("--max-elevation", s.max_elevation_deg, "Max camera elevation (deg)")
+      ->default_val(s.max_elevation_deg);
+  app.add_option("--supersample", s.supersample, "RGB samples per pixel and axis")
+      ->default_val(s.supersample);
+  app.add_option("--sparse-points", s.sparse_points, "Surface samples before the visibility filter")
+      ->default_val(s.sparse_points);
+  app.add_option("--background", s.background, "Background grey level 0..1")
+      ->default_val(s.background);
   app.add_flag("!--no-gt-maps", o.gt_maps, "Do not write gt/NNNN.npz depth/normal maps");
   app.add_flag("--colmap-binary", o.colmap_binary, "Write the COLMAP model as .bin");
   app.add_option("-j,--threads", s.threads, "Threads (0: all cores)");
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     const auto r = MVGSR_TRY(run_synth(o, ctx));
-    log::info("wrote {} views, {} sparse points, GT mesh of {} triangles to {} (objects cover {:.1f} % of each view)", r.views,
-              r.points, r.triangles, o.output.string(), 100 * r.mean_object_coverage);
+    log::info(
+        "wrote {} views, {} sparse points, GT mesh of {} triangles to {} (objects cover {:.1f} % "
+        "of each view)",
+        r.views, r.points, r.triangles, o.output.string(), 100 * r.mean_object_coverage);
     return ok();
   });
 }

@@ -16,40 +16,67 @@ int main(int argc, char** argv) {
   app.add_option("--stage", o.stage, "Output folder name inside the run dir")->default_val(o.stage);
   app.add_option("-n,--iterations", t.iterations, "Iterations")->default_val(t.iterations);
   app.add_option("--seed", t.seed, "Random seed")->default_val(t.seed);
-  app.add_option("--masks", masks, "auto | none | ignore | distractor-gt")->check(CLI::IsMember({"auto", "none", "ignore", "distractor-gt"}));
-  app.add_option("--lr.position-init", t.lr_position_init, "Position LR at the start (× extent)")->default_val(t.lr_position_init);
-  app.add_option("--lr.position-final", t.lr_position_final, "Position LR at the end (× extent)")->default_val(t.lr_position_final);
+  app.add_option("--masks", masks, "auto | none | ignore | distractor-gt")
+      ->check(CLI::IsMember({"auto", "none", "ignore", "distractor-gt"}));
+  app.add_option("--lr.position-init", t.lr_position_init, "Position LR at the start (× extent)")
+      ->default_val(t.lr_position_init);
+  app.add_option("--lr.position-final", t.lr_position_final, "Position LR at the end (× extent)")
+      ->default_val(t.lr_position_final);
   app.add_option("--lr.sh-dc", t.lr_sh_dc, "SH DC LR")->default_val(t.lr_sh_dc);
   app.add_option("--lr.sh-rest", t.lr_sh_rest, "SH rest LR")->default_val(t.lr_sh_rest);
   app.add_option("--lr.opacity", t.lr_opacity, "Opacity LR")->default_val(t.lr_opacity);
   app.add_option("--lr.scaling", t.lr_scaling, "Log-scale LR")->default_val(t.lr_scaling);
   app.add_option("--lr.rotation", t.lr_rotation, "Quaternion LR")->default_val(t.lr_rotation);
-  app.add_option("--loss.lambda-dssim", t.lambda_dssim, "SSIM weight in the RGB loss")->default_val(t.lambda_dssim);
-  app.add_option("--loss.flatten", t.flatten_weight, "Smallest-scale loss weight")->default_val(t.flatten_weight);
-  app.add_option("--loss.normal", t.normal_weight, "Normal consistency weight")->default_val(t.normal_weight);
-  app.add_option("--loss.normal-from", t.normal_from_iteration, "Normal consistency from iteration")->default_val(t.normal_from_iteration);
-  app.add_option("--densify.from", t.densify_from, "First densification iteration")->default_val(t.densify_from);
-  app.add_option("--densify.until", t.densify_until, "Last densification iteration")->default_val(t.densify_until);
-  app.add_option("--densify.every", t.densify_every, "Densification interval")->default_val(t.densify_every);
-  app.add_option("--densify.opacity-reset-every", t.opacity_reset_every, "Opacity reset interval")->default_val(t.opacity_reset_every);
-  app.add_option("--densify.grad-threshold", t.densify.grad_threshold, "Clone/split gradient threshold")->default_val(t.densify.grad_threshold);
-  app.add_option("--densify.abs-grad-threshold", t.densify.abs_grad_threshold, "Absolute-gradient split threshold")->default_val(t.densify.abs_grad_threshold);
-  app.add_option("--densify.percent-dense", t.densify.percent_dense, "Clone/split size limit (× extent)")->default_val(t.densify.percent_dense);
-  app.add_option("--densify.min-opacity", t.densify.min_opacity, "Prune below this opacity")->default_val(t.densify.min_opacity);
-  app.add_option("--densify.max-gaussians", t.densify.max_gaussians, "Gaussian cap")->default_val(t.densify.max_gaussians);
-  app.add_option("--init.random-points", o.init.random_points, "Random init points when the scene has none")->default_val(o.init.random_points);
-  app.add_option("--snapshot-every", o.snapshot_every, "latest.ply every N iterations (0: off)")->default_val(o.snapshot_every);
-  app.add_option("--checkpoint-every", o.checkpoint_every, "Checkpoint every N iterations (0: off)")->default_val(o.checkpoint_every);
+  app.add_option("--loss.lambda-dssim", t.lambda_dssim, "SSIM weight in the RGB loss")
+      ->default_val(t.lambda_dssim);
+  app.add_option("--loss.flatten", t.flatten_weight, "Smallest-scale loss weight")
+      ->default_val(t.flatten_weight);
+  app.add_option("--loss.normal", t.normal_weight, "Normal consistency weight")
+      ->default_val(t.normal_weight);
+  app.add_option("--loss.normal-from", t.normal_from_iteration, "Normal consistency from iteration")
+      ->default_val(t.normal_from_iteration);
+  app.add_option("--densify.from", t.densify_from, "First densification iteration")
+      ->default_val(t.densify_from);
+  app.add_option("--densify.until", t.densify_until, "Last densification iteration")
+      ->default_val(t.densify_until);
+  app.add_option("--densify.every", t.densify_every, "Densification interval")
+      ->default_val(t.densify_every);
+  app.add_option("--densify.opacity-reset-every", t.opacity_reset_every, "Opacity reset interval")
+      ->default_val(t.opacity_reset_every);
+  app.add_option("--densify.grad-threshold", t.densify.grad_threshold,
+                 "Clone/split gradient threshold")
+      ->default_val(t.densify.grad_threshold);
+  app.add_option("--densify.abs-grad-threshold", t.densify.abs_grad_threshold,
+                 "Absolute-gradient split threshold")
+      ->default_val(t.densify.abs_grad_threshold);
+  app.add_option("--densify.percent-dense", t.densify.percent_dense,
+                 "Clone/split size limit (× extent)")
+      ->default_val(t.densify.percent_dense);
+  app.add_option("--densify.min-opacity", t.densify.min_opacity, "Prune below this opacity")
+      ->default_val(t.densify.min_opacity);
+  app.add_option("--densify.max-gaussians", t.densify.max_gaussians, "Gaussian cap")
+      ->default_val(t.densify.max_gaussians);
+  app.add_option("--init.random-points", o.init.random_points,
+                 "Random init points when the scene has none")
+      ->default_val(o.init.random_points);
+  app.add_option("--snapshot-every", o.snapshot_every, "latest.ply every N iterations (0: off)")
+      ->default_val(o.snapshot_every);
+  app.add_option("--checkpoint-every", o.checkpoint_every, "Checkpoint every N iterations (0: off)")
+      ->default_val(o.checkpoint_every);
   app.add_flag("--resume", o.resume, "Continue from the newest checkpoint");
   app.add_option("-j,--threads", t.threads, "Threads (0: all cores)");
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
-    o.masks = masks == "none" ? TrainMasks::kNone : masks == "ignore" ? TrainMasks::kIgnore
-              : masks == "distractor-gt" ? TrainMasks::kDistractorGt : TrainMasks::kAuto;
+    o.masks = masks == "none"            ? TrainMasks::kNone
+              : masks == "ignore"        ? TrainMasks::kIgnore
+              : masks == "distractor-gt" ? TrainMasks::kDistractorGt
+                                         : TrainMasks::kAuto;
     o.init.threads = t.threads;
     o.init.seed = t.seed;
     const auto s = MVGSR_TRY(run_train(o, ctx));
-    log::info("trained {} iterations in {:.1f} s: {} Gaussians, train PSNR (last 100) {:.2f} dB -> {}", s.iterations, s.seconds,
-              s.gaussians, s.mean_psnr_last, (o.run_dir / o.stage / "point_cloud.ply").string());
+    log::info(
+        "trained {} iterations in {:.1f} s: {} Gaussians, train PSNR (last 100) {:.2f} dB -> {}",
+        s.iterations, s.seconds, s.gaussians, s.mean_psnr_last,
+        (o.run_dir / o.stage / "point_cloud.ply").string());
     return ok();
   });
 }

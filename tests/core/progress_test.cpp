@@ -1,10 +1,11 @@
+#include "mvgsr/core/progress.h"
+
 #include <doctest/doctest.h>
 
 #include <sstream>
 
 #include "mvgsr/core/fs.h"
 #include "mvgsr/core/parallel.h"
-#include "mvgsr/core/progress.h"
 #include "mvgsr/core/run_dir.h"
 #include "test_util.h"
 
@@ -14,8 +15,11 @@ TEST_CASE("core/progress: progress.jsonl gets whole JSON lines and a final finis
   test::ScratchDir dir("progress");
   const auto jsonl = dir / "progress.jsonl";
   {
-    Progress p("stage", 50, {.jsonl_path = jsonl, .min_interval_s = 0.0, .style = ProgressOptions::Style::kSilent});
-    for (std::size_t i = 1; i <= 50; ++i) p.update(i, "item", Json{{"loss", 1.0 / static_cast<double>(i)}});
+    Progress p(
+        "stage", 50,
+        {.jsonl_path = jsonl, .min_interval_s = 0.0, .style = ProgressOptions::Style::kSilent});
+    for (std::size_t i = 1; i <= 50; ++i)
+      p.update(i, "item", Json{{"loss", 1.0 / static_cast<double>(i)}});
   }  // destructor finishes
   std::istringstream in(read_file_text(jsonl).value());
   std::size_t lines = 0;
@@ -35,7 +39,11 @@ TEST_CASE("core/progress: progress.jsonl gets whole JSON lines and a final finis
 TEST_CASE("core/run_dir: manifests round-trip and name the stage folder") {
   test::ScratchDir dir("manifest");
   const RunDir run(dir.path());
-  Manifest m{.stage = "scene", .tool = "mvgsr-test", .argv = {"a", "b"}, .inputs = {"in"}, .outputs = {"out"}};
+  Manifest m{.stage = "scene",
+             .tool = "mvgsr-test",
+             .argv = {"a", "b"},
+             .inputs = {"in"},
+             .outputs = {"out"}};
   m.summary = {{"views", 3}};
   REQUIRE(write_manifest(run.stage_dir("scene"), m));
   const auto back = read_manifest(run, "scene");
@@ -47,7 +55,8 @@ TEST_CASE("core/run_dir: manifests round-trip and name the stage folder") {
   CHECK(j["layout_version"] == kRunDirLayoutVersion);
   CHECK(j["version"] == std::string(mvgsr_version()));
   CHECK(run.scene().image("0001") == dir.path() / "scene" / "images" / "0001.png");
-  CHECK(run.scene().mask(MaskKind::kDistractorGt, "x") == dir.path() / "scene" / "masks" / "distractor_gt" / "x.png");
+  CHECK(run.scene().mask(MaskKind::kDistractorGt, "x") ==
+        dir.path() / "scene" / "masks" / "distractor_gt" / "x.png");
 }
 
 TEST_CASE("core/fs: a staging folder replaces the old output only on commit") {
@@ -69,7 +78,8 @@ TEST_CASE("core/fs: a staging folder replaces the old output only on commit") {
   CHECK(entries == 0);  // no staging or .old leftovers
 }
 
-TEST_CASE("core/parallel: parallel_try_for reports the first failing index whatever the thread count") {
+TEST_CASE(
+    "core/parallel: parallel_try_for reports the first failing index whatever the thread count") {
   for (int threads : {1, 2}) {
     std::size_t calls = 0;
     const auto r = parallel_try_for(

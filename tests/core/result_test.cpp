@@ -1,7 +1,8 @@
+#include "mvgsr/core/result.h"
+
 #include <doctest/doctest.h>
 
 #include "mvgsr/core/fs.h"
-#include "mvgsr/core/result.h"
 #include "test_util.h"
 
 using namespace mvgsr;

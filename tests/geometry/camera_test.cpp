@@ -1,7 +1,8 @@
+#include "mvgsr/geometry/camera.h"
+
 #include <doctest/doctest.h>
 
 #include "mvgsr/core/random.h"
-#include "mvgsr/geometry/camera.h"
 
 using namespace mvgsr;
 
@@ -9,9 +10,11 @@ TEST_CASE("geometry/camera: decompose_projection recovers K, R, t from any scale
   Rng rng(3);
   for (int trial = 0; trial < 50; ++trial) {
     const Vec3 eye(rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(1, 3));
-    const Camera cam{{800, 600, rng.uniform(300, 900), rng.uniform(300, 900), rng.uniform(350, 450), rng.uniform(250, 350)},
+    const Camera cam{{800, 600, rng.uniform(300, 900), rng.uniform(300, 900), rng.uniform(350, 450),
+                      rng.uniform(250, 350)},
                      look_at(eye, Vec3(rng.uniform(-0.2, 0.2), 0, 0), Vec3(0, 0, 1))};
-    const double lambda = (trial % 2 ? -1 : 1) * rng.uniform(0.01, 100);  // P is defined up to scale and sign
+    const double lambda =
+        (trial % 2 ? -1 : 1) * rng.uniform(0.01, 100);  // P is defined up to scale and sign
     const Mat34 P = lambda * cam.intrinsics.K() * cam.cam_from_world.matrix();
     const auto got = decompose_projection(P, 800, 600);
     REQUIRE(got);

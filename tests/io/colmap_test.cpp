@@ -38,8 +38,8 @@ Eigen::Quaterniond colmap_stable_quaternion(std::mt19937_64& rng) {
     const double pair_sum = std::sqrt((q[0] * q[0] + q[2] * q[2]) + (q[1] * q[1] + q[3] * q[3]));
     const double half_sum = std::sqrt((q[0] * q[0] + q[1] * q[1]) + (q[2] * q[2] + q[3] * q[3]));
     const double xyzw_pairs = std::sqrt((q[1] * q[1] + q[3] * q[3]) + (q[2] * q[2] + q[0] * q[0]));
-    if (norm_in_order(q, {0, 1, 2, 3}) == 1.0 && norm_in_order(q, {1, 2, 3, 0}) == 1.0 && pair_sum == 1.0 &&
-        half_sum == 1.0 && xyzw_pairs == 1.0)
+    if (norm_in_order(q, {0, 1, 2, 3}) == 1.0 && norm_in_order(q, {1, 2, 3, 0}) == 1.0 &&
+        pair_sum == 1.0 && half_sum == 1.0 && xyzw_pairs == 1.0)
       return Eigen::Quaterniond(q[0], q[1], q[2], q[3]);
   }
 }
@@ -53,9 +53,9 @@ ColmapModel random_model(std::uint64_t seed) {
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   ColmapModel model;
 
-  const std::array<ColmapCameraModel, 5> models = {ColmapCameraModel::kOpenCV, ColmapCameraModel::kSimplePinhole,
-                                                   ColmapCameraModel::kRadial, ColmapCameraModel::kPinhole,
-                                                   ColmapCameraModel::kSimpleRadial};
+  const std::array<ColmapCameraModel, 5> models = {
+      ColmapCameraModel::kOpenCV, ColmapCameraModel::kSimplePinhole, ColmapCameraModel::kRadial,
+      ColmapCameraModel::kPinhole, ColmapCameraModel::kSimpleRadial};
   const std::array<std::uint32_t, 5> camera_ids = {4, 1, 17, 2, 9};
   for (std::size_t c = 0; c < models.size(); ++c) {
     ColmapCamera cam;
@@ -65,13 +65,28 @@ ColmapModel random_model(std::uint64_t seed) {
     cam.height = 150 + static_cast<int>(u01(rng) * 1200);
     const double f = 300 + 900 * u01(rng);
     switch (cam.model) {
-      case ColmapCameraModel::kSimplePinhole: cam.params = {f, cam.width / 2.0 + u01(rng), cam.height / 2.0 - u01(rng)}; break;
-      case ColmapCameraModel::kPinhole: cam.params = {f, f * (1 + 0.01 * u01(rng)), cam.width * u01(rng), cam.height * u01(rng)}; break;
-      case ColmapCameraModel::kSimpleRadial: cam.params = {f, cam.width / 2.0, cam.height / 2.0, -0.1 * u01(rng)}; break;
-      case ColmapCameraModel::kRadial: cam.params = {f, cam.width * u01(rng), cam.height * u01(rng), -0.1 * u01(rng), 0.02 * u01(rng)}; break;
+      case ColmapCameraModel::kSimplePinhole:
+        cam.params = {f, cam.width / 2.0 + u01(rng), cam.height / 2.0 - u01(rng)};
+        break;
+      case ColmapCameraModel::kPinhole:
+        cam.params = {f, f * (1 + 0.01 * u01(rng)), cam.width * u01(rng), cam.height * u01(rng)};
+        break;
+      case ColmapCameraModel::kSimpleRadial:
+        cam.params = {f, cam.width / 2.0, cam.height / 2.0, -0.1 * u01(rng)};
+        break;
+      case ColmapCameraModel::kRadial:
+        cam.params = {f, cam.width * u01(rng), cam.height * u01(rng), -0.1 * u01(rng),
+                      0.02 * u01(rng)};
+        break;
       case ColmapCameraModel::kOpenCV:
-        cam.params = {f, f * 1.001, cam.width * u01(rng), cam.height * u01(rng), -0.2 * u01(rng), 0.05 * u01(rng),
-                      1e-3 * (u01(rng) - 0.5), 1e-3 * (u01(rng) - 0.5)};
+        cam.params = {f,
+                      f * 1.001,
+                      cam.width * u01(rng),
+                      cam.height * u01(rng),
+                      -0.2 * u01(rng),
+                      0.05 * u01(rng),
+                      1e-3 * (u01(rng) - 0.5),
+                      1e-3 * (u01(rng) - 0.5)};
         break;
     }
     model.cameras.push_back(cam);
@@ -82,10 +97,12 @@ ColmapModel random_model(std::uint64_t seed) {
     ColmapImage image;
     image.id = ImageId(static_cast<std::uint32_t>(100 - 7 * i + (i % 2) * 50));
     image.cam_from_world_rotation = colmap_stable_quaternion(rng);
-    image.cam_from_world_translation = Vec3(10 * (u01(rng) - 0.5), 10 * (u01(rng) - 0.5), 10 * u01(rng));
+    image.cam_from_world_translation =
+        Vec3(10 * (u01(rng) - 0.5), 10 * (u01(rng) - 0.5), 10 * u01(rng));
     const auto& cam = model.cameras[static_cast<std::size_t>(i) % model.cameras.size()];
     image.camera_id = cam.id;
-    image.name = (i % 3 == 0 ? "sub/dir/" : "") + std::string("frame_") + std::to_string(1000 + i * 13) + ".png";
+    image.name = (i % 3 == 0 ? "sub/dir/" : "") + std::string("frame_") +
+                 std::to_string(1000 + i * 13) + ".png";
     const int num_points = (i == 2) ? 0 : 5 + static_cast<int>(u01(rng) * 40);
     for (int j = 0; j < num_points; ++j) {
       image.points2d.emplace_back(cam.width * u01(rng), cam.height * u01(rng));
@@ -100,16 +117,19 @@ ColmapModel random_model(std::uint64_t seed) {
   const int num_points = 60;
   for (int p = 0; p < num_points; ++p) {
     ColmapPoint3D point;
-    point.id = Point3DId(1 + static_cast<std::uint64_t>(p) * 7919 + (p % 5 == 0 ? 4000000000ull : 0));
+    point.id =
+        Point3DId(1 + static_cast<std::uint64_t>(p) * 7919 + (p % 5 == 0 ? 4000000000ull : 0));
     point.xyz = Vec3(u01(rng) - 0.5, u01(rng) - 0.5, 3 + u01(rng)) * 4.0;
-    point.rgb = {static_cast<std::uint8_t>(u01(rng) * 256), static_cast<std::uint8_t>(u01(rng) * 256),
+    point.rgb = {static_cast<std::uint8_t>(u01(rng) * 256),
+                 static_cast<std::uint8_t>(u01(rng) * 256),
                  static_cast<std::uint8_t>(u01(rng) * 256)};
     point.error = 2.0 * u01(rng);
     const int track_length = p == 7 ? 0 : 1 + static_cast<int>(u01(rng) * 4);
     for (int t = 0; t < track_length; ++t) {
       auto& image = model.images[static_cast<std::size_t>(u01(rng) * num_images)];
       for (std::size_t k = 0; k < image.points2d.size(); ++k) {
-        const std::size_t idx = (k + static_cast<std::size_t>(u01(rng) * 1000)) % image.points2d.size();
+        const std::size_t idx =
+            (k + static_cast<std::size_t>(u01(rng) * 1000)) % image.points2d.size();
         if (image.point3d_ids[idx] == kInvalidPoint3DId) {
           image.point3d_ids[idx] = point.id;
           point.track.push_back({image.id, static_cast<std::uint32_t>(idx)});
@@ -125,7 +145,9 @@ ColmapModel random_model(std::uint64_t seed) {
 
 // --- exact comparison ----------------------------------------------------------------------
 
-bool same_bits(double a, double b) { return std::bit_cast<std::uint64_t>(a) == std::bit_cast<std::uint64_t>(b); }
+bool same_bits(double a, double b) {
+  return std::bit_cast<std::uint64_t>(a) == std::bit_cast<std::uint64_t>(b);
+}
 
 template <typename V>
 bool same_bits_vec(const V& a, const V& b) {
@@ -139,9 +161,12 @@ bool same_bits_vec(const V& a, const V& b) {
 std::string model_diff(ColmapModel a, ColmapModel b, bool sort_by_id) {
   if (sort_by_id) {
     for (auto* m : {&a, &b}) {
-      std::sort(m->cameras.begin(), m->cameras.end(), [](const auto& x, const auto& y) { return x.id < y.id; });
-      std::sort(m->images.begin(), m->images.end(), [](const auto& x, const auto& y) { return x.id < y.id; });
-      std::sort(m->points.begin(), m->points.end(), [](const auto& x, const auto& y) { return x.id < y.id; });
+      std::sort(m->cameras.begin(), m->cameras.end(),
+                [](const auto& x, const auto& y) { return x.id < y.id; });
+      std::sort(m->images.begin(), m->images.end(),
+                [](const auto& x, const auto& y) { return x.id < y.id; });
+      std::sort(m->points.begin(), m->points.end(),
+                [](const auto& x, const auto& y) { return x.id < y.id; });
     }
   }
   std::ostringstream d;
@@ -150,26 +175,30 @@ std::string model_diff(ColmapModel a, ColmapModel b, bool sort_by_id) {
     const auto &x = a.cameras[i], &y = b.cameras[i];
     bool same = x.id == y.id && x.model == y.model && x.width == y.width && x.height == y.height &&
                 x.params.size() == y.params.size();
-    for (std::size_t k = 0; same && k < x.params.size(); ++k) same = same_bits(x.params[k], y.params[k]);
+    for (std::size_t k = 0; same && k < x.params.size(); ++k)
+      same = same_bits(x.params[k], y.params[k]);
     if (!same) return "camera " + std::to_string(x.id.value()) + " differs";
   }
   if (a.images.size() != b.images.size()) return "image count differs";
   for (std::size_t i = 0; i < a.images.size(); ++i) {
     const auto &x = a.images[i], &y = b.images[i];
     const std::string what = "image " + std::to_string(x.id.value());
-    if (x.id != y.id || x.camera_id != y.camera_id || x.name != y.name) return what + " header differs";
+    if (x.id != y.id || x.camera_id != y.camera_id || x.name != y.name)
+      return what + " header differs";
     if (!same_bits_vec(x.cam_from_world_rotation.coeffs(), y.cam_from_world_rotation.coeffs()) ||
         !same_bits_vec(x.cam_from_world_translation, y.cam_from_world_translation))
       return what + " pose differs";
-    if (x.points2d.size() != y.points2d.size() || x.point3d_ids != y.point3d_ids) return what + " point ids differ";
+    if (x.points2d.size() != y.points2d.size() || x.point3d_ids != y.point3d_ids)
+      return what + " point ids differ";
     for (std::size_t k = 0; k < x.points2d.size(); ++k)
-      if (!same_bits_vec(x.points2d[k], y.points2d[k])) return what + " point2D " + std::to_string(k) + " differs";
+      if (!same_bits_vec(x.points2d[k], y.points2d[k]))
+        return what + " point2D " + std::to_string(k) + " differs";
   }
   if (a.points.size() != b.points.size()) return "point count differs";
   for (std::size_t i = 0; i < a.points.size(); ++i) {
     const auto &x = a.points[i], &y = b.points[i];
-    if (x.id != y.id || !same_bits_vec(x.xyz, y.xyz) || x.rgb != y.rgb || !same_bits(x.error, y.error) ||
-        x.track != y.track)
+    if (x.id != y.id || !same_bits_vec(x.xyz, y.xyz) || x.rgb != y.rgb ||
+        !same_bits(x.error, y.error) || x.track != y.track)
       return "point3D " + std::to_string(x.id.value()) + " differs";
   }
   return "";
@@ -194,7 +223,9 @@ ColmapModel require_read(Result<ColmapModel> r) {
   return std::move(*r);
 }
 
-void require_ok(const Result<void>& r) { REQUIRE_MESSAGE(r, (r ? "" : r.error().what())); }
+void require_ok(const Result<void>& r) {
+  REQUIRE_MESSAGE(r, (r ? "" : r.error().what()));
+}
 
 /// Rewrites text line `line` (1-based) of a file with `edit`.
 template <typename F>
@@ -233,10 +264,12 @@ void check_read_error(const Result<ColmapModel>& r, ErrorCode code, const std::s
   if (!also.empty()) CHECK(r.error().message().find(also) != std::string::npos);
 }
 
-int colmap_convert(const fs::path& in, const fs::path& out, const std::string& type, const fs::path& log) {
+int colmap_convert(const fs::path& in, const fs::path& out, const std::string& type,
+                   const fs::path& log) {
   fs::create_directories(out);
-  return test::run_command("colmap model_converter --input_path '" + in.string() + "' --output_path '" +
-                           out.string() + "' --output_type " + type + " > '" + log.string() + "' 2>&1");
+  return test::run_command("colmap model_converter --input_path '" + in.string() +
+                           "' --output_path '" + out.string() + "' --output_type " + type + " > '" +
+                           log.string() + "' 2>&1");
 }
 
 }  // namespace
@@ -267,7 +300,8 @@ TEST_CASE("io/colmap: camera model names, ids, parameter counts and intrinsics")
   for (const char* name : {"FOV", "FULL_OPENCV", "OPENCV_FISHEYE", "pinhole", ""})
     CHECK(colmap_model_from_name(name).error().code() == ErrorCode::kUnsupported);
 
-  const ColmapCamera simple{CameraId(1), ColmapCameraModel::kSimpleRadial, 640, 480, {500, 320.5, 240.25, 0.01}};
+  const ColmapCamera simple{
+      CameraId(1), ColmapCameraModel::kSimpleRadial, 640, 480, {500, 320.5, 240.25, 0.01}};
   const Intrinsics k = pinhole_intrinsics(simple);
   CHECK(k.width == 640);
   CHECK(k.height == 480);
@@ -275,7 +309,8 @@ TEST_CASE("io/colmap: camera model names, ids, parameter counts and intrinsics")
   CHECK(k.fy == 500);
   CHECK(k.cx == 320.5);
   CHECK(k.cy == 240.25);
-  const ColmapCamera opencv{CameraId(2), ColmapCameraModel::kOpenCV, 100, 80, {90, 91, 50, 40, 0, 0, 0, 0}};
+  const ColmapCamera opencv{
+      CameraId(2), ColmapCameraModel::kOpenCV, 100, 80, {90, 91, 50, 40, 0, 0, 0, 0}};
   const Intrinsics k2 = pinhole_intrinsics(opencv);
   CHECK(k2.fx == 90);
   CHECK(k2.fy == 91);
@@ -285,10 +320,12 @@ TEST_CASE("io/colmap: camera model names, ids, parameter counts and intrinsics")
   CHECK(is_pinhole(opencv));  // all distortion coefficients zero
   CHECK(is_pinhole({CameraId(3), ColmapCameraModel::kPinhole, 10, 10, {1, 1, 5, 5}}));
 
-  CHECK(validate_colmap_camera({CameraId(4), ColmapCameraModel::kPinhole, 10, 10, {1, 1, 5}}).error().code() ==
-        ErrorCode::kParse);
-  CHECK(validate_colmap_camera({CameraId(4), ColmapCameraModel::kPinhole, 0, 10, {1, 1, 5, 5}}).error().code() ==
-        ErrorCode::kParse);
+  CHECK(validate_colmap_camera({CameraId(4), ColmapCameraModel::kPinhole, 10, 10, {1, 1, 5}})
+            .error()
+            .code() == ErrorCode::kParse);
+  CHECK(validate_colmap_camera({CameraId(4), ColmapCameraModel::kPinhole, 0, 10, {1, 1, 5, 5}})
+            .error()
+            .code() == ErrorCode::kParse);
 }
 
 // --- round trips ---------------------------------------------------------------------------
@@ -356,9 +393,11 @@ TEST_CASE("io/colmap: text reader accepts what other writers produce") {
   // CRLF line ends, tabs, a leading '+', a final image without its (empty) keypoint line, and a
   // name with a space (kept whole; COLMAP would keep only "my").
   test::ScratchDir dir("colmap-lenient");
-  require_ok(write_file_atomic(dir / "cameras.txt", "# c\r\n1\tPINHOLE 640 480 500 +500 320 240\r\n"));
-  require_ok(write_file_atomic(dir / "images.txt",
-                               "# i\r\n3 1 0 0 0 0.5 0 0 1 a.png\r\n10 20 5\r\n4 1 0 0 0 0 0 0 1 my image.png\r\n"));
+  require_ok(
+      write_file_atomic(dir / "cameras.txt", "# c\r\n1\tPINHOLE 640 480 500 +500 320 240\r\n"));
+  require_ok(write_file_atomic(
+      dir / "images.txt",
+      "# i\r\n3 1 0 0 0 0.5 0 0 1 a.png\r\n10 20 5\r\n4 1 0 0 0 0 0 0 1 my image.png\r\n"));
   require_ok(write_file_atomic(dir / "points3D.txt", "5 1 2 3 255 0 7 0.25 3 0\r\n"));
   const ColmapModel m = require_read(read_colmap_model(dir.path()));
   REQUIRE(m.cameras.size() == 1);
@@ -386,7 +425,9 @@ TEST_CASE("io/colmap: text reader accepts what other writers produce") {
 // - The header's "mean track length" is observations counted in images / number of points, and
 //   a point with an empty track is written as "... ERROR " with a trailing space.
 
-TEST_CASE("io/colmap: COLMAP 3.8 reads our text model and writes binary files we reproduce byte for byte") {
+TEST_CASE(
+    "io/colmap: COLMAP 3.8 reads our text model and writes binary files we reproduce byte for "
+    "byte") {
   if (!test::have_command("colmap")) {
     MESSAGE("colmap not installed: skipping interop test");
     return;
@@ -402,7 +443,9 @@ TEST_CASE("io/colmap: COLMAP 3.8 reads our text model and writes binary files we
   require_same_files(dir / "colmap_bin", dir / "ours_bin", ".bin");
 }
 
-TEST_CASE("io/colmap: COLMAP 3.8 reads our binary model and writes text files we reproduce byte for byte") {
+TEST_CASE(
+    "io/colmap: COLMAP 3.8 reads our binary model and writes text files we reproduce byte for "
+    "byte") {
   if (!test::have_command("colmap")) {
     MESSAGE("colmap not installed: skipping interop test");
     return;
@@ -417,7 +460,8 @@ TEST_CASE("io/colmap: COLMAP 3.8 reads our binary model and writes text files we
   require_same_files(dir / "colmap_txt", dir / "ours_txt", ".txt");
   // And COLMAP's binary output of its own text equals ours too (txt -> COLMAP -> bin).
   REQUIRE(colmap_convert(dir / "colmap_txt", dir / "colmap_bin", "BIN", dir / "log2.txt") == 0);
-  require_ok(write_colmap_model_bin(dir / "ours_bin2", require_read(read_colmap_model_bin(dir / "colmap_bin"))));
+  require_ok(write_colmap_model_bin(dir / "ours_bin2",
+                                    require_read(read_colmap_model_bin(dir / "colmap_bin"))));
   require_same_files(dir / "colmap_bin", dir / "ours_bin2", ".bin");
 }
 
@@ -438,7 +482,8 @@ TEST_CASE("io/colmap: error: truncated images.bin") {
   auto bytes = bytes_of(dir / "images.bin");
   bytes.resize(bytes.size() / 2);
   require_ok(write_file_atomic(dir / "images.bin", bytes));
-  check_read_error(read_colmap_model(dir.path()), ErrorCode::kParse, "images.bin", "truncated: expected");
+  check_read_error(read_colmap_model(dir.path()), ErrorCode::kParse, "images.bin",
+                   "truncated: expected");
   // Also a file cut inside the record count.
   bytes.resize(5);
   require_ok(write_file_atomic(dir / "images.bin", bytes));
@@ -470,7 +515,8 @@ TEST_CASE("io/colmap: error: wrong parameter count in cameras.txt") {
   test::ScratchDir dir("colmap-err-params");
   require_ok(write_colmap_model_txt(dir.path(), random_model(11)));
   std::string text = *read_file_text(dir / "cameras.txt");
-  const std::size_t eol = text.find('\n', text.find("\n4 OPENCV") + 1);  // first camera: OPENCV, id 4
+  const std::size_t eol =
+      text.find('\n', text.find("\n4 OPENCV") + 1);  // first camera: OPENCV, id 4
   text.insert(eol, " 0.5");
   require_ok(write_file_atomic(dir / "cameras.txt", text));
   check_read_error(read_colmap_model(dir.path()), ErrorCode::kParse, "cameras.txt line 4",
@@ -502,7 +548,8 @@ TEST_CASE("io/colmap: error: image referencing an unknown camera") {
   ColmapModel model = random_model(14);
   require_ok(write_colmap_model_txt(dir.path(), model));
   edit_field(dir / "images.txt", 5, 8, "999");  // first image's CAMERA_ID
-  check_read_error(read_colmap_model(dir.path()), ErrorCode::kInconsistent, "images.txt", "camera 999");
+  check_read_error(read_colmap_model(dir.path()), ErrorCode::kInconsistent, "images.txt",
+                   "camera 999");
   model.images[0].camera_id = CameraId(999);
   const auto w = write_colmap_model_bin(dir / "out", model);
   REQUIRE_FALSE(w);
@@ -535,11 +582,14 @@ TEST_CASE("io/colmap: error: malformed text lines report their line number") {
 
   require_ok(write_file_atomic(dir / "points3D.txt", original));
   edit_field(dir / "points3D.txt", line, 8, "424242");  // track names an unknown image
-  check_read_error(read_colmap_model(dir.path()), ErrorCode::kInconsistent, "points3D.txt", "image 424242");
+  check_read_error(read_colmap_model(dir.path()), ErrorCode::kInconsistent, "points3D.txt",
+                   "image 424242");
 
   require_ok(write_file_atomic(dir / "points3D.txt", original));
-  edit_line(dir / "images.txt", 6, [](std::string& l) { l += " 3.5"; });  // keypoints not in triples
-  check_read_error(read_colmap_model(dir.path()), ErrorCode::kParse, "images.txt line 6", "triples");
+  edit_line(dir / "images.txt", 6,
+            [](std::string& l) { l += " 3.5"; });  // keypoints not in triples
+  check_read_error(read_colmap_model(dir.path()), ErrorCode::kParse, "images.txt line 6",
+                   "triples");
 }
 
 TEST_CASE("io/colmap: every truncation and random corruption of a binary model fails cleanly") {
@@ -596,8 +646,12 @@ Vec2 undistort(const Vec2& pd, double k1, double k2, double p1, double p2) {
     if (r.norm() < 1e-15) break;
     const double h = 1e-7;
     Eigen::Matrix2d jac;
-    jac.col(0) = (distort(p + Vec2(h, 0), k1, k2, p1, p2) - distort(p - Vec2(h, 0), k1, k2, p1, p2)) / (2 * h);
-    jac.col(1) = (distort(p + Vec2(0, h), k1, k2, p1, p2) - distort(p - Vec2(0, h), k1, k2, p1, p2)) / (2 * h);
+    jac.col(0) =
+        (distort(p + Vec2(h, 0), k1, k2, p1, p2) - distort(p - Vec2(h, 0), k1, k2, p1, p2)) /
+        (2 * h);
+    jac.col(1) =
+        (distort(p + Vec2(0, h), k1, k2, p1, p2) - distort(p - Vec2(0, h), k1, k2, p1, p2)) /
+        (2 * h);
     p -= jac.inverse() * r;
   }
   return p;
@@ -617,10 +671,25 @@ struct DistortionCase {
 std::vector<DistortionCase> distortion_cases() {
   const int w = 320, h = 240;
   return {
-      {{CameraId(1), ColmapCameraModel::kOpenCV, w, h, {280, 275, 163.7, 118.2, -0.18, 0.04, 0.002, -0.0015}},
-       -0.18, 0.04, 0.002, -0.0015},
-      {{CameraId(2), ColmapCameraModel::kSimpleRadial, w, h, {290, 158.3, 121.9, -0.15}}, -0.15, 0, 0, 0},
-      {{CameraId(3), ColmapCameraModel::kRadial, w, h, {270, 161.1, 117.6, -0.2, 0.06}}, -0.2, 0.06, 0, 0},
+      {{CameraId(1),
+        ColmapCameraModel::kOpenCV,
+        w,
+        h,
+        {280, 275, 163.7, 118.2, -0.18, 0.04, 0.002, -0.0015}},
+       -0.18,
+       0.04,
+       0.002,
+       -0.0015},
+      {{CameraId(2), ColmapCameraModel::kSimpleRadial, w, h, {290, 158.3, 121.9, -0.15}},
+       -0.15,
+       0,
+       0,
+       0},
+      {{CameraId(3), ColmapCameraModel::kRadial, w, h, {270, 161.1, 117.6, -0.2, 0.06}},
+       -0.2,
+       0.06,
+       0,
+       0},
   };
 }
 
@@ -688,8 +757,9 @@ TEST_CASE("io/colmap: undistort_to_pinhole inverts the COLMAP distortion models"
     err_distorted /= 3.0 * n;
     INFO("mean abs error ", err, " (max ", max_err, "), distorted image ", err_distorted);
     // Tolerances: bilinear resampling of this soft checkerboard (edges ~3 px wide) costs ~0.006
-    // mean / ~0.04 max (measured with OpenCV 4.6); the distorted input is ~0.2 off. The pixel-centre
-    // convention moves edges by < 0.2 px here and is checked precisely by the blob test below.
+    // mean / ~0.04 max (measured with OpenCV 4.6); the distorted input is ~0.2 off. The
+    // pixel-centre convention moves edges by < 0.2 px here and is checked precisely by the blob
+    // test below.
     CHECK(err < 0.008);
     CHECK(max_err < 0.06);
     CHECK(err_distorted > 20 * err);
@@ -743,7 +813,9 @@ TEST_CASE("io/colmap: undistortion keeps COLMAP's pixel-centre convention (blob 
 TEST_CASE("io/colmap: undistort_mask resamples masks with nearest neighbour") {
   const auto c = distortion_cases()[0];
   const int w = c.camera.width, h = c.camera.height;
-  const auto inside_disk = [](double u, double v) { return std::hypot(u - 220.0, v - 70.0) < 45.0; };
+  const auto inside_disk = [](double u, double v) {
+    return std::hypot(u - 220.0, v - 70.0) < 45.0;
+  };
   ImageU8 ideal(w, h, 1), distorted(w, h, 1);
   for (int j = 0; j < h; ++j)
     for (int i = 0; i < w; ++i) {
@@ -771,7 +843,8 @@ TEST_CASE("io/colmap: undistort_mask resamples masks with nearest neighbour") {
 TEST_CASE("io/colmap: undistortion passes pinhole images through and rejects mismatched sizes") {
   const ColmapCamera pinhole{CameraId(1), ColmapCameraModel::kPinhole, 8, 6, {10, 11, 4, 3}};
   ImageF img(8, 6, 3);
-  for (std::size_t i = 0; i < img.data().size(); ++i) img.data()[i] = static_cast<float>(i % 7) / 7.0f;
+  for (std::size_t i = 0; i < img.data().size(); ++i)
+    img.data()[i] = static_cast<float>(i % 7) / 7.0f;
   const auto r = undistort_to_pinhole(img, pinhole);
   REQUIRE(r);
   CHECK(r->first == img);

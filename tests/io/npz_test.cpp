@@ -1,15 +1,18 @@
+#include "mvgsr/io/npz.h"
+
 #include <doctest/doctest.h>
 
 #include <fstream>
 
 #include "mvgsr/core/fs.h"
-#include "mvgsr/io/npz.h"
 #include "test_util.h"
 
 using namespace mvgsr;
 
 namespace {
-bool have_numpy() { return test::run_command("/usr/bin/python3 -c 'import numpy' >/dev/null 2>&1") == 0; }
+bool have_numpy() {
+  return test::run_command("/usr/bin/python3 -c 'import numpy' >/dev/null 2>&1") == 0;
+}
 }  // namespace
 
 TEST_CASE("io/npz: our npz round-trips, stored and compressed") {
@@ -18,14 +21,16 @@ TEST_CASE("io/npz: our npz round-trips, stored and compressed") {
   const std::vector<std::size_t> shape = {2, 3};
   for (bool compress : {false, true}) {
     const auto path = dir / (compress ? "c.npz" : "s.npz");
-    const std::vector<NpzEntry> entries = {{"a", encode_npy(a, shape, NpyDtype::kFloat64)},
-                                           {"b", encode_npy(a, std::vector<std::size_t>{6}, NpyDtype::kFloat32)}};
+    const std::vector<NpzEntry> entries = {
+        {"a", encode_npy(a, shape, NpyDtype::kFloat64)},
+        {"b", encode_npy(a, std::vector<std::size_t>{6}, NpyDtype::kFloat32)}};
     REQUIRE(write_npz(path, entries, compress));
     const auto r = read_npz(path);
     REQUIRE_MESSAGE(r, r.error().what());
     CHECK(r->at("a").shape == shape);
     CHECK(r->at("a").data == a);
-    for (std::size_t i = 0; i < a.size(); ++i) CHECK(r->at("b").data[i] == static_cast<double>(static_cast<float>(a[i])));
+    for (std::size_t i = 0; i < a.size(); ++i)
+      CHECK(r->at("b").data[i] == static_cast<double>(static_cast<float>(a[i])));
   }
 }
 
@@ -49,7 +54,8 @@ TEST_CASE("io/npz: reads numpy's savez and savez_compressed (zip64 extras, Fortr
     const auto& a = r->at("a");
     CHECK(a.dtype == "<f4");
     CHECK(a.shape == std::vector<std::size_t>{3, 4});
-    for (int k = 0; k < 12; ++k) CHECK(a.data[static_cast<std::size_t>(k)] == doctest::Approx(0.5 * k));
+    for (int k = 0; k < 12; ++k)
+      CHECK(a.data[static_cast<std::size_t>(k)] == doctest::Approx(0.5 * k));
     const auto& f = r->at("f");  // C-order view of a Fortran-ordered array
     CHECK(f.shape == std::vector<std::size_t>{2, 3});
     for (int k = 0; k < 6; ++k) CHECK(f.data[static_cast<std::size_t>(k)] == k);
@@ -64,10 +70,12 @@ TEST_CASE("io/npz: numpy reads the npz we write") {
   }
   test::ScratchDir dir("npz_ours");
   const std::vector<double> a = {0.25, 1.5, -3, 4};
-  const std::vector<NpzEntry> entries = {{"depth", encode_npy(a, std::vector<std::size_t>{2, 2}, NpyDtype::kFloat32)}};
+  const std::vector<NpzEntry> entries = {
+      {"depth", encode_npy(a, std::vector<std::size_t>{2, 2}, NpyDtype::kFloat32)}};
   REQUIRE(write_npz(dir / "o.npz", entries, true));
-  const std::string cmd = "/usr/bin/python3 -c \"import numpy as np; d=np.load('" + (dir / "o.npz").string() +
-                          "')['depth']; assert d.shape==(2,2) and d.dtype==np.float32 and abs(d.sum()-2.75)<1e-6\"";
+  const std::string cmd =
+      "/usr/bin/python3 -c \"import numpy as np; d=np.load('" + (dir / "o.npz").string() +
+      "')['depth']; assert d.shape==(2,2) and d.dtype==np.float32 and abs(d.sum()-2.75)<1e-6\"";
   CHECK(test::run_command(cmd) == 0);
 }
 
@@ -78,7 +86,8 @@ TEST_CASE("io/npz: corrupt archives give errors naming the file") {
   REQUIRE_FALSE(r);
   CHECK(r.error().what().find("junk.npz") != std::string::npos);
   const std::vector<double> a(100, 1.0);
-  const std::vector<NpzEntry> entries = {{"a", encode_npy(a, std::vector<std::size_t>{100}, NpyDtype::kFloat64)}};
+  const std::vector<NpzEntry> entries = {
+      {"a", encode_npy(a, std::vector<std::size_t>{100}, NpyDtype::kFloat64)}};
   REQUIRE(write_npz(dir / "t.npz", entries, false));
   auto bytes = read_file_bytes(dir / "t.npz").value();
   bytes.erase(bytes.begin() + 200, bytes.begin() + 400);  // cut the middle of the entry

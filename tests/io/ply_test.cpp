@@ -469,7 +469,8 @@ TEST_CASE("io/ply: generic reader decodes lists in both endiannesses and ascii")
 }
 
 TEST_CASE(
-    "io/ply: .splat is 32 bytes per Gaussian sorted by importance and decodes within quantisation") {
+    "io/ply: .splat is 32 bytes per Gaussian sorted by importance and decodes within "
+    "quantisation") {
   test::ScratchDir dir("splat");
   GaussianSet g = random_gaussians(64, 2, 33);
   g.quats[0] = g.quats[1] = g.quats[2] = g.quats[3] = 0.0f;  // degenerate rotation → identity

@@ -1,4 +1,6 @@
 // Chamfer / F1 against an independent implementation: scipy's cKDTree under /usr/bin/python3.
+#include "mvgsr/recon/geometry_eval.h"
+
 #include <doctest/doctest.h>
 
 #include <fstream>
@@ -7,7 +9,6 @@
 #include "mvgsr/core/random.h"
 #include "mvgsr/io/mesh_io.h"
 #include "mvgsr/io/npz.h"
-#include "mvgsr/recon/geometry_eval.h"
 #include "test_util.h"
 
 using namespace mvgsr;
@@ -15,7 +16,9 @@ using namespace mvgsr::recon;
 
 namespace {
 
-bool have_scipy() { return test::run_command("/usr/bin/python3 -c 'import scipy.spatial' >/dev/null 2>&1") == 0; }
+bool have_scipy() {
+  return test::run_command("/usr/bin/python3 -c 'import scipy.spatial' >/dev/null 2>&1") == 0;
+}
 
 void write_cloud(const fs::path& p, const std::vector<Eigen::Vector3f>& pts) {
   std::vector<float> flat;
@@ -25,20 +28,25 @@ void write_cloud(const fs::path& p, const std::vector<Eigen::Vector3f>& pts) {
 }
 
 /// scipy reference: prints accuracy completeness precision recall (clamp rule) for τ and max_d.
-std::vector<double> scipy_metrics(const test::ScratchDir& dir, const std::vector<Eigen::Vector3f>& a,
-                                  const std::vector<Eigen::Vector3f>& b, double tau, double max_d, bool exclude) {
+std::vector<double> scipy_metrics(const test::ScratchDir& dir,
+                                  const std::vector<Eigen::Vector3f>& a,
+                                  const std::vector<Eigen::Vector3f>& b, double tau, double max_d,
+                                  bool exclude) {
   write_cloud(dir / "a.npy", a);
   write_cloud(dir / "b.npy", b);
-  std::ofstream(dir / "ref.py") << "import numpy as np, sys\n"
-                                   "from scipy.spatial import cKDTree\n"
-                                   "a = np.load(sys.argv[1]).astype(np.float64); b = np.load(sys.argv[2]).astype(np.float64)\n"
-                                   "tau = float(sys.argv[3]); md = float(sys.argv[4]); ex = sys.argv[5] == '1'\n"
-                                   "d2s = cKDTree(b).query(a)[0]; s2d = cKDTree(a).query(b)[0]\n"
-                                   "def m(d): return d[d <= md].mean() if ex else np.minimum(d, md).mean()\n"
-                                   "print(m(d2s), m(s2d), (d2s < tau).mean(), (s2d < tau).mean())\n";
+  std::ofstream(dir / "ref.py")
+      << "import numpy as np, sys\n"
+         "from scipy.spatial import cKDTree\n"
+         "a = np.load(sys.argv[1]).astype(np.float64); b = "
+         "np.load(sys.argv[2]).astype(np.float64)\n"
+         "tau = float(sys.argv[3]); md = float(sys.argv[4]); ex = sys.argv[5] == '1'\n"
+         "d2s = cKDTree(b).query(a)[0]; s2d = cKDTree(a).query(b)[0]\n"
+         "def m(d): return d[d <= md].mean() if ex else np.minimum(d, md).mean()\n"
+         "print(m(d2s), m(s2d), (d2s < tau).mean(), (s2d < tau).mean())\n";
   const auto out = dir / "out.txt";
-  const std::string cmd = "/usr/bin/python3 " + (dir / "ref.py").string() + " " + (dir / "a.npy").string() + " " +
-                          (dir / "b.npy").string() + " " + std::to_string(tau) + " " + std::to_string(max_d) + " " +
+  const std::string cmd = "/usr/bin/python3 " + (dir / "ref.py").string() + " " +
+                          (dir / "a.npy").string() + " " + (dir / "b.npy").string() + " " +
+                          std::to_string(tau) + " " + std::to_string(max_d) + " " +
                           (exclude ? "1" : "0") + " > " + out.string();
   REQUIRE(test::run_command(cmd) == 0);
   std::ifstream in(out);
@@ -50,7 +58,9 @@ std::vector<double> scipy_metrics(const test::ScratchDir& dir, const std::vector
 std::vector<Eigen::Vector3f> random_cloud(std::size_t n, std::uint64_t seed, double extent) {
   Rng rng(seed);
   std::vector<Eigen::Vector3f> pts(n);
-  for (auto& p : pts) p = Eigen::Vector3f(rng.uniform(-extent, extent), rng.uniform(-extent, extent), rng.uniform(-extent, extent));
+  for (auto& p : pts)
+    p = Eigen::Vector3f(rng.uniform(-extent, extent), rng.uniform(-extent, extent),
+                        rng.uniform(-extent, extent));
   return pts;
 }
 
@@ -65,7 +75,9 @@ TEST_CASE("recon/geometry-eval: Chamfer and F1 match scipy cKDTree on random clo
   const auto a = random_cloud(3000, 1, 1.0);
   const auto b = random_cloud(2000, 2, 1.2);
   for (const bool exclude : {false, true}) {
-    GeometryEvalOptions o{.max_distance = 0.08, .far_points = exclude ? FarPoints::kExclude : FarPoints::kClamp, .f1_threshold = 0.05};
+    GeometryEvalOptions o{.max_distance = 0.08,
+                          .far_points = exclude ? FarPoints::kExclude : FarPoints::kClamp,
+                          .f1_threshold = 0.05};
     const auto r = evaluate_point_clouds(a, b, o).value();
     const auto ref = scipy_metrics(dir, a, b, 0.05, 0.08, exclude);
     CHECK(r.accuracy == doctest::Approx(ref[0]).epsilon(1e-6));
@@ -76,7 +88,8 @@ TEST_CASE("recon/geometry-eval: Chamfer and F1 match scipy cKDTree on random clo
   }
 }
 
-TEST_CASE("recon/geometry-eval: mesh-sampled clouds match scipy and a shifted mesh scores its shift") {
+TEST_CASE(
+    "recon/geometry-eval: mesh-sampled clouds match scipy and a shifted mesh scores its shift") {
   if (!have_scipy()) return;
   const auto mesh_path = test::source_dir() / "data" / "sample" / "gt" / "mesh.ply";
   const TriangleMesh gt = read_mesh_ply(mesh_path).value();
@@ -98,7 +111,8 @@ TEST_CASE("recon/geometry-eval: mesh-sampled clouds match scipy and a shifted me
   CHECK(r.chamfer > 0.004);
   // Identical surfaces sampled with different seeds: Chamfer of the order of the sampling spacing.
   const auto self = evaluate_meshes(gt, gt, spacing, o).value();
-  MESSAGE("self Chamfer at spacing " << spacing << ": " << self.chamfer << ", shifted by 0.01: " << r.chamfer);
+  MESSAGE("self Chamfer at spacing " << spacing << ": " << self.chamfer
+                                     << ", shifted by 0.01: " << r.chamfer);
   CHECK(self.chamfer < 0.7 * spacing);
   CHECK(self.f1 > 0.3);
 }
@@ -106,7 +120,9 @@ TEST_CASE("recon/geometry-eval: mesh-sampled clouds match scipy and a shifted me
 TEST_CASE("recon/geometry-eval: crop, k nearest neighbours and bad input") {
   const std::vector<Eigen::Vector3f> a = {{0, 0, 0}, {1, 0, 0}, {5, 5, 5}};
   const std::vector<Eigen::Vector3f> b = {{0, 0, 0.1f}, {1, 0, 0.2f}};
-  GeometryEvalOptions o{.crop = Eigen::AlignedBox3f(Eigen::Vector3f(-1, -1, -1), Eigen::Vector3f(2, 2, 2)), .f1_threshold = 0.15};
+  GeometryEvalOptions o{
+      .crop = Eigen::AlignedBox3f(Eigen::Vector3f(-1, -1, -1), Eigen::Vector3f(2, 2, 2)),
+      .f1_threshold = 0.15};
   const auto r = evaluate_point_clouds(a, b, o).value();
   CHECK(r.prediction_points == 2);
   CHECK(r.accuracy == doctest::Approx(0.15).epsilon(1e-6));

@@ -1,8 +1,8 @@
+#include "mvgsr/scene/scene.h"
+
 #include <doctest/doctest.h>
 
 #include <cmath>
-
-#include "mvgsr/scene/scene.h"
 
 using namespace mvgsr;
 
@@ -13,7 +13,9 @@ Scene ring_scene(int n, double radius) {
     const double a = 2 * M_PI * i / n;
     View v;
     v.name = std::to_string(i);
-    v.camera = {{64, 48, 50, 50, 32, 24}, look_at(Vec3(radius * std::cos(a), radius * std::sin(a), 0), Vec3::Zero(), Vec3(0, 0, 1))};
+    v.camera = {
+        {64, 48, 50, 50, 32, 24},
+        look_at(Vec3(radius * std::cos(a), radius * std::sin(a), 0), Vec3::Zero(), Vec3(0, 0, 1))};
     s.views.push_back(v);
   }
   return s;
@@ -39,18 +41,21 @@ TEST_CASE("scene/neighbors: angle and distance limits, sorted by distance, train
   Scene s = ring_scene(36, 1.0);  // 10 degrees apart on a unit circle
   assign_split(s, {.test_every = 0});
   s.views[1].split = Split::kTest;
-  const auto nbrs = select_neighbors(s, {.max_neighbors = 8, .max_angle_deg = 35, .min_distance = 0.01, .max_distance = 1.5});
+  const auto nbrs = select_neighbors(
+      s, {.max_neighbors = 8, .max_angle_deg = 35, .min_distance = 0.01, .max_distance = 1.5});
   // View 0: neighbours at ±10, ±20, ±30 degrees, minus the test view 1 → 35, 2, 34, 3, 33.
   REQUIRE(nbrs[0].size() == 5);
   CHECK(nbrs[0][0].value() == 35);
   for (const auto j : nbrs[0]) CHECK(j.value() != 1);
   double last = 0;
   for (const auto j : nbrs[0]) {
-    const double d = (s.views[0].camera.center_in_world() - s.views[j.value()].camera.center_in_world()).norm();
+    const double d =
+        (s.views[0].camera.center_in_world() - s.views[j.value()].camera.center_in_world()).norm();
     CHECK(d >= last - 1e-12);
     last = d;
   }
-  const auto close = select_neighbors(s, {.max_neighbors = 8, .max_angle_deg = 180, .min_distance = 0.01, .max_distance = 0.2});
+  const auto close = select_neighbors(
+      s, {.max_neighbors = 8, .max_angle_deg = 180, .min_distance = 0.01, .max_distance = 0.2});
   CHECK(close[0].size() == 1);  // only view 35 (0.174 away); 1 is a test view
 }
 
@@ -64,7 +69,8 @@ TEST_CASE("scene/normalization: camera centroid to the origin, radius 1/1.1") {
   const Vec3 before = s.views[3].camera.project(probe);
   s.points.push_back({probe, Eigen::Vector3f::Zero()});
   apply_normalization(s, n);
-  for (const auto& v : s.views) CHECK(v.camera.center_in_world().norm() == doctest::Approx(1 / 1.1));
+  for (const auto& v : s.views)
+    CHECK(v.camera.center_in_world().norm() == doctest::Approx(1 / 1.1));
   const Vec3 after = s.views[3].camera.project(s.points[0].position);
   CHECK((before.head<2>() - after.head<2>()).norm() < 1e-9);
   CHECK(after.z() == doctest::Approx(before.z() * n.normalized_from_world.scale));

@@ -1,7 +1,8 @@
 // The benchmark driver behind `mvgsr-bench raster`, on a tiny configuration.
+#include "mvgsr/splat/bench.h"
+
 #include <doctest/doctest.h>
 
-#include "mvgsr/splat/bench.h"
 #include "splat/scenes.h"
 
 using namespace mvgsr;
@@ -34,7 +35,7 @@ TEST_CASE("splat/bench: runs every configuration and formats a table") {
   // Same scene, different thread counts: the same work.
   CHECK(rows[0].evaluations == rows[1].evaluations);
   const std::string table = format_raster_bench(rows, o);
-  CHECK(table.find("| 1500 | 64×48 | 2 |") != std::string::npos);
+  CHECK(table.find("| 1500 | 64×48 | all | 2 |") != std::string::npos);
   o.repeats = 0;
   CHECK(!run_raster_bench(mesh, cam, o));
 }

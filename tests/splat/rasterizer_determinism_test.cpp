@@ -154,8 +154,10 @@ TEST_CASE("splat/surface_gaussians: flat Gaussians tangent to the mesh") {
     CHECK(g.means[3 * i] <= 2.0f);
     // Smallest scale is the third, along the normal (world z).
     CHECK(g.log_scales[3 * i + 2] < g.log_scales[3 * i]);
-    const Eigen::Quaternionf q(g.quats[4 * i], g.quats[4 * i + 1], g.quats[4 * i + 2], g.quats[4 * i + 3]);
-    CHECK(std::abs((q.normalized() * Eigen::Vector3f::UnitZ()).z()) == doctest::Approx(1.0f).epsilon(1e-5));
+    const Eigen::Quaternionf q(g.quats[4 * i], g.quats[4 * i + 1], g.quats[4 * i + 2],
+                               g.quats[4 * i + 3]);
+    CHECK(std::abs((q.normalized() * Eigen::Vector3f::UnitZ()).z()) ==
+          doctest::Approx(1.0f).epsilon(1e-5));
     const float o_i = 1.0f / (1.0f + std::exp(-g.opacity_logits[i]));
     CHECK(o_i >= 0.3f - 1e-5f);
     CHECK(o_i <= 0.999f + 1e-5f);

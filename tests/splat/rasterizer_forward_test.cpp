@@ -23,8 +23,8 @@ Camera axis_camera(int w, int h, double f, double cx, double cy) {
   return cam;
 }
 
-GaussianSet single(const Vec3& mean, const Vec3& log_scale, const Eigen::Quaterniond& q, double opacity,
-                   const Vec3& color) {
+GaussianSet single(const Vec3& mean, const Vec3& log_scale, const Eigen::Quaterniond& q,
+                   double opacity, const Vec3& color) {
   GaussianSet g;
   g.sh_degree = 0;
   g.resize(1);
@@ -60,8 +60,8 @@ MapDiff compare(const ImageF& a, const std::vector<double>& ref, double tol, dou
 TEST_CASE("splat/rasterizer: isotropic Gaussian matches the EWA formula with 0.3 px dilation") {
   // Centre on a pixel centre; σ = 0.05 at z = 2 with f = 40 → 1 px, so Σ2d = (1 + 0.3) I.
   const Camera cam = axis_camera(41, 33, 40.0, 20.5, 16.5);
-  const GaussianSet g = single(Vec3(0, 0, 2), Vec3::Constant(std::log(0.05)), Eigen::Quaterniond::Identity(),
-                               0.8, Vec3(0.9, 0.4, 0.1));
+  const GaussianSet g = single(Vec3(0, 0, 2), Vec3::Constant(std::log(0.05)),
+                               Eigen::Quaterniond::Identity(), 0.8, Vec3(0.9, 0.4, 0.1));
   auto rast = make_rasterizer(Backend::kCpu).value();
   const ForwardOutput out = rast->forward(g, cam, RenderOptions{}).value();
   const double var = 1.0 + kDilation;
@@ -85,12 +85,13 @@ TEST_CASE("splat/rasterizer: isotropic Gaussian matches the EWA formula with 0.3
   CHECK(out.counters.visible == 1);
 }
 
-TEST_CASE("splat/rasterizer: planar depth is the ray-plane intersection and normals face the camera") {
+TEST_CASE(
+    "splat/rasterizer: planar depth is the ray-plane intersection and normals face the camera") {
   // A tilted plane n·p = d tiled with flat Gaussians lying in it; the camera looks at its back side
   // for half the Gaussians' stored orientation (their normals are flipped to face the camera).
   const Camera cam = axis_camera(64, 48, 50.0, 32.3, 23.8);
   const Vec3 n = Vec3(0.3, -0.2, -1.0).normalized();  // towards the camera
-  const double d = 2.5;                               // plane: −n·p = d ⇒ points p = −d n + tangent
+  const double d = 2.5;  // plane: −n·p = d ⇒ points p = −d n + tangent
   const Eigen::Quaterniond q = Eigen::Quaterniond::FromTwoVectors(Vec3::UnitZ(), n);
   GaussianSet g;
   g.sh_degree = 0;
@@ -100,7 +101,8 @@ TEST_CASE("splat/rasterizer: planar depth is the ray-plane intersection and norm
       const Vec3 t1 = q * Vec3::UnitX(), t2 = q * Vec3::UnitY();
       const Vec3 p = -d * n + 0.12 * ix * t1 + 0.12 * iy * t2;
       // Normal axis is z of the Gaussian frame; flip half of them (the renderer must face them).
-      const Eigen::Quaterniond qi = (ix + iy) % 2 == 0 ? q : q * Eigen::AngleAxisd(M_PI, Vec3::UnitX());
+      const Eigen::Quaterniond qi =
+          (ix + iy) % 2 == 0 ? q : q * Eigen::AngleAxisd(M_PI, Vec3::UnitX());
       GaussianSet one = single(p, Vec3(std::log(0.08), std::log(0.07), std::log(0.001)), qi, 0.9,
                                Vec3(0.5, 0.5, 0.5));
       const std::size_t i = g.size();
@@ -144,10 +146,10 @@ TEST_CASE("splat/rasterizer: culls behind the near plane and outside the frustum
     g.opacity_logits[i] = one.opacity_logits[0];
     std::copy(one.sh.begin(), one.sh.end(), g.sh.begin() + 3 * i);
   };
-  add(Vec3(0, 0, 0.15), 0.05);   // behind the near plane (0.2)
-  add(Vec3(0, 0, -1.0), 0.05);   // behind the camera
-  add(Vec3(5, 0, 2.0), 0.05);    // far right, outside the image
-  add(Vec3(0, -4, 2.0), 0.05);   // far above
+  add(Vec3(0, 0, 0.15), 0.05);     // behind the near plane (0.2)
+  add(Vec3(0, 0, -1.0), 0.05);     // behind the camera
+  add(Vec3(5, 0, 2.0), 0.05);      // far right, outside the image
+  add(Vec3(0, -4, 2.0), 0.05);     // far above
   add(Vec3(0.2, 0.1, 2.0), 0.05);  // visible
   auto rast = make_rasterizer(Backend::kCpu).value();
   RenderOptions opt;
@@ -180,21 +182,34 @@ TEST_CASE("splat/rasterizer: forward matches the brute-force reference renderer"
   GaussianSet g = random_scene(cam, 220, 11);
   Rng rng(12);
   for (int i = 0; i < 20; ++i)  // on tile borders
-    add_gaussian(g, cam, {cam_point(cam, 16.0 * rng.uniform_int(1, 4), 16.0 * rng.uniform_int(1, 3), rng.uniform(2, 3)),
-                          distinct_log_scales(rng, -3.5, -2.5, 0.1), random_rotation(rng), 0.7}, rng);
+    add_gaussian(g, cam,
+                 {cam_point(cam, 16.0 * rng.uniform_int(1, 4), 16.0 * rng.uniform_int(1, 3),
+                            rng.uniform(2, 3)),
+                  distinct_log_scales(rng, -3.5, -2.5, 0.1), random_rotation(rng), 0.7},
+                 rng);
   for (int i = 0; i < 20; ++i)  // close to the near plane, partly behind it
-    add_gaussian(g, cam, {cam_point(cam, rng.uniform(0, 70), rng.uniform(0, 50), rng.uniform(0.21, 0.4)),
-                          distinct_log_scales(rng, -3.5, -2.0, 0.2), random_rotation(rng), 0.6}, rng);
+    add_gaussian(g, cam,
+                 {cam_point(cam, rng.uniform(0, 70), rng.uniform(0, 50), rng.uniform(0.21, 0.4)),
+                  distinct_log_scales(rng, -3.5, -2.0, 0.2), random_rotation(rng), 0.6},
+                 rng);
   for (int i = 0; i < 15; ++i)  // tiny and huge
-    add_gaussian(g, cam, {cam_point(cam, rng.uniform(0, 70), rng.uniform(0, 50), rng.uniform(2, 5)),
-                          distinct_log_scales(rng, i % 2 ? -9.0 : 0.5, i % 2 ? -8.0 : 1.5, 0.05),
-                          random_rotation(rng), i % 2 ? 0.9 : 0.15}, rng);
+    add_gaussian(g, cam,
+                 {cam_point(cam, rng.uniform(0, 70), rng.uniform(0, 50), rng.uniform(2, 5)),
+                  distinct_log_scales(rng, i % 2 ? -9.0 : 0.5, i % 2 ? -8.0 : 1.5, 0.05),
+                  random_rotation(rng), i % 2 ? 0.9 : 0.15},
+                 rng);
   for (int i = 0; i < 25; ++i)  // nearly transparent
-    add_gaussian(g, cam, {cam_point(cam, rng.uniform(0, 70), rng.uniform(0, 50), rng.uniform(1.5, 4)),
-                          distinct_log_scales(rng, -3.0, -2.0, 0.1), random_rotation(rng), rng.uniform(0.004, 0.03)}, rng);
+    add_gaussian(
+        g, cam,
+        {cam_point(cam, rng.uniform(0, 70), rng.uniform(0, 50), rng.uniform(1.5, 4)),
+         distinct_log_scales(rng, -3.0, -2.0, 0.1), random_rotation(rng), rng.uniform(0.004, 0.03)},
+        rng);
   for (int i = 0; i < 6; ++i)  // culled: behind the near plane or the camera, or off-image
-    add_gaussian(g, cam, {cam_point(cam, i < 3 ? 35.0 : -300.0, 25, i < 2 ? 0.1 + 0.05 * i : (i < 3 ? -1.0 : 2.0)),
-                          distinct_log_scales(rng, -3.0, -2.0, 0.1), random_rotation(rng), 0.8}, rng);
+    add_gaussian(
+        g, cam,
+        {cam_point(cam, i < 3 ? 35.0 : -300.0, 25, i < 2 ? 0.1 + 0.05 * i : (i < 3 ? -1.0 : 2.0)),
+         distinct_log_scales(rng, -3.0, -2.0, 0.1), random_rotation(rng), 0.8},
+        rng);
   RenderOptions opt;
   opt.background = Eigen::Vector3f(0.3f, 0.6f, 0.1f);
   opt.threads = 2;
@@ -211,8 +226,9 @@ TEST_CASE("splat/rasterizer: forward matches the brute-force reference renderer"
   const MapDiff dist = compare(out.distance, ref.distance, 2e-5, 1e-5);
   const MapDiff ez = compare(out.expected_depth, ref.expected_depth, 2e-5, 1e-5);
   const MapDiff depth = compare(out.depth, ref.depth, 1e-5, 2e-5);
-  MESSAGE("max |Δ| rgb " << rgb.max_abs << " alpha " << alpha.max_abs << " normal " << normal.max_abs
-                         << " distance " << dist.max_abs << " exp.depth " << ez.max_abs << " depth " << depth.max_abs);
+  MESSAGE("max |Δ| rgb " << rgb.max_abs << " alpha " << alpha.max_abs << " normal "
+                         << normal.max_abs << " distance " << dist.max_abs << " exp.depth "
+                         << ez.max_abs << " depth " << depth.max_abs);
   CHECK(rgb.over == 0);
   CHECK(alpha.over == 0);
   CHECK(normal.over == 0);

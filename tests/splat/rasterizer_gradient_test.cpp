@@ -27,9 +27,11 @@ using namespace mvgsr::test;
 namespace {
 
 enum MapId { kRgb, kAlpha, kNormal, kDistance, kDepth, kExpectedDepth, kMapCount };
-constexpr const char* kMapNames[kMapCount] = {"rgb", "alpha", "normal", "distance", "depth", "expected_depth"};
+constexpr const char* kMapNames[kMapCount] = {"rgb",      "alpha", "normal",
+                                              "distance", "depth", "expected_depth"};
 enum GroupId { kMeans, kLogScales, kQuats, kLogits, kSh, kGroupCount };
-constexpr const char* kGroupNames[kGroupCount] = {"means", "log_scales", "quats", "opacity_logits", "sh"};
+constexpr const char* kGroupNames[kGroupCount] = {"means", "log_scales", "quats", "opacity_logits",
+                                                  "sh"};
 
 struct Weights {
   std::array<ImageF, kMapCount> maps;
@@ -50,9 +52,9 @@ double dot(const ImageF& w, const std::vector<double>& v) {
 }
 
 std::array<double, kMapCount> losses(const ReferenceImage& img, const Weights& w) {
-  return {dot(w.maps[kRgb], img.rgb),           dot(w.maps[kAlpha], img.alpha),
-          dot(w.maps[kNormal], img.normal),     dot(w.maps[kDistance], img.distance),
-          dot(w.maps[kDepth], img.depth),       dot(w.maps[kExpectedDepth], img.expected_depth)};
+  return {dot(w.maps[kRgb], img.rgb),       dot(w.maps[kAlpha], img.alpha),
+          dot(w.maps[kNormal], img.normal), dot(w.maps[kDistance], img.distance),
+          dot(w.maps[kDepth], img.depth),   dot(w.maps[kExpectedDepth], img.expected_depth)};
 }
 
 MapGradients map_gradients(const Weights& w, int only /* −1 = all */) {
@@ -68,21 +70,31 @@ MapGradients map_gradients(const Weights& w, int only /* −1 = all */) {
 
 std::vector<double>& group_of(ReferenceGaussians& g, int group) {
   switch (group) {
-    case kMeans: return g.means;
-    case kLogScales: return g.log_scales;
-    case kQuats: return g.quats;
-    case kLogits: return g.opacity_logits;
-    default: return g.sh;
+    case kMeans:
+      return g.means;
+    case kLogScales:
+      return g.log_scales;
+    case kQuats:
+      return g.quats;
+    case kLogits:
+      return g.opacity_logits;
+    default:
+      return g.sh;
   }
 }
 
 const std::vector<float>& group_of(const GaussianGradients& g, int group) {
   switch (group) {
-    case kMeans: return g.means;
-    case kLogScales: return g.log_scales;
-    case kQuats: return g.quats;
-    case kLogits: return g.opacity_logits;
-    default: return g.sh;
+    case kMeans:
+      return g.means;
+    case kLogScales:
+      return g.log_scales;
+    case kQuats:
+      return g.quats;
+    case kLogits:
+      return g.opacity_logits;
+    default:
+      return g.sh;
   }
 }
 
@@ -92,7 +104,7 @@ int group_width(int group, int K) {
 }
 
 struct Comparison {
-  double rel = 0;          // ‖a − f‖ / ‖f‖
+  double rel = 0;  // ‖a − f‖ / ‖f‖
   double cosine = 1;
   double worst_gaussian = 0;  // max over Gaussians with a significant gradient of ‖a_g − f_g‖/‖f_g‖
   double f_norm = 0, a_norm = 0;
@@ -136,10 +148,10 @@ struct GradScene {
 };
 
 /// Tolerances (float analytic vs double central differences, step 1e-5, of the replayed
-/// reference). Measured with the AVX-512 kernel: group errors ≤ 2.0e-5, per-Gaussian ≤ 5.6e-5 (float
-/// accumulation over pixels, T recovered by division, the 1.6e-7 exp2). The bounds leave 10–20×
-/// room for other ISAs; a structural mistake (a missing term, a wrong sign, an unflipped normal,
-/// the clamp ignored) gives errors of 1e-2..1.
+/// reference). Measured with the AVX-512 kernel: group errors ≤ 2.0e-5, per-Gaussian ≤ 5.6e-5
+/// (float accumulation over pixels, T recovered by division, the 1.6e-7 exp2). The bounds leave
+/// 10–20× room for other ISAs; a structural mistake (a missing term, a wrong sign, an unflipped
+/// normal, the clamp ignored) gives errors of 1e-2..1.
 constexpr double kMaxGroupError = 2e-4;     // ‖a − f‖ / ‖f‖ per (map, parameter group)
 constexpr double kMinCosine = 0.99999;      // per (map, parameter group)
 constexpr double kMaxGaussianError = 1e-3;  // per Gaussian carrying ≥ 1 % of the largest gradient
@@ -229,7 +241,8 @@ void check_scene(const GradScene& s) {
         l += w.maps[kNormal].data()[3 * p + c] * img.normal[3 * p + c];
       }
       l += w.maps[kAlpha].data()[p] * img.alpha[p] + w.maps[kDistance].data()[p] * img.distance[p] +
-           w.maps[kDepth].data()[p] * img.depth[p] + w.maps[kExpectedDepth].data()[p] * img.expected_depth[p];
+           w.maps[kDepth].data()[p] * img.depth[p] +
+           w.maps[kExpectedDepth].data()[p] * img.expected_depth[p];
       out[p] = l;
     }
   };
@@ -249,7 +262,8 @@ void check_scene(const GradScene& s) {
     fd2_abs[j] = sum_abs;
   }
   const Comparison c2 = compare(std::vector<double>(all.mean2d.begin(), all.mean2d.end()), fd2, 2);
-  const Comparison c2a = compare(std::vector<double>(all.mean2d_abs.begin(), all.mean2d_abs.end()), fd2_abs, 2);
+  const Comparison c2a =
+      compare(std::vector<double>(all.mean2d_abs.begin(), all.mean2d_abs.end()), fd2_abs, 2);
   CAPTURE(s.name);
   CAPTURE(c2.rel);
   CAPTURE(c2a.rel);
@@ -283,8 +297,11 @@ GradScene tile_border_scene() {
     const double v = (i < 8 ? 16.0 : rng.uniform(2, 34)) + rng.uniform(-0.4, 0.4);
     const double z = rng.uniform(2.0, 3.5);
     const double base = std::log(rng.uniform(1.5, 5.0) * z / s.camera.intrinsics.fx);
-    add_gaussian(s.gaussians, s.camera, {cam_point(s.camera, u, v, z), distinct_log_scales(rng, base - 0.2, base + 0.2, 0.1),
-                                         random_rotation(rng), rng.uniform(0.4, 0.9)}, rng);
+    add_gaussian(
+        s.gaussians, s.camera,
+        {cam_point(s.camera, u, v, z), distinct_log_scales(rng, base - 0.2, base + 0.2, 0.1),
+         random_rotation(rng), rng.uniform(0.4, 0.9)},
+        rng);
   }
   return s;
 }
@@ -296,23 +313,31 @@ GradScene near_and_clamp_scene() {
   const double f = s.camera.intrinsics.fx;
   for (int i = 0; i < 8; ++i) {  // just in front of the near plane (0.2), extending behind it
     const double z = rng.uniform(0.25, 0.45);
-    add_gaussian(s.gaussians, s.camera, {cam_point(s.camera, rng.uniform(4, 36), rng.uniform(4, 32), z),
-                                         distinct_log_scales(rng, std::log(2.0 * z / f), std::log(5.0 * z / f), 0.1),
-                                         random_rotation(rng), rng.uniform(0.3, 0.8)}, rng);
+    add_gaussian(s.gaussians, s.camera,
+                 {cam_point(s.camera, rng.uniform(4, 36), rng.uniform(4, 32), z),
+                  distinct_log_scales(rng, std::log(2.0 * z / f), std::log(5.0 * z / f), 0.1),
+                  random_rotation(rng), rng.uniform(0.3, 0.8)},
+                 rng);
   }
   for (int i = 0; i < 6; ++i) {  // mean outside the widened frustum (J clamped), reaching inside
     const double z = rng.uniform(2.0, 3.0);
     const double u = i % 2 ? -0.5 * kW : 1.5 * kW;
     const double v = i < 3 ? rng.uniform(0, kH) : (i % 2 ? -0.4 * kH : 1.4 * kH);
-    add_gaussian(s.gaussians, s.camera, {cam_point(s.camera, u, v, z),
-                                         distinct_log_scales(rng, std::log(20.0 * z / f), std::log(28.0 * z / f), 0.3),
-                                         random_rotation(rng), rng.uniform(0.3, 0.7)}, rng);
+    add_gaussian(s.gaussians, s.camera,
+                 {cam_point(s.camera, u, v, z),
+                  distinct_log_scales(rng, std::log(20.0 * z / f), std::log(28.0 * z / f), 0.3),
+                  random_rotation(rng), rng.uniform(0.3, 0.7)},
+                 rng);
   }
   for (int i = 0; i < 3; ++i)  // behind the near plane / the camera: culled, zero gradient
-    add_gaussian(s.gaussians, s.camera, {cam_point(s.camera, 20, 18, i == 0 ? 0.15 : -1.0 - i),
-                                         Vec3(-2.0, -2.3, -4.0), random_rotation(rng), 0.8}, rng);
-  add_gaussian(s.gaussians, s.camera, {cam_point(s.camera, 18, 15, 3.0), distinct_log_scales(rng, -3.0, -2.5, 0.1),
-                                       random_rotation(rng), 0.6}, rng);
+    add_gaussian(s.gaussians, s.camera,
+                 {cam_point(s.camera, 20, 18, i == 0 ? 0.15 : -1.0 - i), Vec3(-2.0, -2.3, -4.0),
+                  random_rotation(rng), 0.8},
+                 rng);
+  add_gaussian(s.gaussians, s.camera,
+               {cam_point(s.camera, 18, 15, 3.0), distinct_log_scales(rng, -3.0, -2.5, 0.1),
+                random_rotation(rng), 0.6},
+               rng);
   return s;
 }
 
@@ -321,20 +346,32 @@ GradScene degenerate_scene() {
   s.gaussians.sh_degree = 3;
   Rng rng(404);
   for (int i = 0; i < 6; ++i)  // tiny: the 0.3 px² dilation dominates the footprint
-    add_gaussian(s.gaussians, s.camera, {cam_point(s.camera, rng.uniform(3, 37), rng.uniform(3, 33), rng.uniform(1.5, 3)),
-                                         distinct_log_scales(rng, -9.0, -8.0, 0.1), random_rotation(rng), rng.uniform(0.5, 0.9)}, rng);
+    add_gaussian(
+        s.gaussians, s.camera,
+        {cam_point(s.camera, rng.uniform(3, 37), rng.uniform(3, 33), rng.uniform(1.5, 3)),
+         distinct_log_scales(rng, -9.0, -8.0, 0.1), random_rotation(rng), rng.uniform(0.5, 0.9)},
+        rng);
   for (int i = 0; i < 3; ++i)  // huge: covers the whole image, low opacity so others show
-    add_gaussian(s.gaussians, s.camera, {cam_point(s.camera, rng.uniform(5, 35), rng.uniform(5, 31), rng.uniform(4, 6)),
-                                         distinct_log_scales(rng, 0.5, 1.2, 0.3), random_rotation(rng), rng.uniform(0.05, 0.2)}, rng);
+    add_gaussian(
+        s.gaussians, s.camera,
+        {cam_point(s.camera, rng.uniform(5, 35), rng.uniform(5, 31), rng.uniform(4, 6)),
+         distinct_log_scales(rng, 0.5, 1.2, 0.3), random_rotation(rng), rng.uniform(0.05, 0.2)},
+        rng);
   for (int i = 0; i < 6; ++i)  // extremely flat (normal scale ×1e-5)
-    add_gaussian(s.gaussians, s.camera, {cam_point(s.camera, rng.uniform(3, 37), rng.uniform(3, 33), rng.uniform(1.5, 3.5)),
-                                         distinct_log_scales(rng, -3.2, -2.6, 1e-5), random_rotation(rng), rng.uniform(0.5, 0.95)}, rng);
+    add_gaussian(
+        s.gaussians, s.camera,
+        {cam_point(s.camera, rng.uniform(3, 37), rng.uniform(3, 33), rng.uniform(1.5, 3.5)),
+         distinct_log_scales(rng, -3.2, -2.6, 1e-5), random_rotation(rng), rng.uniform(0.5, 0.95)},
+        rng);
   s.options.sh_degree = 2;  // active degree below the model's
   return s;
 }
 
 GradScene transparent_scene() {
-  GradScene s{"nearly-transparent", test_camera(kW, kH), random_scene(test_camera(kW, kH), 16, 505, 3, 0.006, 0.04), {}};
+  GradScene s{"nearly-transparent",
+              test_camera(kW, kH),
+              random_scene(test_camera(kW, kH), 16, 505, 3, 0.006, 0.04),
+              {}};
   s.options.background = Eigen::Vector3f(1.0f, 0.3f, 0.0f);
   return s;
 }
@@ -346,10 +383,12 @@ GradScene opaque_stack_scene() {
   Rng rng(606);
   for (int i = 0; i < 18; ++i) {
     const double z = 2.0 + 0.1 * i + rng.uniform(0, 0.05);
-    add_gaussian(s.gaussians, s.camera, {cam_point(s.camera, rng.uniform(12, 28), rng.uniform(10, 26), z),
-                                         distinct_log_scales(rng, std::log(6.0 * z / s.camera.intrinsics.fx),
-                                                             std::log(9.0 * z / s.camera.intrinsics.fx), 0.1),
-                                         random_rotation(rng), rng.uniform(0.995, 0.999)}, rng);
+    add_gaussian(s.gaussians, s.camera,
+                 {cam_point(s.camera, rng.uniform(12, 28), rng.uniform(10, 26), z),
+                  distinct_log_scales(rng, std::log(6.0 * z / s.camera.intrinsics.fx),
+                                      std::log(9.0 * z / s.camera.intrinsics.fx), 0.1),
+                  random_rotation(rng), rng.uniform(0.995, 0.999)},
+                 rng);
   }
   return s;
 }
@@ -376,7 +415,9 @@ TEST_CASE("splat/rasterizer: gradients match finite differences (nearly transpar
   check_scene(transparent_scene());
 }
 
-TEST_CASE("splat/rasterizer: gradients match finite differences (opaque stack with clamp and early stop)") {
+TEST_CASE(
+    "splat/rasterizer: gradients match finite differences (opaque stack with clamp and early "
+    "stop)") {
   check_scene(opaque_stack_scene());
 }
 
@@ -422,7 +463,8 @@ TEST_CASE("splat/rasterizer: gradients agree with plain finite differences witho
     const std::string what = kGroupNames[grp];
     CAPTURE(what);
     CHECK(share >= 0.97);
-    MESSAGE("no replay " << what << ": " << 100 * share << " % of " << param.size() << " parameters agree");
+    MESSAGE("no replay " << what << ": " << 100 * share << " % of " << param.size()
+                         << " parameters agree");
   }
 }
 

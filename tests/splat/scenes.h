@@ -1,10 +1,9 @@
 #pragma once
 // Small generated scenes for the rasterizer tests, built in camera space and moved to world.
 
+#include <Eigen/Geometry>
 #include <cmath>
 #include <vector>
-
-#include <Eigen/Geometry>
 
 #include "mvgsr/core/image.h"
 #include "mvgsr/core/random.h"
@@ -36,9 +35,9 @@ inline Vec3 cam_point(const Camera& cam, double u, double v, double z) {
 }
 
 struct GaussianSpec {
-  Vec3 p_cam;                  // camera-space mean
-  Vec3 log_scale;              // three distinct values (the normal axis must be unambiguous)
-  Eigen::Quaterniond rotation; // any rotation
+  Vec3 p_cam;                   // camera-space mean
+  Vec3 log_scale;               // three distinct values (the normal axis must be unambiguous)
+  Eigen::Quaterniond rotation;  // any rotation
   double opacity;
 };
 
@@ -62,7 +61,8 @@ inline void add_gaussian(GaussianSet& g, const Camera& cam, const GaussianSpec& 
   const int K = g.coeffs();
   for (int c = 0; c < 3; ++c) {
     g.sh[(i * K) * 3 + c] = static_cast<float>(rng.uniform(-1.2, 1.2));
-    for (int k = 1; k < K; ++k) g.sh[(i * K + k) * 3 + c] = static_cast<float>(sh_sigma * rng.normal());
+    for (int k = 1; k < K; ++k)
+      g.sh[(i * K + k) * 3 + c] = static_cast<float>(sh_sigma * rng.normal());
   }
 }
 
@@ -95,8 +95,9 @@ inline GaussianSet random_scene(const Camera& cam, int n, std::uint64_t seed, in
     // Footprint 1..6 px.
     const double px = rng.uniform(1.0, 6.0);
     const double base = std::log(px * z / k.fx);
-    add_gaussian(g, cam, {p, distinct_log_scales(rng, base - 0.3, base + 0.3, 0.1), random_rotation(rng),
-                          rng.uniform(opacity_lo, opacity_hi)},
+    add_gaussian(g, cam,
+                 {p, distinct_log_scales(rng, base - 0.3, base + 0.3, 0.1), random_rotation(rng),
+                  rng.uniform(opacity_lo, opacity_hi)},
                  rng);
   }
   return g;

@@ -24,12 +24,16 @@ Outcome run_tool(const std::string& args, const test::ScratchDir& dir) {
   return {rc, read_file_text(log).value_or("")};
 }
 
-std::string bin(const char* tool) { return (test::bin_dir() / tool).string(); }
+std::string bin(const char* tool) {
+  return (test::bin_dir() / tool).string();
+}
 
-void expect_clean_failure(const Outcome& o, const fs::path& output, std::initializer_list<const char*> needles) {
+void expect_clean_failure(const Outcome& o, const fs::path& output,
+                          std::initializer_list<const char*> needles) {
   INFO("stderr: " << o.err);
   CHECK(o.rc == 1);
-  for (const char* n : needles) CHECK_MESSAGE(o.err.find(n) != std::string::npos, "missing '" << n << "'");
+  for (const char* n : needles)
+    CHECK_MESSAGE(o.err.find(n) != std::string::npos, "missing '" << n << "'");
   CHECK_FALSE(fs::exists(output));
 }
 
@@ -48,7 +52,9 @@ TEST_CASE("tools/bad-input: missing input file") {
   test::make_neus_dataset(dir / "data");
   fs::remove(dir / "data" / "cameras_sphere.npz");
   // Without the npz the folder is not recognisable; forcing the format names the missing file.
-  const auto o = run_tool(bin("mvgsr-import") + " --format neus " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
+  const auto o = run_tool(bin("mvgsr-import") + " --format neus " + (dir / "data").string() +
+                              " -o " + (dir / "run").string(),
+                          dir);
   expect_clean_failure(o, dir / "run", {"cameras_sphere.npz", "does not exist"});
 }
 
@@ -59,7 +65,8 @@ TEST_CASE("tools/bad-input: truncated images.bin") {
   auto bytes = read_file_bytes(p).value();
   bytes.resize(bytes.size() / 2);
   REQUIRE(write_file_atomic(p, bytes));
-  const auto o = run_tool(bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
+  const auto o = run_tool(
+      bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
   expect_clean_failure(o, dir / "run", {"images.bin", "truncated"});
 }
 
@@ -70,8 +77,11 @@ TEST_CASE("tools/bad-input: wrong PLY property order") {
   g.resize(2);
   REQUIRE(write_gaussian_ply(dir / "in.ply", g));
   // Swap two property lines of the header: same size, different order.
-  replace_in_file(dir / "in.ply", "property float opacity\nproperty float scale_0\n", "property float scale_0\nproperty float opacity\n");
-  const auto o = run_tool(bin("mvgsr-convert") + " --strict-order " + (dir / "in.ply").string() + " " + (dir / "out.splat").string(), dir);
+  replace_in_file(dir / "in.ply", "property float opacity\nproperty float scale_0\n",
+                  "property float scale_0\nproperty float opacity\n");
+  const auto o = run_tool(bin("mvgsr-convert") + " --strict-order " + (dir / "in.ply").string() +
+                              " " + (dir / "out.splat").string(),
+                          dir);
   expect_clean_failure(o, dir / "out.splat", {"in.ply", "scale_0", "opacity"});
 }
 
@@ -94,7 +104,8 @@ TEST_CASE("tools/bad-input: NaN pose") {
   for (const auto& t : f) joined += (joined.empty() ? "" : " ") + t;
   s.replace(line + 1, end - line - 1, joined);
   REQUIRE(write_file_atomic(p, s));
-  const auto o = run_tool(bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
+  const auto o = run_tool(
+      bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
   expect_clean_failure(o, dir / "run", {"images.txt"});
   CHECK((o.err.find("NaN") != std::string::npos || o.err.find("finite") != std::string::npos));
 }
@@ -102,15 +113,18 @@ TEST_CASE("tools/bad-input: NaN pose") {
 TEST_CASE("tools/bad-input: image count differs from camera count") {
   test::ScratchDir dir("bad_count");
   test::make_neus_dataset(dir / "data", /*images=*/3, /*cameras=*/2);
-  const auto o = run_tool(bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
+  const auto o = run_tool(
+      bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
   expect_clean_failure(o, dir / "run", {"cameras_sphere.npz", "2 cameras", "3 images"});
 }
 
 TEST_CASE("tools/bad-input: unreadable image") {
   test::ScratchDir dir("bad_image");
   test::make_colmap_dataset(dir / "data", 4);
-  REQUIRE(write_file_atomic(dir / "data" / "images" / "002.png", std::string_view("\x89PNG garbage, not an image")));
-  const auto o = run_tool(bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
+  REQUIRE(write_file_atomic(dir / "data" / "images" / "002.png",
+                            std::string_view("\x89PNG garbage, not an image")));
+  const auto o = run_tool(
+      bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
   expect_clean_failure(o, dir / "run", {"002.png", "cannot decode"});
 }
 
@@ -118,7 +132,8 @@ TEST_CASE("tools/bad-input: mask of the wrong size") {
   test::ScratchDir dir("bad_mask");
   test::make_neus_dataset(dir / "data", 3, 3);
   REQUIRE(write_mask(dir / "data" / "mask" / "001.png", ImageU8(16, 16, 1)));
-  const auto o = run_tool(bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
+  const auto o = run_tool(
+      bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
   expect_clean_failure(o, dir / "run", {"001.png", "16x16", "32x24"});
 }
 
@@ -126,18 +141,22 @@ TEST_CASE("tools/bad-input: unknown camera model") {
   test::ScratchDir dir("bad_model");
   test::make_colmap_dataset(dir / "data", 4);
   replace_in_file(dir / "data" / "sparse" / "0" / "cameras.txt", "PINHOLE", "FOV");
-  const auto o = run_tool(bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
+  const auto o = run_tool(
+      bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
   expect_clean_failure(o, dir / "run", {"cameras.txt", "FOV"});
 }
 
 TEST_CASE("tools/bad-input: a failed re-import keeps the previous scene intact") {
   test::ScratchDir dir("bad_keep");
   test::make_colmap_dataset(dir / "data", 4);
-  REQUIRE(test::run_command(bin("mvgsr-import") + " -q " + (dir / "data").string() + " -o " + (dir / "run").string()) == 0);
+  REQUIRE(test::run_command(bin("mvgsr-import") + " -q " + (dir / "data").string() + " -o " +
+                            (dir / "run").string()) == 0);
   const auto before = read_file_text(dir / "run" / "scene" / "scene.json").value();
   REQUIRE(write_file_atomic(dir / "data" / "images" / "003.png", std::string_view("broken")));
-  const auto o = run_tool(bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
+  const auto o = run_tool(
+      bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string(), dir);
   CHECK(o.rc == 1);
   CHECK(read_file_text(dir / "run" / "scene" / "scene.json").value() == before);
-  for (const auto& e : fs::directory_iterator(dir / "run")) CHECK(e.path().filename().string().find(".tmp-") == std::string::npos);
+  for (const auto& e : fs::directory_iterator(dir / "run"))
+    CHECK(e.path().filename().string().find(".tmp-") == std::string::npos);
 }

@@ -26,9 +26,11 @@ inline Camera circle_camera(int i, int n, int w, int h) {
 }
 
 /// `dir/images/NNN.png` + `dir/sparse/0/*.txt|bin`.
-inline void make_colmap_dataset(const fs::path& dir, int n = 4, bool binary = false, int w = 32, int h = 24) {
+inline void make_colmap_dataset(const fs::path& dir, int n = 4, bool binary = false, int w = 32,
+                                int h = 24) {
   ColmapModel model;
-  model.cameras.push_back({CameraId(1), ColmapCameraModel::kPinhole, w, h, {0.9 * w, 0.9 * w, w / 2.0, h / 2.0}});
+  model.cameras.push_back(
+      {CameraId(1), ColmapCameraModel::kPinhole, w, h, {0.9 * w, 0.9 * w, w / 2.0, h / 2.0}});
   for (int i = 0; i < n; ++i) {
     const auto cam = circle_camera(i, n, w, h);
     ColmapImage im;
@@ -48,12 +50,15 @@ inline void make_colmap_dataset(const fs::path& dir, int n = 4, bool binary = fa
   p.rgb = {10, 20, 30};
   model.points.push_back(p);
   const auto sparse = dir / "sparse" / "0";
-  const auto written = binary ? write_colmap_model_bin(sparse, model) : write_colmap_model_txt(sparse, model);
+  const auto written =
+      binary ? write_colmap_model_bin(sparse, model) : write_colmap_model_txt(sparse, model);
   REQUIRE(written.has_value());
 }
 
-/// `dir/image/NNNNNN.png`, `dir/mask/NNN.png`, `dir/cameras_sphere.npz` (n cameras unless overridden).
-inline void make_neus_dataset(const fs::path& dir, int n_images = 3, int n_cameras = 3, int w = 32, int h = 24) {
+/// `dir/image/NNNNNN.png`, `dir/mask/NNN.png`, `dir/cameras_sphere.npz` (n cameras unless
+/// overridden).
+inline void make_neus_dataset(const fs::path& dir, int n_images = 3, int n_cameras = 3, int w = 32,
+                              int h = 24) {
   std::vector<NpzEntry> entries;
   for (int i = 0; i < n_cameras; ++i) {
     const auto cam = circle_camera(i, n_cameras, w, h);
@@ -62,8 +67,10 @@ inline void make_neus_dataset(const fs::path& dir, int n_images = 3, int n_camer
     std::vector<double> wm(world.data(), world.data() + 16), sm(16, 0.0);
     Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(wm.data()) = world;
     sm[0] = sm[5] = sm[10] = sm[15] = 1.0;
-    entries.push_back({"world_mat_" + std::to_string(i), encode_npy(wm, std::vector<std::size_t>{4, 4}, NpyDtype::kFloat64)});
-    entries.push_back({"scale_mat_" + std::to_string(i), encode_npy(sm, std::vector<std::size_t>{4, 4}, NpyDtype::kFloat64)});
+    entries.push_back({"world_mat_" + std::to_string(i),
+                       encode_npy(wm, std::vector<std::size_t>{4, 4}, NpyDtype::kFloat64)});
+    entries.push_back({"scale_mat_" + std::to_string(i),
+                       encode_npy(sm, std::vector<std::size_t>{4, 4}, NpyDtype::kFloat64)});
   }
   REQUIRE(write_npz(dir / "cameras_sphere.npz", entries, false));
   for (int i = 0; i < n_images; ++i) {

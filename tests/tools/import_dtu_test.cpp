@@ -12,7 +12,9 @@
 using namespace mvgsr;
 namespace fs = std::filesystem;
 
-TEST_CASE("tools/import: DTU scan24 imports with cameras facing the origin and masks on the projected centre") {
+TEST_CASE(
+    "tools/import: DTU scan24 imports with cameras facing the origin and masks on the projected "
+    "centre") {
   const auto dtu = test::dtu_scan24();
   if (!fs::exists(dtu / "cameras_sphere.npz")) {
     MESSAGE("DTU scan24 not found at " << dtu.string() << "; skipped");
@@ -48,8 +50,10 @@ TEST_CASE("tools/import: DTU scan24 imports with cameras facing the origin and m
     // Same projection as P · scale_mat (for 1600x1200) scaled to 400x300.
     Mat4 world = Mat4::Identity(), scale = Mat4::Identity();
     for (int k = 0; k < 16; ++k) {
-      world(k / 4, k % 4) = arrays.at("world_mat_" + std::to_string(i)).data[static_cast<std::size_t>(k)];
-      scale(k / 4, k % 4) = arrays.at("scale_mat_" + std::to_string(i)).data[static_cast<std::size_t>(k)];
+      world(k / 4, k % 4) =
+          arrays.at("world_mat_" + std::to_string(i)).data[static_cast<std::size_t>(k)];
+      scale(k / 4, k % 4) =
+          arrays.at("scale_mat_" + std::to_string(i)).data[static_cast<std::size_t>(k)];
     }
     const Mat4 P = world * scale;
     for (const Vec3& p : {Vec3(0, 0, 0), Vec3(0.3, -0.2, 0.1), Vec3(-0.5, 0.4, -0.3)}) {
@@ -69,7 +73,8 @@ TEST_CASE("tools/import: DTU scan24 imports with cameras facing the origin and m
           sx += x + 0.5;
           sy += y + 0.5;
           n += 1;
-          x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x + 1), y1 = std::max(y1, y + 1);
+          x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x + 1),
+          y1 = std::max(y1, y + 1);
         }
     REQUIRE(n > 0);
     const Vec3 centre = v.camera.project(Vec3::Zero());
@@ -79,9 +84,10 @@ TEST_CASE("tools/import: DTU scan24 imports with cameras facing the origin and m
     centre_outside_bbox += centre.x() < x0 || centre.x() > x1 || centre.y() < y0 || centre.y() > y1;
   }
   const double mean_centroid_err = sum_centroid_err / static_cast<double>(scene.views.size());
-  MESSAGE("max angle view-dir vs origin " << max_angle << " deg, mask-centroid error mean " << mean_centroid_err << " max "
-                                          << max_centroid_err << " px (400x300), max reprojection vs P*scale_mat "
-                                          << max_reproj << " px");
+  MESSAGE("max angle view-dir vs origin "
+          << max_angle << " deg, mask-centroid error mean " << mean_centroid_err << " max "
+          << max_centroid_err << " px (400x300), max reprojection vs P*scale_mat " << max_reproj
+          << " px");
   CHECK(max_angle < 20.0);
   // The house is not symmetric about the centre of its bounding sphere, so its mask centroid sits
   // off the projected centre by up to ~12 % of the width; the centre must still fall on the object.
@@ -98,7 +104,8 @@ TEST_CASE("tools/import: DTU scan24 imports with cameras facing the origin and m
     CHECK(nbrs[i].size() <= 8);
     for (const auto j : nbrs[i]) {
       CHECK(scene.view(j).split == Split::kTrain);
-      CHECK(scene.view(j).camera.view_dir_in_world().dot(scene.views[i].camera.view_dir_in_world()) >= std::cos(M_PI / 3) - 1e-12);
+      CHECK(scene.view(j).camera.view_dir_in_world().dot(
+                scene.views[i].camera.view_dir_in_world()) >= std::cos(M_PI / 3) - 1e-12);
     }
   }
 }
@@ -113,7 +120,8 @@ TEST_CASE("tools/import: the split is configurable") {
   o.downscale = 8;
   o.split.test_every = 5;
   o.split.test_offset = 0;
-  const auto s = tools::run_import(o, {.tool = "test", .progress_style = ProgressOptions::Style::kSilent});
+  const auto s =
+      tools::run_import(o, {.tool = "test", .progress_style = ProgressOptions::Style::kSilent});
   REQUIRE_MESSAGE(s, s.error().what());
   CHECK(s->test == 10);  // views 0, 5, ..., 45
   CHECK(s->train == 39);

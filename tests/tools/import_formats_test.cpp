@@ -11,7 +11,9 @@ using namespace mvgsr;
 namespace fs = std::filesystem;
 
 namespace {
-tools::ToolContext quiet_ctx() { return {.tool = "test", .progress_style = ProgressOptions::Style::kSilent}; }
+tools::ToolContext quiet_ctx() {
+  return {.tool = "test", .progress_style = ProgressOptions::Style::kSilent};
+}
 
 void check_same_cameras(const Scene& a, const Scene& b, double tol) {
   REQUIRE(a.views.size() == b.views.size());
@@ -96,7 +98,8 @@ TEST_CASE("tools/import: Blender camera_angle_x files and RGBA alpha masks") {
     for (int r = 0; r < 4; ++r) tm.push_back({m(r, 0), m(r, 1), m(r, 2), m(r, 3)});
     frames.push_back({{"file_path", "./r_" + std::to_string(i)}, {"transform_matrix", tm}});
   }
-  REQUIRE(write_json(dir / "transforms_train.json", Json{{"camera_angle_x", 2 * std::atan(0.5 / 0.9)}, {"frames", frames}}));
+  REQUIRE(write_json(dir / "transforms_train.json",
+                     Json{{"camera_angle_x", 2 * std::atan(0.5 / 0.9)}, {"frames", frames}}));
   tools::ImportOptions o;
   o.input = dir.path();
   o.run_dir = dir / "run";
@@ -108,7 +111,8 @@ TEST_CASE("tools/import: Blender camera_angle_x files and RGBA alpha masks") {
   CHECK(scene.views[0].name == "train_r_0");
   CHECK(scene.views[0].camera.intrinsics.fx == doctest::Approx(0.9 * w));
   CHECK(scene.views[0].has_object_mask);
-  const auto mask = read_mask(RunDir(dir / "run").scene().mask(MaskKind::kObject, "train_r_0")).value();
+  const auto mask =
+      read_mask(RunDir(dir / "run").scene().mask(MaskKind::kObject, "train_r_0")).value();
   CHECK(mask.at(6, 5) == 255);
   CHECK(mask.at(0, 0) == 0);
   // Cameras still look at the (normalised) origin region: the direction matches the source's.

@@ -1,3 +1,5 @@
+#include "mvgsr/tools/robustify.h"
+
 #include <doctest/doctest.h>
 
 #include <opencv2/imgcodecs.hpp>
@@ -6,13 +8,14 @@
 #include "fixtures.h"
 #include "mvgsr/core/fs.h"
 #include "mvgsr/tools/import.h"
-#include "mvgsr/tools/robustify.h"
 
 using namespace mvgsr;
 namespace fs = std::filesystem;
 
 namespace {
-tools::ToolContext quiet_ctx() { return {.tool = "test", .progress_style = ProgressOptions::Style::kSilent}; }
+tools::ToolContext quiet_ctx() {
+  return {.tool = "test", .progress_style = ProgressOptions::Style::kSilent};
+}
 
 fs::path imported(const test::ScratchDir& dir, int views = 16) {
   test::make_colmap_dataset(dir / "data", views, false, 64, 48);
@@ -24,11 +27,16 @@ fs::path imported(const test::ScratchDir& dir, int views = 16) {
 }
 }  // namespace
 
-TEST_CASE("tools/robustify: shapes on exactly round(r * train) views, test views untouched, masks cover the changes") {
+TEST_CASE(
+    "tools/robustify: shapes on exactly round(r * train) views, test views untouched, masks cover "
+    "the changes") {
   test::ScratchDir dir("rob");
   const auto clean = imported(dir);
   for (const double rate : {0.3, 1.0}) {
-    tools::RobustifyOptions o{.input_run = clean, .output_run = dir / ("r" + std::to_string(rate)), .rate = rate, .seed = 5};
+    tools::RobustifyOptions o{.input_run = clean,
+                              .output_run = dir / ("r" + std::to_string(rate)),
+                              .rate = rate,
+                              .seed = 5};
     const auto s = tools::run_robustify(o, quiet_ctx());
     REQUIRE_MESSAGE(s, s.error().what());
     CHECK(s->train_views == 14);  // 16 views, test views 7 and 15
@@ -44,11 +52,13 @@ TEST_CASE("tools/robustify: shapes on exactly round(r * train) views, test views
         continue;
       }
       REQUIRE(v.has_distractor_gt);
-      const auto m = read_mask(RunDir(o.output_run).scene().mask(MaskKind::kDistractorGt, v.name)).value();
+      const auto m =
+          read_mask(RunDir(o.output_run).scene().mask(MaskKind::kDistractorGt, v.name)).value();
       std::size_t outside = 0, masked = 0;
       for (int y = 0; y < a.height(); ++y)
         for (int x = 0; x < a.width(); ++x) {
-          const bool diff = a.at(x, y, 0) != b.at(x, y, 0) || a.at(x, y, 1) != b.at(x, y, 1) || a.at(x, y, 2) != b.at(x, y, 2);
+          const bool diff = a.at(x, y, 0) != b.at(x, y, 0) || a.at(x, y, 1) != b.at(x, y, 1) ||
+                            a.at(x, y, 2) != b.at(x, y, 2);
           outside += diff && !m.at(x, y);
           masked += m.at(x, y) != 0;
         }
@@ -63,7 +73,8 @@ TEST_CASE("tools/robustify: shapes on exactly round(r * train) views, test views
 TEST_CASE("tools/robustify: deterministic for a seed and thread count independent") {
   test::ScratchDir dir("rob_det");
   const auto clean = imported(dir, 10);
-  tools::RobustifyOptions o{.input_run = clean, .output_run = dir / "a", .rate = 0.8, .seed = 9, .threads = 1};
+  tools::RobustifyOptions o{
+      .input_run = clean, .output_run = dir / "a", .rate = 0.8, .seed = 9, .threads = 1};
   REQUIRE(tools::run_robustify(o, quiet_ctx()));
   o.output_run = dir / "b";
   o.threads = 2;
@@ -90,8 +101,12 @@ TEST_CASE("tools/robustify: sprites with alpha are pasted and masked") {
   cv::circle(rgba, cv::Point(6, 10), 5, cv::Scalar(0, 255, 0, 255), cv::FILLED);
   fs::create_directories(dir / "sprites");
   REQUIRE(cv::imwrite((dir / "sprites" / "ball.png").string(), rgba));
-  tools::RobustifyOptions o{.input_run = clean, .output_run = dir / "out", .rate = 1.0, .seed = 2,
-                            .mode = tools::DistractorMode::kSprites, .sprites = dir / "sprites"};
+  tools::RobustifyOptions o{.input_run = clean,
+                            .output_run = dir / "out",
+                            .rate = 1.0,
+                            .seed = 2,
+                            .mode = tools::DistractorMode::kSprites,
+                            .sprites = dir / "sprites"};
   const auto s = tools::run_robustify(o, quiet_ctx());
   REQUIRE_MESSAGE(s, s.error().what());
   CHECK(s->affected_views == 7);
@@ -99,7 +114,8 @@ TEST_CASE("tools/robustify: sprites with alpha are pasted and masked") {
   // Inside the mask the colour is the sprite's green.
   const auto scene = tools::load_scene(RunDir(o.output_run)).value();
   const auto& v = scene.views[0];
-  const auto m = read_mask(RunDir(o.output_run).scene().mask(MaskKind::kDistractorGt, v.name)).value();
+  const auto m =
+      read_mask(RunDir(o.output_run).scene().mask(MaskKind::kDistractorGt, v.name)).value();
   const auto img = read_image(RunDir(o.output_run).scene().image(v.name)).value().rgb;
   std::size_t green = 0, masked = 0;
   for (int y = 0; y < m.height(); ++y)

@@ -1,4 +1,5 @@
-// The committed sample is what its README says, and the demo chain runs on it with the real binaries.
+// The committed sample is what its README says, and the demo chain runs on it with the real
+// binaries.
 #include <doctest/doctest.h>
 
 #include "mvgsr/core/fs.h"
@@ -13,7 +14,9 @@ using namespace mvgsr;
 namespace fs = std::filesystem;
 
 namespace {
-std::string bin(const char* tool) { return (test::bin_dir() / tool).string(); }
+std::string bin(const char* tool) {
+  return (test::bin_dir() / tool).string();
+}
 }  // namespace
 
 namespace {
@@ -38,7 +41,8 @@ TEST_CASE("tools/sample: data/sample is reproduced by the command in data/README
   test::ScratchDir dir("sample_regen");
   const auto out = dir / "sample";
   REQUIRE(test::run_command(bin("mvgsr-synth") + " -q -o " + out.string() +
-                            " --seed 1 --views 32 --width 256 --height 192 --sparse-points 2000 --no-gt-maps --colmap-binary") == 0);
+                            " --seed 1 --views 32 --width 256 --height 192 --sparse-points 2000 "
+                            "--no-gt-maps --colmap-binary") == 0);
   const auto committed = test::source_dir() / "data" / "sample";
   for (const char* f : {"0000", "0013", "0031"}) {
     check_images_close(read_image(committed / "images" / (std::string(f) + ".png")).value().rgb,
@@ -57,20 +61,23 @@ TEST_CASE("tools/sample: data/sample is reproduced by the command in data/README
     CHECK((ca.images[i].cam_from_world().t - cb.images[i].cam_from_world().t).norm() < 1e-9);
   }
   // Point visibility sits on a depth threshold, so a few points may differ between machines.
-  CHECK(std::abs(static_cast<double>(ca.points.size()) - static_cast<double>(cb.points.size())) <= 0.01 * static_cast<double>(ca.points.size()));
+  CHECK(std::abs(static_cast<double>(ca.points.size()) - static_cast<double>(cb.points.size())) <=
+        0.01 * static_cast<double>(ca.points.size()));
   const auto a = read_mesh_ply(committed / "gt" / "mesh.ply").value();
   const auto b = read_mesh_ply(out / "gt" / "mesh.ply").value();
   REQUIRE(a.vertices.size() == b.vertices.size());
   CHECK(a.faces == b.faces);
   float worst = 0;
-  for (std::size_t i = 0; i < a.vertices.size(); ++i) worst = std::max(worst, (a.vertices[i] - b.vertices[i]).norm());
+  for (std::size_t i = 0; i < a.vertices.size(); ++i)
+    worst = std::max(worst, (a.vertices[i] - b.vertices[i]).norm());
   CHECK(worst < 1e-5f);
 }
 
 TEST_CASE("tools/sample: end to end with the real binaries — import, GT maps, robustify") {
   test::ScratchDir dir("sample_e2e");
   const auto sample = test::source_dir() / "data" / "sample";
-  REQUIRE(test::run_command(bin("mvgsr-import") + " -q " + sample.string() + " -o " + (dir / "clean").string()) == 0);
+  REQUIRE(test::run_command(bin("mvgsr-import") + " -q " + sample.string() + " -o " +
+                            (dir / "clean").string()) == 0);
   const RunDir clean(dir / "clean");
   const auto scene = tools::load_scene(clean).value();
   CHECK(scene.views.size() == 32);
@@ -97,10 +104,11 @@ TEST_CASE("tools/sample: end to end with the real binaries — import, GT maps, 
     }
     seen_twice += seen >= 2;
   }
-  MESSAGE(seen_twice << " of " << scene.points.size() << " sparse points match the GT depth in >= 2 views");
+  MESSAGE(seen_twice << " of " << scene.points.size()
+                     << " sparse points match the GT depth in >= 2 views");
   CHECK(static_cast<double>(seen_twice) / static_cast<double>(scene.points.size()) > 0.97);
-  REQUIRE(test::run_command(bin("mvgsr-robustify") + " -q " + (dir / "clean").string() + " -o " + (dir / "robust").string() +
-                            " --rate 0.5 --seed 1") == 0);
+  REQUIRE(test::run_command(bin("mvgsr-robustify") + " -q " + (dir / "clean").string() + " -o " +
+                            (dir / "robust").string() + " --rate 0.5 --seed 1") == 0);
   const auto manifest = read_manifest(RunDir(dir / "robust"), "scene").value();
   CHECK(manifest.summary["affected_views"].get<int>() == 14);
   CHECK(manifest.summary["object_coverage"].get<double>() > 0.02);

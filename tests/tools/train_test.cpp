@@ -1,6 +1,6 @@
-// Trainer behaviour on the sample scene at 64x48: learning, determinism, masks, checkpoints, SIGKILL.
+// Trainer behaviour on the sample scene at 64x48: learning, determinism, masks, checkpoints,
+// SIGKILL.
 #include <doctest/doctest.h>
-
 #include <unistd.h>
 
 #include <chrono>
@@ -18,7 +18,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-std::string bin(const char* tool) { return (test::bin_dir() / tool).string(); }
+std::string bin(const char* tool) {
+  return (test::bin_dir() / tool).string();
+}
 
 /// The sample imported at 64x48 once per test process (ctest runs test cases as parallel
 /// processes, so the folder is per process).
@@ -31,7 +33,8 @@ const fs::path& small_run() {
     o.input = test::source_dir() / "data" / "sample";
     o.run_dir = d;
     o.downscale = 4;
-    REQUIRE(tools::run_import(o, {.tool = "test", .progress_style = ProgressOptions::Style::kSilent}));
+    REQUIRE(
+        tools::run_import(o, {.tool = "test", .progress_style = ProgressOptions::Style::kSilent}));
     return d;
   }();
   return dir;
@@ -69,7 +72,8 @@ train::TrainOptions quick_options(int iterations) {
   return o;
 }
 
-GaussianSet train_for(Setup s, const train::TrainOptions& o, double* first_psnr = nullptr, double* last_psnr = nullptr) {
+GaussianSet train_for(Setup s, const train::TrainOptions& o, double* first_psnr = nullptr,
+                      double* last_psnr = nullptr) {
   auto t = train::Trainer::create(std::move(s.views), std::move(s.init), s.extent, o).value();
   double first = 0, last = 0;
   for (int i = 0; i < o.iterations; ++i) {
@@ -89,7 +93,8 @@ TEST_CASE("train/trainer: it learns the sample scene and densifies") {
   const auto setup = make_setup();
   const std::size_t n0 = setup.init.size();
   const auto model = train_for(setup, quick_options(200), &first, &last);
-  MESSAGE("train PSNR first 20 its " << first << " dB, last 20 its " << last << " dB; Gaussians " << n0 << " -> " << model.size());
+  MESSAGE("train PSNR first 20 its " << first << " dB, last 20 its " << last << " dB; Gaussians "
+                                     << n0 << " -> " << model.size());
   CHECK(last > first + 3.0);
   CHECK(model.size() != n0);
 }
@@ -139,16 +144,21 @@ TEST_CASE("train/trainer: pixels under an ignore mask give no gradient") {
   CHECK(train_for(base, o) == train_for(changed, o));
 }
 
-TEST_CASE("tools/train: SIGKILL then --resume gives the uninterrupted model and latest.ply is always whole") {
+TEST_CASE(
+    "tools/train: SIGKILL then --resume gives the uninterrupted model and latest.ply is always "
+    "whole") {
   test::ScratchDir dir("sigkill");
   const std::string run = small_run().string();
-  const std::string common = " -q --iterations 160 --checkpoint-every 40 --snapshot-every 20 --densify.from 20 --densify.every 20 "
-                             "--densify.until 160 --loss.normal-from 80 -j 2 --stage ";
+  const std::string common =
+      " -q --iterations 160 --checkpoint-every 40 --snapshot-every 20 --densify.from 20 "
+      "--densify.every 20 "
+      "--densify.until 160 --loss.normal-from 80 -j 2 --stage ";
   REQUIRE(test::run_command(bin("mvgsr-train") + " " + run + common + "straight") == 0);
   // Start the same run, kill it hard once a checkpoint exists, resume.
   const fs::path ckpts = small_run() / "killed" / "checkpoints";
   fs::remove_all(small_run() / "killed");
-  REQUIRE(test::run_command(bin("mvgsr-train") + " " + run + common + "killed & echo $! > " + (dir / "pid").string()) == 0);
+  REQUIRE(test::run_command(bin("mvgsr-train") + " " + run + common + "killed & echo $! > " +
+                            (dir / "pid").string()) == 0);
   const std::string pid = read_file_text(dir / "pid").value();
   bool killed = false;
   for (int wait = 0; wait < 600 && !killed; ++wait) {

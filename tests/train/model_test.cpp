@@ -1,10 +1,11 @@
+#include "mvgsr/train/model.h"
+
 #include <doctest/doctest.h>
 
 #include <cmath>
 
 #include "mvgsr/train/adam.h"
 #include "mvgsr/train/init.h"
-#include "mvgsr/train/model.h"
 
 using namespace mvgsr;
 using namespace mvgsr::train;
@@ -51,7 +52,8 @@ TEST_CASE("train/init: Gaussians at the points with scales from the 3 nearest ne
   std::vector<ScenePoint> pts;
   for (int x = 0; x < 5; ++x)
     for (int y = 0; y < 5; ++y)
-      for (int z = 0; z < 5; ++z) pts.push_back({Vec3(0.1 * x, 0.1 * y, 0.1 * z), Eigen::Vector3f(0.75f, 0.5f, 0.25f)});
+      for (int z = 0; z < 5; ++z)
+        pts.push_back({Vec3(0.1 * x, 0.1 * y, 0.1 * z), Eigen::Vector3f(0.75f, 0.5f, 0.25f)});
   const auto g = init_from_points(pts, {}).value();
   REQUIRE(g.size() == 125);
   const std::size_t centre = 2 * 25 + 2 * 5 + 2;
@@ -74,9 +76,11 @@ TEST_CASE("train/densify: clone, split and prune keep parameters and optimiser s
     g.opacity_logits[i] = 2.f;
     g.sh[3 * i] = static_cast<float>(10 * i);
   }
-  g.log_scales[3 * 1] = g.log_scales[3 * 1 + 1] = g.log_scales[3 * 1 + 2] = std::log(0.0005f);  // small: clone
-  g.log_scales[3 * 2] = g.log_scales[3 * 2 + 1] = g.log_scales[3 * 2 + 2] = std::log(0.05f);    // big: split
-  g.opacity_logits[3] = -8.f;                                                                    // transparent: prune
+  g.log_scales[3 * 1] = g.log_scales[3 * 1 + 1] = g.log_scales[3 * 1 + 2] =
+      std::log(0.0005f);  // small: clone
+  g.log_scales[3 * 2] = g.log_scales[3 * 2 + 1] = g.log_scales[3 * 2 + 2] =
+      std::log(0.05f);         // big: split
+  g.opacity_logits[3] = -8.f;  // transparent: prune
   auto s = make_train_state(g);
   for (std::size_t i = 0; i < 4; ++i) {
     s.denom[i] = 2;
@@ -92,7 +96,7 @@ TEST_CASE("train/densify: clone, split and prune keep parameters and optimiser s
   REQUIRE(s.size() == 5);
   CHECK(s.params.means[0] == 0.f);
   CHECK(s.params.means[3] == 1.f);
-  CHECK(s.sh.m[3] == 1.f);         // moments moved with Gaussian 1
+  CHECK(s.sh.m[3] == 1.f);          // moments moved with Gaussian 1
   CHECK(s.params.means[6] == 1.f);  // the clone sits on its parent
   CHECK(s.sh.m[6] == 0.f);          // with fresh state
   CHECK(s.params.sh[9] == 20.f);    // split children keep the colour of 2
@@ -100,5 +104,6 @@ TEST_CASE("train/densify: clone, split and prune keep parameters and optimiser s
   CHECK(s.grad_accum == std::vector<float>(5, 0.f));
   // Opacity reset clamps and clears the moments.
   reset_opacity(s, 0.01f);
-  for (std::size_t i = 0; i < s.size(); ++i) CHECK(1 / (1 + std::exp(-s.params.opacity_logits[i])) <= doctest::Approx(0.01f));
+  for (std::size_t i = 0; i < s.size(); ++i)
+    CHECK(1 / (1 + std::exp(-s.params.opacity_logits[i])) <= doctest::Approx(0.01f));
 }

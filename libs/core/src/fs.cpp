@@ -11,7 +11,9 @@
 namespace mvgsr {
 
 namespace {
-std::string errno_text() { return std::strerror(errno); }
+std::string errno_text() {
+  return std::strerror(errno);
+}
 
 fs::path make_temp_name(const fs::path& target) {
   static std::atomic<unsigned> counter{0};  // only makes temp names unique within a process
@@ -24,15 +26,18 @@ fs::path make_temp_name(const fs::path& target) {
 
 Result<std::vector<std::uint8_t>> read_file_bytes(const fs::path& path) {
   std::error_code ec;
-  if (!fs::exists(path, ec)) return fail(ErrorCode::kNotFound, path.string() + ": file does not exist");
-  if (fs::is_directory(path, ec)) return fail(ErrorCode::kIo, path.string() + ": is a directory, expected a file");
+  if (!fs::exists(path, ec))
+    return fail(ErrorCode::kNotFound, path.string() + ": file does not exist");
+  if (fs::is_directory(path, ec))
+    return fail(ErrorCode::kIo, path.string() + ": is a directory, expected a file");
   std::ifstream in(path, std::ios::binary);
   if (!in) return fail(ErrorCode::kIo, path.string() + ": cannot open: " + errno_text());
   in.seekg(0, std::ios::end);
   const auto size = static_cast<std::size_t>(in.tellg());
   in.seekg(0);
   std::vector<std::uint8_t> data(size);
-  if (size > 0 && !in.read(reinterpret_cast<char*>(data.data()), static_cast<std::streamsize>(size)))
+  if (size > 0 &&
+      !in.read(reinterpret_cast<char*>(data.data()), static_cast<std::streamsize>(size)))
     return fail(ErrorCode::kIo, path.string() + ": read failed");
   return data;
 }
@@ -94,7 +99,8 @@ Result<void> AtomicFile::write(std::string_view text) {
 
 Result<void> AtomicFile::commit() {
   MVGSR_CHECK(fd_ >= 0, "double commit");
-  if (::fsync(fd_) != 0) return fail(ErrorCode::kIo, target_.string() + ": fsync failed: " + errno_text());
+  if (::fsync(fd_) != 0)
+    return fail(ErrorCode::kIo, target_.string() + ": fsync failed: " + errno_text());
   ::close(fd_);
   fd_ = -1;
   if (::rename(temp_.c_str(), target_.c_str()) != 0)
@@ -110,7 +116,8 @@ Result<void> write_file_atomic(const fs::path& path, std::span<const std::uint8_
 }
 
 Result<void> write_file_atomic(const fs::path& path, std::string_view text) {
-  return write_file_atomic(path, std::span(reinterpret_cast<const std::uint8_t*>(text.data()), text.size()));
+  return write_file_atomic(
+      path, std::span(reinterpret_cast<const std::uint8_t*>(text.data()), text.size()));
 }
 
 fs::path temp_sibling(const fs::path& target) {
@@ -137,7 +144,8 @@ void remove_stale_temps(const fs::path& dir) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) return;
   for (const auto& entry : fs::directory_iterator(dir, ec)) {
-    if (entry.path().filename().string().find(".tmp-") != std::string::npos) fs::remove(entry.path(), ec);
+    if (entry.path().filename().string().find(".tmp-") != std::string::npos)
+      fs::remove(entry.path(), ec);
   }
 }
 
@@ -151,7 +159,9 @@ Result<StagingDir> StagingDir::create(const fs::path& target) {
   std::error_code ec;
   fs::remove_all(staging, ec);
   fs::create_directories(staging, ec);
-  if (ec) return fail(ErrorCode::kIo, staging.string() + ": cannot create staging folder: " + ec.message());
+  if (ec)
+    return fail(ErrorCode::kIo,
+                staging.string() + ": cannot create staging folder: " + ec.message());
   return StagingDir(target, std::move(staging));
 }
 
@@ -175,13 +185,16 @@ Result<void> StagingDir::commit() {
     old = make_temp_name(target_);
     old += ".old";
     fs::rename(target_, old, ec);
-    if (ec) return fail(ErrorCode::kIo, target_.string() + ": cannot move the previous output aside: " + ec.message());
+    if (ec)
+      return fail(ErrorCode::kIo,
+                  target_.string() + ": cannot move the previous output aside: " + ec.message());
   }
   fs::rename(staging_, target_, ec);
   if (ec) {
     std::error_code ec2;
     if (!old.empty()) fs::rename(old, target_, ec2);
-    return fail(ErrorCode::kIo, target_.string() + ": cannot move the new output in place: " + ec.message());
+    return fail(ErrorCode::kIo,
+                target_.string() + ": cannot move the new output in place: " + ec.message());
   }
   staging_.clear();
   if (!old.empty()) fs::remove_all(old, ec);

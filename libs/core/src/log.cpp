@@ -12,8 +12,12 @@ std::atomic<Level> g_level{Level::kInfo};
 std::mutex g_mutex;
 }  // namespace
 
-void set_level(Level l) { g_level.store(l); }
-Level level() { return g_level.load(); }
+void set_level(Level l) {
+  g_level.store(l);
+}
+Level level() {
+  return g_level.load();
+}
 
 void write(Level l, std::string_view message) {
   static constexpr const char* kTags[] = {"debug", "info", "warn", "error", ""};
@@ -21,8 +25,8 @@ void write(Level l, std::string_view message) {
   if (l == Level::kInfo)
     std::fprintf(stderr, "%.*s\n", static_cast<int>(message.size()), message.data());
   else
-    std::fprintf(stderr, "[%s] %.*s\n", kTags[static_cast<int>(l)], static_cast<int>(message.size()),
-                 message.data());
+    std::fprintf(stderr, "[%s] %.*s\n", kTags[static_cast<int>(l)],
+                 static_cast<int>(message.size()), message.data());
 }
 
 }  // namespace mvgsr::log

@@ -3,5 +3,7 @@
 #include <omp.h>
 
 namespace mvgsr {
-int hardware_threads() { return omp_get_num_procs() > 0 ? omp_get_num_procs() : 1; }
+int hardware_threads() {
+  return omp_get_num_procs() > 0 ? omp_get_num_procs() : 1;
+}
 }  // namespace mvgsr

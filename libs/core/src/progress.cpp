@@ -25,7 +25,8 @@ void append_json_line(const std::filesystem::path& path, const Json& line) {
 Progress::Progress(std::string stage, std::size_t total, ProgressOptions options)
     : stage_(std::move(stage)), total_(total), options_(std::move(options)) {
   using Style = ProgressOptions::Style;
-  bar_ = options_.style == Style::kBar || (options_.style == Style::kAuto && ::isatty(STDERR_FILENO));
+  bar_ =
+      options_.style == Style::kBar || (options_.style == Style::kAuto && ::isatty(STDERR_FILENO));
   start_ = std::chrono::steady_clock::now();
   last_emit_ = start_ - std::chrono::hours(1);
 }
@@ -40,7 +41,9 @@ double Progress::elapsed_s() const {
 
 void Progress::update(std::size_t done, std::string_view note, const Json& fields) {
   const auto now = std::chrono::steady_clock::now();
-  if (done < total_ && std::chrono::duration<double>(now - last_emit_).count() < options_.min_interval_s) return;
+  if (done < total_ &&
+      std::chrono::duration<double>(now - last_emit_).count() < options_.min_interval_s)
+    return;
   last_emit_ = now;
   emit(done, note, fields, false);
 }
@@ -53,8 +56,13 @@ void Progress::finish(std::string_view note) {
 
 void Progress::emit(std::size_t done, std::string_view note, const Json& fields, bool final_line) {
   const double t = elapsed_s();
-  Json line = {{"stage", stage_}, {"done", done}, {"total", total_}, {"elapsed_s", t},
-               {"unix_time", std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count()}};
+  Json line = {
+      {"stage", stage_},
+      {"done", done},
+      {"total", total_},
+      {"elapsed_s", t},
+      {"unix_time",
+       std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count()}};
   if (fields.is_object())
     for (const auto& [k, v] : fields.items()) line[k] = v;
   if (final_line) line["finished"] = true;
@@ -67,8 +75,8 @@ void Progress::emit(std::size_t done, std::string_view note, const Json& fields,
     const int fill = static_cast<int>(frac * kWidth);
     std::string bar(static_cast<std::size_t>(fill), '#');
     bar.resize(kWidth, '.');
-    std::fprintf(stderr, "\r\033[K%s [%s] %zu/%zu %.1fs %.*s", stage_.c_str(), bar.c_str(), done, total_, t,
-                 static_cast<int>(note.size()), note.data());
+    std::fprintf(stderr, "\r\033[K%s [%s] %zu/%zu %.1fs %.*s", stage_.c_str(), bar.c_str(), done,
+                 total_, t, static_cast<int>(note.size()), note.data());
     if (final_line) std::fputc('\n', stderr);
     std::fflush(stderr);
   } else {

@@ -8,13 +8,18 @@ namespace mvgsr {
 #define MVGSR_VERSION_STRING "0.0.0"
 #endif
 
-std::string_view mvgsr_version() { return MVGSR_VERSION_STRING; }
+std::string_view mvgsr_version() {
+  return MVGSR_VERSION_STRING;
+}
 
 std::filesystem::path SceneLayout::masks_dir(MaskKind kind) const {
   switch (kind) {
-    case MaskKind::kObject: return dir_ / "masks" / "object";
-    case MaskKind::kIgnoreUser: return dir_ / "masks" / "ignore";
-    case MaskKind::kDistractorGt: return dir_ / "masks" / "distractor_gt";
+    case MaskKind::kObject:
+      return dir_ / "masks" / "object";
+    case MaskKind::kIgnoreUser:
+      return dir_ / "masks" / "ignore";
+    case MaskKind::kDistractorGt:
+      return dir_ / "masks" / "distractor_gt";
   }
   return dir_ / "masks";
 }

@@ -13,7 +13,8 @@ Intrinsics Intrinsics::resized(int w, int h) const {
 
 Result<void> Intrinsics::validate() const {
   if (width <= 0 || height <= 0)
-    return fail(ErrorCode::kParse, "image size " + std::to_string(width) + "x" + std::to_string(height) + " is not positive");
+    return fail(ErrorCode::kParse, "image size " + std::to_string(width) + "x" +
+                                       std::to_string(height) + " is not positive");
   if (!(std::isfinite(fx) && std::isfinite(fy) && std::isfinite(cx) && std::isfinite(cy)))
     return fail(ErrorCode::kParse, "intrinsics contain NaN or infinity");
   if (fx <= 0 || fy <= 0) return fail(ErrorCode::kParse, "focal length must be positive");
@@ -66,7 +67,8 @@ Rigid3 look_at(const Vec3& eye, const Vec3& target, const Vec3& up) {
 Result<Camera> decompose_projection(const Mat34& P, int width, int height) {
   if (!P.allFinite()) return fail(ErrorCode::kParse, "projection matrix contains NaN or infinity");
   const Mat3 M = P.leftCols<3>();
-  if (std::abs(M.determinant()) < 1e-12) return fail(ErrorCode::kParse, "projection matrix is singular");
+  if (std::abs(M.determinant()) < 1e-12)
+    return fail(ErrorCode::kParse, "projection matrix is singular");
   // RQ decomposition of M = K R via QR of the row-reversed transpose.
   Mat3 flip;
   flip << 0, 0, 1, 0, 1, 0, 1, 0, 0;

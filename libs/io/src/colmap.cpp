@@ -6,14 +6,13 @@
 #include <climits>
 #include <cmath>
 #include <cstring>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include <span>
 #include <system_error>
 #include <unordered_map>
 #include <unordered_set>
-
-#include <opencv2/calib3d.hpp>
-#include <opencv2/core.hpp>
-#include <opencv2/imgproc.hpp>
 
 #include "mvgsr/core/check.h"
 #include "mvgsr/core/fs.h"
@@ -49,13 +48,16 @@ std::string image_label(const ColmapImage& image) {
 // --- model equality ------------------------------------------------------------------------
 
 bool ColmapImage::operator==(const ColmapImage& other) const {
-  return id == other.id && cam_from_world_rotation.coeffs() == other.cam_from_world_rotation.coeffs() &&
-         cam_from_world_translation == other.cam_from_world_translation && camera_id == other.camera_id &&
-         name == other.name && points2d == other.points2d && point3d_ids == other.point3d_ids;
+  return id == other.id &&
+         cam_from_world_rotation.coeffs() == other.cam_from_world_rotation.coeffs() &&
+         cam_from_world_translation == other.cam_from_world_translation &&
+         camera_id == other.camera_id && name == other.name && points2d == other.points2d &&
+         point3d_ids == other.point3d_ids;
 }
 
 bool ColmapPoint3D::operator==(const ColmapPoint3D& other) const {
-  return id == other.id && xyz == other.xyz && rgb == other.rgb && error == other.error && track == other.track;
+  return id == other.id && xyz == other.xyz && rgb == other.rgb && error == other.error &&
+         track == other.track;
 }
 
 // --- camera models -------------------------------------------------------------------------
@@ -63,13 +65,21 @@ bool ColmapPoint3D::operator==(const ColmapPoint3D& other) const {
 namespace {
 
 constexpr std::array<ColmapCameraModel, 5> kSupportedModels = {
-    ColmapCameraModel::kSimplePinhole, ColmapCameraModel::kPinhole, ColmapCameraModel::kSimpleRadial,
-    ColmapCameraModel::kRadial, ColmapCameraModel::kOpenCV};
+    ColmapCameraModel::kSimplePinhole, ColmapCameraModel::kPinhole,
+    ColmapCameraModel::kSimpleRadial, ColmapCameraModel::kRadial, ColmapCameraModel::kOpenCV};
 
 /// COLMAP 3.8's full model list (src/base/camera_models.h), so errors can name what a file holds.
-constexpr std::array<std::string_view, 11> kColmapModelNames = {
-    "SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL", "OPENCV", "OPENCV_FISHEYE",
-    "FULL_OPENCV", "FOV", "SIMPLE_RADIAL_FISHEYE", "RADIAL_FISHEYE", "THIN_PRISM_FISHEYE"};
+constexpr std::array<std::string_view, 11> kColmapModelNames = {"SIMPLE_PINHOLE",
+                                                                "PINHOLE",
+                                                                "SIMPLE_RADIAL",
+                                                                "RADIAL",
+                                                                "OPENCV",
+                                                                "OPENCV_FISHEYE",
+                                                                "FULL_OPENCV",
+                                                                "FOV",
+                                                                "SIMPLE_RADIAL_FISHEYE",
+                                                                "RADIAL_FISHEYE",
+                                                                "THIN_PRISM_FISHEYE"};
 
 std::string supported_list() {
   std::string s;
@@ -84,11 +94,15 @@ std::string supported_list() {
 
 int colmap_param_count(ColmapCameraModel model) {
   switch (model) {
-    case ColmapCameraModel::kSimplePinhole: return 3;
+    case ColmapCameraModel::kSimplePinhole:
+      return 3;
     case ColmapCameraModel::kPinhole:
-    case ColmapCameraModel::kSimpleRadial: return 4;
-    case ColmapCameraModel::kRadial: return 5;
-    case ColmapCameraModel::kOpenCV: return 8;
+    case ColmapCameraModel::kSimpleRadial:
+      return 4;
+    case ColmapCameraModel::kRadial:
+      return 5;
+    case ColmapCameraModel::kOpenCV:
+      return 8;
   }
   MVGSR_CHECK(false, "invalid ColmapCameraModel");
   return 0;
@@ -96,7 +110,8 @@ int colmap_param_count(ColmapCameraModel model) {
 
 std::string_view colmap_model_name(ColmapCameraModel model) {
   const int id = static_cast<int>(model);
-  MVGSR_CHECK(id >= 0 && id < static_cast<int>(kSupportedModels.size()), "invalid ColmapCameraModel");
+  MVGSR_CHECK(id >= 0 && id < static_cast<int>(kSupportedModels.size()),
+              "invalid ColmapCameraModel");
   return kColmapModelNames[static_cast<std::size_t>(id)];
 }
 
@@ -105,20 +120,23 @@ Result<ColmapCameraModel> colmap_model_from_name(std::string_view name) {
     if (colmap_model_name(m) == name) return m;
   for (std::size_t id = kSupportedModels.size(); id < kColmapModelNames.size(); ++id)
     if (kColmapModelNames[id] == name)
-      return fail(ErrorCode::kUnsupported, "unsupported camera model " + std::string(name) + " (COLMAP model id " +
-                                               std::to_string(id) + "; mvgsr supports " + supported_list() + ")");
-  return fail(ErrorCode::kUnsupported,
-              "unknown camera model " + std::string(name) + " (mvgsr supports " + supported_list() + ")");
+      return fail(ErrorCode::kUnsupported, "unsupported camera model " + std::string(name) +
+                                               " (COLMAP model id " + std::to_string(id) +
+                                               "; mvgsr supports " + supported_list() + ")");
+  return fail(ErrorCode::kUnsupported, "unknown camera model " + std::string(name) +
+                                           " (mvgsr supports " + supported_list() + ")");
 }
 
 Result<ColmapCameraModel> colmap_model_from_id(int id) {
-  if (id >= 0 && id < static_cast<int>(kSupportedModels.size())) return static_cast<ColmapCameraModel>(id);
+  if (id >= 0 && id < static_cast<int>(kSupportedModels.size()))
+    return static_cast<ColmapCameraModel>(id);
   if (id >= 0 && id < static_cast<int>(kColmapModelNames.size()))
-    return fail(ErrorCode::kUnsupported, "unsupported camera model id " + std::to_string(id) + " (" +
-                                             std::string(kColmapModelNames[static_cast<std::size_t>(id)]) +
-                                             "; mvgsr supports " + supported_list() + ")");
-  return fail(ErrorCode::kUnsupported,
-              "unknown camera model id " + std::to_string(id) + " (mvgsr supports " + supported_list() + ")");
+    return fail(ErrorCode::kUnsupported,
+                "unsupported camera model id " + std::to_string(id) + " (" +
+                    std::string(kColmapModelNames[static_cast<std::size_t>(id)]) +
+                    "; mvgsr supports " + supported_list() + ")");
+  return fail(ErrorCode::kUnsupported, "unknown camera model id " + std::to_string(id) +
+                                           " (mvgsr supports " + supported_list() + ")");
 }
 
 Intrinsics pinhole_intrinsics(const ColmapCamera& camera) {
@@ -128,9 +146,11 @@ Intrinsics pinhole_intrinsics(const ColmapCamera& camera) {
   switch (camera.model) {
     case ColmapCameraModel::kSimplePinhole:
     case ColmapCameraModel::kSimpleRadial:
-    case ColmapCameraModel::kRadial: return {camera.width, camera.height, p[0], p[0], p[1], p[2]};
+    case ColmapCameraModel::kRadial:
+      return {camera.width, camera.height, p[0], p[0], p[1], p[2]};
     case ColmapCameraModel::kPinhole:
-    case ColmapCameraModel::kOpenCV: return {camera.width, camera.height, p[0], p[1], p[2], p[3]};
+    case ColmapCameraModel::kOpenCV:
+      return {camera.width, camera.height, p[0], p[1], p[2], p[3]};
   }
   MVGSR_CHECK(false, "invalid ColmapCameraModel");
   return {};
@@ -143,10 +163,14 @@ std::array<double, 4> opencv_distortion(const ColmapCamera& camera) {
   const auto& p = camera.params;
   switch (camera.model) {
     case ColmapCameraModel::kSimplePinhole:
-    case ColmapCameraModel::kPinhole: return {0, 0, 0, 0};
-    case ColmapCameraModel::kSimpleRadial: return {p[3], 0, 0, 0};
-    case ColmapCameraModel::kRadial: return {p[3], p[4], 0, 0};
-    case ColmapCameraModel::kOpenCV: return {p[4], p[5], p[6], p[7]};
+    case ColmapCameraModel::kPinhole:
+      return {0, 0, 0, 0};
+    case ColmapCameraModel::kSimpleRadial:
+      return {p[3], 0, 0, 0};
+    case ColmapCameraModel::kRadial:
+      return {p[3], p[4], 0, 0};
+    case ColmapCameraModel::kOpenCV:
+      return {p[4], p[5], p[6], p[7]};
   }
   MVGSR_CHECK(false, "invalid ColmapCameraModel");
   return {};
@@ -155,8 +179,11 @@ std::array<double, 4> opencv_distortion(const ColmapCamera& camera) {
 }  // namespace
 
 bool is_pinhole(const ColmapCamera& camera) {
-  if (camera.model == ColmapCameraModel::kSimplePinhole || camera.model == ColmapCameraModel::kPinhole) return true;
-  if (camera.params.size() != static_cast<std::size_t>(colmap_param_count(camera.model))) return false;
+  if (camera.model == ColmapCameraModel::kSimplePinhole ||
+      camera.model == ColmapCameraModel::kPinhole)
+    return true;
+  if (camera.params.size() != static_cast<std::size_t>(colmap_param_count(camera.model)))
+    return false;
   const auto d = opencv_distortion(camera);
   return std::all_of(d.begin(), d.end(), [](double v) { return v == 0.0; });
 }
@@ -165,17 +192,19 @@ Result<void> validate_colmap_camera(const ColmapCamera& camera) {
   const std::string what = "camera " + std::to_string(camera.id.value());
   const int model_id = static_cast<int>(camera.model);
   if (model_id < 0 || model_id >= static_cast<int>(kSupportedModels.size()))
-    return fail(ErrorCode::kUnsupported, what + ": invalid camera model id " + std::to_string(model_id));
+    return fail(ErrorCode::kUnsupported,
+                what + ": invalid camera model id " + std::to_string(model_id));
   if (camera.width <= 0 || camera.height <= 0)
     return fail(ErrorCode::kParse, what + ": image size " + std::to_string(camera.width) + "x" +
                                        std::to_string(camera.height) + " is not positive");
   const int expected = colmap_param_count(camera.model);
   if (camera.params.size() != static_cast<std::size_t>(expected))
-    return fail(ErrorCode::kParse, what + " (" + std::string(colmap_model_name(camera.model)) + ") needs " +
-                                       std::to_string(expected) + " parameters, got " +
+    return fail(ErrorCode::kParse, what + " (" + std::string(colmap_model_name(camera.model)) +
+                                       ") needs " + std::to_string(expected) + " parameters, got " +
                                        std::to_string(camera.params.size()));
   for (const double v : camera.params)
-    if (!std::isfinite(v)) return fail(ErrorCode::kParse, what + ": parameters contain NaN or infinity");
+    if (!std::isfinite(v))
+      return fail(ErrorCode::kParse, what + ": parameters contain NaN or infinity");
   return ok();
 }
 
@@ -188,14 +217,16 @@ Result<void> check_image_values(const ColmapImage& image) {
   if (!q.coeffs().allFinite() || !image.cam_from_world_translation.allFinite())
     return fail(ErrorCode::kParse, image_label(image) + ": pose contains NaN or infinity");
   if (!(q.coeffs().norm() > 0.0))
-    return fail(ErrorCode::kParse, image_label(image) + ": quaternion has zero norm and cannot be normalised");
+    return fail(ErrorCode::kParse,
+                image_label(image) + ": quaternion has zero norm and cannot be normalised");
   if (image.points2d.size() != image.point3d_ids.size())
-    return fail(ErrorCode::kInconsistent, image_label(image) + ": " + std::to_string(image.points2d.size()) +
-                                              " points2d but " + std::to_string(image.point3d_ids.size()) +
-                                              " point3d_ids");
+    return fail(ErrorCode::kInconsistent,
+                image_label(image) + ": " + std::to_string(image.points2d.size()) +
+                    " points2d but " + std::to_string(image.point3d_ids.size()) + " point3d_ids");
   for (std::size_t i = 0; i < image.points2d.size(); ++i)
     if (!image.points2d[i].allFinite())
-      return fail(ErrorCode::kParse, image_label(image) + ": point2D " + std::to_string(i) + " is not finite");
+      return fail(ErrorCode::kParse,
+                  image_label(image) + ": point2D " + std::to_string(i) + " is not finite");
   return ok();
 }
 
@@ -209,7 +240,9 @@ Result<void> check_point_values(const ColmapPoint3D& point) {
 }
 
 /// Prefixes an error's message with a file label ("…/images.bin: image 3 …").
-Error in_file(const Error& e, const std::string& file) { return Error(e.code(), file + ": " + e.message()); }
+Error in_file(const Error& e, const std::string& file) {
+  return Error(e.code(), file + ": " + e.message());
+}
 
 /// Cross-file consistency; value checks of each record are done by the readers (with offsets or
 /// line numbers) and here again for in-memory models.
@@ -228,9 +261,10 @@ Result<void> check_model(const ColmapModel& model, const FileLabels& files) {
       return fail(ErrorCode::kInconsistent,
                   files.images + ": duplicate image id " + std::to_string(image.id.value()));
     if (!camera_ids.contains(image.camera_id))
-      return fail(ErrorCode::kInconsistent, files.images + ": " + image_label(image) + " refers to camera " +
-                                                std::to_string(image.camera_id.value()) + ", which is not in " +
-                                                files.cameras);
+      return fail(ErrorCode::kInconsistent, files.images + ": " + image_label(image) +
+                                                " refers to camera " +
+                                                std::to_string(image.camera_id.value()) +
+                                                ", which is not in " + files.cameras);
   }
   std::unordered_set<Point3DId> point_ids;
   for (const auto& point : model.points) {
@@ -241,21 +275,24 @@ Result<void> check_model(const ColmapModel& model, const FileLabels& files) {
     for (const auto& el : point.track) {
       const auto it = image_points.find(el.image_id);
       if (it == image_points.end())
-        return fail(ErrorCode::kInconsistent, files.points + ": point3D " + std::to_string(point.id.value()) +
-                                                  " is observed in image " + std::to_string(el.image_id.value()) +
-                                                  ", which is not in " + files.images);
+        return fail(ErrorCode::kInconsistent,
+                    files.points + ": point3D " + std::to_string(point.id.value()) +
+                        " is observed in image " + std::to_string(el.image_id.value()) +
+                        ", which is not in " + files.images);
       if (el.point2d_idx >= it->second)
         return fail(ErrorCode::kInconsistent,
-                    files.points + ": point3D " + std::to_string(point.id.value()) + " is observed as point2D " +
-                        std::to_string(el.point2d_idx) + " of image " + std::to_string(el.image_id.value()) +
-                        ", which has only " + std::to_string(it->second) + " points2D");
+                    files.points + ": point3D " + std::to_string(point.id.value()) +
+                        " is observed as point2D " + std::to_string(el.point2d_idx) + " of image " +
+                        std::to_string(el.image_id.value()) + ", which has only " +
+                        std::to_string(it->second) + " points2D");
     }
   }
   for (const auto& image : model.images)
     for (const auto pid : image.point3d_ids)
       if (pid != kInvalidPoint3DId && !point_ids.contains(pid))
-        return fail(ErrorCode::kInconsistent, files.images + ": " + image_label(image) + " refers to point3D " +
-                                                  std::to_string(pid.value()) + ", which is not in " + files.points);
+        return fail(ErrorCode::kInconsistent,
+                    files.images + ": " + image_label(image) + " refers to point3D " +
+                        std::to_string(pid.value()) + ", which is not in " + files.points);
   return ok();
 }
 
@@ -272,7 +309,8 @@ namespace {
 /// Little-endian cursor over a file's bytes; every read is bounds-checked.
 class ByteReader {
  public:
-  ByteReader(std::span<const std::uint8_t> data, std::string file) : data_(data), file_(std::move(file)) {}
+  ByteReader(std::span<const std::uint8_t> data, std::string file)
+      : data_(data), file_(std::move(file)) {}
 
   [[nodiscard]] std::size_t offset() const { return pos_; }
   [[nodiscard]] std::size_t remaining() const { return data_.size() - pos_; }
@@ -280,8 +318,9 @@ class ByteReader {
 
   [[nodiscard]] Result<void> need(std::size_t n) const {
     if (remaining() < n)
-      return fail(ErrorCode::kParse, file_ + ": truncated: expected " + std::to_string(n) + " more bytes at offset " +
-                                         std::to_string(pos_) + ", file ends at " + std::to_string(data_.size()));
+      return fail(ErrorCode::kParse, file_ + ": truncated: expected " + std::to_string(n) +
+                                         " more bytes at offset " + std::to_string(pos_) +
+                                         ", file ends at " + std::to_string(data_.size()));
     return ok();
   }
 
@@ -289,7 +328,8 @@ class ByteReader {
   Result<std::uint64_t> read_uint(std::size_t bytes) {
     MVGSR_TRY_VOID(need(bytes));
     std::uint64_t v = 0;
-    for (std::size_t i = 0; i < bytes; ++i) v |= static_cast<std::uint64_t>(data_[pos_ + i]) << (8 * i);
+    for (std::size_t i = 0; i < bytes; ++i)
+      v |= static_cast<std::uint64_t>(data_[pos_ + i]) << (8 * i);
     pos_ += bytes;
     return v;
   }
@@ -304,8 +344,9 @@ class ByteReader {
     const auto begin = data_.begin() + static_cast<std::ptrdiff_t>(pos_);
     const auto end = std::find(begin, data_.end(), std::uint8_t{0});
     if (end == data_.end())
-      return fail(ErrorCode::kParse, file_ + ": truncated: expected a null-terminated image name at offset " +
-                                         std::to_string(pos_) + ", file ends at " + std::to_string(data_.size()));
+      return fail(ErrorCode::kParse,
+                  file_ + ": truncated: expected a null-terminated image name at offset " +
+                      std::to_string(pos_) + ", file ends at " + std::to_string(data_.size()));
     std::string s(begin, end);
     pos_ += s.size() + 1;
     return s;
@@ -319,9 +360,10 @@ class ByteReader {
       const std::string needed_text = n > UINT64_MAX / min_record_bytes
                                           ? std::string("more than 2^64")
                                           : std::to_string(n * min_record_bytes);
-      return fail(ErrorCode::kParse, file_ + ": truncated: expected " + needed_text + " more bytes at offset " +
-                                         std::to_string(pos_) + " for " + std::to_string(n) +
-                                         " records, file ends at " + std::to_string(data_.size()));
+      return fail(ErrorCode::kParse, file_ + ": truncated: expected " + needed_text +
+                                         " more bytes at offset " + std::to_string(pos_) + " for " +
+                                         std::to_string(n) + " records, file ends at " +
+                                         std::to_string(data_.size()));
     }
     return n;
   }
@@ -329,7 +371,8 @@ class ByteReader {
   Result<void> expect_end() const {
     if (remaining() != 0)
       return fail(ErrorCode::kParse, file_ + ": " + std::to_string(remaining()) +
-                                         " unexpected trailing bytes at offset " + std::to_string(pos_));
+                                         " unexpected trailing bytes at offset " +
+                                         std::to_string(pos_));
     return ok();
   }
 
@@ -343,7 +386,8 @@ class ByteReader {
 class ByteWriter {
  public:
   void uint(std::uint64_t v, std::size_t bytes) {
-    for (std::size_t i = 0; i < bytes; ++i) bytes_.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
+    for (std::size_t i = 0; i < bytes; ++i)
+      bytes_.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
   }
   void u8(std::uint8_t v) { bytes_.push_back(v); }
   void u32(std::uint32_t v) { uint(v, 4); }
@@ -362,15 +406,16 @@ class ByteWriter {
 
 /// Prefixes an error with the file and the offset of the record it is about.
 Error at_record(const Error& e, const std::string& file, std::size_t offset) {
-  return Error(e.code(), file + ": record at offset " + std::to_string(offset) + ": " + e.message());
+  return Error(e.code(),
+               file + ": record at offset " + std::to_string(offset) + ": " + e.message());
 }
 
 Result<int> image_dimension(ByteReader& in, const std::string& what) {
   const std::size_t at = in.offset();
   const std::uint64_t v = MVGSR_TRY(in.u64());
   if (v == 0 || v > static_cast<std::uint64_t>(INT_MAX))
-    return fail(ErrorCode::kParse, in.file() + ": " + what + " " + std::to_string(v) + " at offset " +
-                                       std::to_string(at) + " is out of range");
+    return fail(ErrorCode::kParse, in.file() + ": " + what + " " + std::to_string(v) +
+                                       " at offset " + std::to_string(at) + " is out of range");
   return static_cast<int>(v);
 }
 
@@ -389,7 +434,8 @@ Result<std::vector<ColmapCamera>> read_cameras_bin(const fs::path& path) {
     const int model_id = MVGSR_TRY(in.i32());
     auto model = colmap_model_from_id(model_id);
     if (!model)
-      return fail(ErrorCode::kUnsupported, in.file() + ": " + what + " (offset " + std::to_string(model_at) +
+      return fail(ErrorCode::kUnsupported, in.file() + ": " + what + " (offset " +
+                                               std::to_string(model_at) +
                                                "): " + model.error().message());
     camera.model = *model;
     camera.width = MVGSR_TRY(image_dimension(in, what + " width"));
@@ -430,7 +476,8 @@ Result<std::vector<ColmapImage>> read_images_bin(const fs::path& path) {
       image.points2d[j].y() = MVGSR_TRY(in.f64());
       image.point3d_ids[j] = Point3DId(MVGSR_TRY(in.u64()));  // int64 -1 reads as kInvalidPoint3DId
     }
-    if (auto r = check_image_values(image); !r) return fail(at_record(r.error(), in.file(), record_at));
+    if (auto r = check_image_values(image); !r)
+      return fail(at_record(r.error(), in.file(), record_at));
     images.push_back(std::move(image));
   }
   MVGSR_TRY_VOID(in.expect_end());
@@ -457,7 +504,8 @@ Result<std::vector<ColmapPoint3D>> read_points_bin(const fs::path& path) {
       el.image_id = ImageId(MVGSR_TRY(in.u32()));
       el.point2d_idx = MVGSR_TRY(in.u32());
     }
-    if (auto r = check_point_values(point); !r) return fail(at_record(r.error(), in.file(), record_at));
+    if (auto r = check_point_values(point); !r)
+      return fail(at_record(r.error(), in.file(), record_at));
     points.push_back(std::move(point));
   }
   MVGSR_TRY_VOID(in.expect_end());
@@ -519,7 +567,9 @@ std::vector<std::uint8_t> points_bin(const std::vector<ColmapPoint3D>& points) {
 
 // --- text files ----------------------------------------------------------------------------
 
-bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; }
+bool is_space(char c) {
+  return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f';
+}
 
 std::string_view trim(std::string_view s) {
   while (!s.empty() && is_space(s.front())) s.remove_prefix(1);
@@ -566,7 +616,8 @@ class TextFile {
     const auto l = line(i);
     return l.empty() || l.front() == '#';
   }
-  [[nodiscard]] tl::unexpected<Error> error(std::size_t i, ErrorCode code, const std::string& message) const {
+  [[nodiscard]] tl::unexpected<Error> error(std::size_t i, ErrorCode code,
+                                            const std::string& message) const {
     return fail(code, path_ + " line " + std::to_string(i + 1) + ": " + message);
   }
 
@@ -583,24 +634,30 @@ Result<T> parse_int(std::string_view field, std::string_view name) {
   T v{};
   const auto [ptr, ec] = std::from_chars(field.data(), field.data() + field.size(), v);
   if (ec == std::errc::result_out_of_range)
-    return fail(ErrorCode::kParse, std::string(name) + " '" + std::string(field) + "' is out of range");
+    return fail(ErrorCode::kParse,
+                std::string(name) + " '" + std::string(field) + "' is out of range");
   if (ec != std::errc() || ptr != field.data() + field.size())
-    return fail(ErrorCode::kParse, std::string(name) + " '" + std::string(field) + "' is not an integer");
+    return fail(ErrorCode::kParse,
+                std::string(name) + " '" + std::string(field) + "' is not an integer");
   return v;
 }
 
 Result<double> parse_double(std::string_view field, std::string_view name) {
   // from_chars rejects a leading '+', which strtod/stold (COLMAP's parsers) accept.
   std::string_view digits = field;
-  if (digits.size() > 1 && digits.front() == '+' && digits[1] != '-' && digits[1] != '+') digits.remove_prefix(1);
+  if (digits.size() > 1 && digits.front() == '+' && digits[1] != '-' && digits[1] != '+')
+    digits.remove_prefix(1);
   double v = 0;
   const auto [ptr, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), v);
   if (ec == std::errc::result_out_of_range)
-    return fail(ErrorCode::kParse, std::string(name) + " '" + std::string(field) + "' is out of range for a double");
+    return fail(ErrorCode::kParse,
+                std::string(name) + " '" + std::string(field) + "' is out of range for a double");
   if (ec != std::errc() || ptr != digits.data() + digits.size())
-    return fail(ErrorCode::kParse, std::string(name) + " '" + std::string(field) + "' is not a number");
+    return fail(ErrorCode::kParse,
+                std::string(name) + " '" + std::string(field) + "' is not a number");
   if (!std::isfinite(v))
-    return fail(ErrorCode::kParse, std::string(name) + " '" + std::string(field) + "' is not a finite number");
+    return fail(ErrorCode::kParse,
+                std::string(name) + " '" + std::string(field) + "' is not a finite number");
   return v;
 }
 
@@ -618,16 +675,19 @@ Result<std::vector<ColmapCamera>> read_cameras_txt(const fs::path& path) {
     if (file.skippable(i)) continue;
     const auto f = split_fields(file.line(i));
     if (f.size() < 4)
-      return file.error(i, ErrorCode::kParse, "expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[], got " +
-                                                  std::to_string(f.size()) + " fields");
+      return file.error(i, ErrorCode::kParse,
+                        "expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[], got " +
+                            std::to_string(f.size()) + " fields");
     ColmapCamera camera;
     camera.id = CameraId(MVGSR_TRY(field(file, i, parse_int<std::uint32_t>(f[0], "CAMERA_ID"))));
     camera.model = MVGSR_TRY(field(file, i, colmap_model_from_name(f[1])));
     camera.width = MVGSR_TRY(field(file, i, parse_int<int>(f[2], "WIDTH")));
     camera.height = MVGSR_TRY(field(file, i, parse_int<int>(f[3], "HEIGHT")));
     for (std::size_t k = 4; k < f.size(); ++k)
-      camera.params.push_back(MVGSR_TRY(field(file, i, parse_double(f[k], "PARAMS[" + std::to_string(k - 4) + "]"))));
-    if (auto r = validate_colmap_camera(camera); !r) return file.error(i, r.error().code(), r.error().message());
+      camera.params.push_back(
+          MVGSR_TRY(field(file, i, parse_double(f[k], "PARAMS[" + std::to_string(k - 4) + "]"))));
+    if (auto r = validate_colmap_camera(camera); !r)
+      return file.error(i, r.error().code(), r.error().message());
     cameras.push_back(std::move(camera));
   }
   return cameras;
@@ -641,16 +701,20 @@ Result<std::vector<ColmapImage>> read_images_txt(const fs::path& path) {
     const std::string_view line = file.line(i);
     const auto f = split_fields(line);
     if (f.size() < 10)
-      return file.error(i, ErrorCode::kParse, "expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME, got " +
-                                                  std::to_string(f.size()) + " fields");
+      return file.error(i, ErrorCode::kParse,
+                        "expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME, got " +
+                            std::to_string(f.size()) + " fields");
     ColmapImage image;
     image.id = ImageId(MVGSR_TRY(field(file, i, parse_int<std::uint32_t>(f[0], "IMAGE_ID"))));
     std::array<double, 7> pose{};
-    constexpr std::array<std::string_view, 7> kPoseNames = {"QW", "QX", "QY", "QZ", "TX", "TY", "TZ"};
-    for (std::size_t k = 0; k < 7; ++k) pose[k] = MVGSR_TRY(field(file, i, parse_double(f[1 + k], kPoseNames[k])));
+    constexpr std::array<std::string_view, 7> kPoseNames = {"QW", "QX", "QY", "QZ",
+                                                            "TX", "TY", "TZ"};
+    for (std::size_t k = 0; k < 7; ++k)
+      pose[k] = MVGSR_TRY(field(file, i, parse_double(f[1 + k], kPoseNames[k])));
     image.cam_from_world_rotation = Eigen::Quaterniond(pose[0], pose[1], pose[2], pose[3]);
     image.cam_from_world_translation = Vec3(pose[4], pose[5], pose[6]);
-    image.camera_id = CameraId(MVGSR_TRY(field(file, i, parse_int<std::uint32_t>(f[8], "CAMERA_ID"))));
+    image.camera_id =
+        CameraId(MVGSR_TRY(field(file, i, parse_int<std::uint32_t>(f[8], "CAMERA_ID"))));
     // The name is the rest of the line, so names with spaces (written by other tools) survive;
     // COLMAP itself would keep only the first word.
     image.name = std::string(line.substr(static_cast<std::size_t>(f[9].data() - line.data())));
@@ -662,24 +726,29 @@ Result<std::vector<ColmapImage>> read_images_txt(const fs::path& path) {
       ++i;
       const auto p = split_fields(file.line(i));
       if (p.size() % 3 != 0)
-        return file.error(i, ErrorCode::kParse, "POINTS2D of " + image_label(image) +
-                                                    " must be (X, Y, POINT3D_ID) triples, got " +
-                                                    std::to_string(p.size()) + " values");
+        return file.error(i, ErrorCode::kParse,
+                          "POINTS2D of " + image_label(image) +
+                              " must be (X, Y, POINT3D_ID) triples, got " +
+                              std::to_string(p.size()) + " values");
       const std::size_t n = p.size() / 3;
       image.points2d.resize(n);
       image.point3d_ids.resize(n);
       for (std::size_t j = 0; j < n; ++j) {
-        image.points2d[j].x() = MVGSR_TRY(field(file, i, parse_double(p[3 * j], "X of point2D " + std::to_string(j))));
-        image.points2d[j].y() =
-            MVGSR_TRY(field(file, i, parse_double(p[3 * j + 1], "Y of point2D " + std::to_string(j))));
+        image.points2d[j].x() =
+            MVGSR_TRY(field(file, i, parse_double(p[3 * j], "X of point2D " + std::to_string(j))));
+        image.points2d[j].y() = MVGSR_TRY(
+            field(file, i, parse_double(p[3 * j + 1], "Y of point2D " + std::to_string(j))));
         const std::string_view id = p[3 * j + 2];
         image.point3d_ids[j] =
-            id == "-1" ? kInvalidPoint3DId
-                       : Point3DId(MVGSR_TRY(field(
-                             file, i, parse_int<std::uint64_t>(id, "POINT3D_ID of point2D " + std::to_string(j)))));
+            id == "-1"
+                ? kInvalidPoint3DId
+                : Point3DId(MVGSR_TRY(field(
+                      file, i,
+                      parse_int<std::uint64_t>(id, "POINT3D_ID of point2D " + std::to_string(j)))));
       }
     }
-    if (auto r = check_image_values(image); !r) return file.error(first_line, r.error().code(), r.error().message());
+    if (auto r = check_image_values(image); !r)
+      return file.error(first_line, r.error().code(), r.error().message());
     images.push_back(std::move(image));
   }
   return images;
@@ -692,15 +761,18 @@ Result<std::vector<ColmapPoint3D>> read_points_txt(const fs::path& path) {
     if (file.skippable(i)) continue;
     const auto f = split_fields(file.line(i));
     if (f.size() < 8 || (f.size() - 8) % 2 != 0)
-      return file.error(i, ErrorCode::kParse,
-                        "expected POINT3D_ID X Y Z R G B ERROR TRACK[] as (IMAGE_ID, POINT2D_IDX) pairs, got " +
-                            std::to_string(f.size()) + " fields");
+      return file.error(
+          i, ErrorCode::kParse,
+          "expected POINT3D_ID X Y Z R G B ERROR TRACK[] as (IMAGE_ID, POINT2D_IDX) pairs, got " +
+              std::to_string(f.size()) + " fields");
     ColmapPoint3D point;
     point.id = Point3DId(MVGSR_TRY(field(file, i, parse_int<std::uint64_t>(f[0], "POINT3D_ID"))));
     constexpr std::array<std::string_view, 3> kXyz = {"X", "Y", "Z"};
-    for (int k = 0; k < 3; ++k) point.xyz[k] = MVGSR_TRY(field(file, i, parse_double(f[1 + k], kXyz[k])));
+    for (int k = 0; k < 3; ++k)
+      point.xyz[k] = MVGSR_TRY(field(file, i, parse_double(f[1 + k], kXyz[k])));
     constexpr std::array<std::string_view, 3> kRgb = {"R", "G", "B"};
-    for (std::size_t k = 0; k < 3; ++k) point.rgb[k] = MVGSR_TRY(field(file, i, parse_int<std::uint8_t>(f[4 + k], kRgb[k])));
+    for (std::size_t k = 0; k < 3; ++k)
+      point.rgb[k] = MVGSR_TRY(field(file, i, parse_int<std::uint8_t>(f[4 + k], kRgb[k])));
     point.error = MVGSR_TRY(field(file, i, parse_double(f[7], "ERROR")));
     for (std::size_t k = 8; k < f.size(); k += 2) {
       ColmapTrackElement el;
@@ -708,7 +780,8 @@ Result<std::vector<ColmapPoint3D>> read_points_txt(const fs::path& path) {
       el.point2d_idx = MVGSR_TRY(field(file, i, parse_int<std::uint32_t>(f[k + 1], "POINT2D_IDX")));
       point.track.push_back(el);
     }
-    if (auto r = check_point_values(point); !r) return file.error(i, r.error().code(), r.error().message());
+    if (auto r = check_point_values(point); !r)
+      return file.error(i, r.error().code(), r.error().message());
     points.push_back(std::move(point));
   }
   return points;
@@ -734,8 +807,9 @@ void append_int(std::string& out, T v) {
 std::size_t num_observations(const ColmapModel& model) {
   std::size_t n = 0;
   for (const auto& image : model.images)
-    n += static_cast<std::size_t>(std::count_if(image.point3d_ids.begin(), image.point3d_ids.end(),
-                                                [](Point3DId id) { return id != kInvalidPoint3DId; }));
+    n += static_cast<std::size_t>(
+        std::count_if(image.point3d_ids.begin(), image.point3d_ids.end(),
+                      [](Point3DId id) { return id != kInvalidPoint3DId; }));
   return n;
 }
 
@@ -780,8 +854,9 @@ std::string images_txt(const ColmapModel& model) {
   for (const auto& image : model.images) {
     append_int(out, image.id.value());
     const auto& q = image.cam_from_world_rotation;
-    for (const double v : {q.w(), q.x(), q.y(), q.z(), image.cam_from_world_translation.x(),
-                           image.cam_from_world_translation.y(), image.cam_from_world_translation.z()}) {
+    for (const double v :
+         {q.w(), q.x(), q.y(), q.z(), image.cam_from_world_translation.x(),
+          image.cam_from_world_translation.y(), image.cam_from_world_translation.z()}) {
       out += ' ';
       append_double(out, v);
     }
@@ -796,8 +871,10 @@ std::string images_txt(const ColmapModel& model) {
       out += ' ';
       append_double(out, image.points2d[j].y());
       out += ' ';
-      if (image.point3d_ids[j] == kInvalidPoint3DId) out += "-1";
-      else append_int(out, image.point3d_ids[j].value());
+      if (image.point3d_ids[j] == kInvalidPoint3DId)
+        out += "-1";
+      else
+        append_int(out, image.point3d_ids[j].value());
     }
     out += '\n';
   }
@@ -892,7 +969,8 @@ Result<ColmapModel> read_colmap_model_txt(const fs::path& dir) {
 Result<ColmapModel> read_colmap_model(const fs::path& dir) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec))
-    return fail(ErrorCode::kNotFound, dir.string() + ": COLMAP model folder does not exist or is not a folder");
+    return fail(ErrorCode::kNotFound,
+                dir.string() + ": COLMAP model folder does not exist or is not a folder");
   // COLMAP's rule: binary when all three .bin files exist, else text. When neither set is
   // complete, read the one that is partly there so the error names the missing file.
   if (model_files_exist(dir, ".bin")) return read_colmap_model_bin(dir);
@@ -900,7 +978,8 @@ Result<ColmapModel> read_colmap_model(const fs::path& dir) {
   if (any_model_file_exists(dir, ".bin")) return read_colmap_model_bin(dir);
   if (any_model_file_exists(dir, ".txt")) return read_colmap_model_txt(dir);
   return fail(ErrorCode::kNotFound,
-              dir.string() + ": no COLMAP model (cameras, images, points3D as .bin or .txt) in this folder");
+              dir.string() +
+                  ": no COLMAP model (cameras, images, points3D as .bin or .txt) in this folder");
 }
 
 Result<void> write_colmap_model_txt(const fs::path& dir, const ColmapModel& model) {
@@ -909,9 +988,10 @@ Result<void> write_colmap_model_txt(const fs::path& dir, const ColmapModel& mode
     const bool bad = image.name.empty() || image.name.find_first_of("\n\r") != std::string::npos ||
                      trim(image.name).size() != image.name.size();
     if (bad)
-      return fail(ErrorCode::kInvalidArgument,
-                  (dir / "images.txt").string() + ": " + image_label(image) +
-                      ": name cannot be stored in a text model (empty, line break or surrounding whitespace)");
+      return fail(ErrorCode::kInvalidArgument, (dir / "images.txt").string() + ": " +
+                                                   image_label(image) +
+                                                   ": name cannot be stored in a text model "
+                                                   "(empty, line break or surrounding whitespace)");
   }
   MVGSR_TRY_VOID(write_file_atomic(dir / "cameras.txt", cameras_txt(model)));
   MVGSR_TRY_VOID(write_file_atomic(dir / "images.txt", images_txt(model)));
@@ -922,8 +1002,9 @@ Result<void> write_colmap_model_bin(const fs::path& dir, const ColmapModel& mode
   MVGSR_TRY_VOID(check_writable(model, dir, ".bin"));
   for (const auto& image : model.images)
     if (image.name.find('\0') != std::string::npos)
-      return fail(ErrorCode::kInvalidArgument,
-                  (dir / "images.bin").string() + ": " + image_label(image) + ": name contains a null character");
+      return fail(ErrorCode::kInvalidArgument, (dir / "images.bin").string() + ": " +
+                                                   image_label(image) +
+                                                   ": name contains a null character");
   MVGSR_TRY_VOID(write_file_atomic(dir / "cameras.bin", cameras_bin(model.cameras)));
   MVGSR_TRY_VOID(write_file_atomic(dir / "images.bin", images_bin(model.images)));
   return write_file_atomic(dir / "points3D.bin", points_bin(model.points));
@@ -948,22 +1029,24 @@ Result<std::pair<cv::Mat, cv::Mat>> undistortion_maps(const ColmapCamera& camera
   const cv::Vec4d dist(d[0], d[1], d[2], d[3]);
   cv::Mat map_x, map_y;
   try {
-    cv::initUndistortRectifyMap(camera_matrix, dist, cv::noArray(), camera_matrix, cv::Size(k.width, k.height),
-                                CV_32FC1, map_x, map_y);
+    cv::initUndistortRectifyMap(camera_matrix, dist, cv::noArray(), camera_matrix,
+                                cv::Size(k.width, k.height), CV_32FC1, map_x, map_y);
   } catch (const cv::Exception& e) {
-    return fail(ErrorCode::kInternal, std::string("cv::initUndistortRectifyMap failed: ") + e.what());
+    return fail(ErrorCode::kInternal,
+                std::string("cv::initUndistortRectifyMap failed: ") + e.what());
   }
   return std::pair{std::move(map_x), std::move(map_y)};
 }
 
-Result<void> check_undistort_input(int width, int height, int channels, const ColmapCamera& camera) {
+Result<void> check_undistort_input(int width, int height, int channels,
+                                   const ColmapCamera& camera) {
   if (auto r = validate_colmap_camera(camera); !r)
     return fail(ErrorCode::kInvalidArgument, "cannot undistort: " + r.error().message());
   if (width != camera.width || height != camera.height)
-    return fail(ErrorCode::kInvalidArgument, "cannot undistort: image is " + std::to_string(width) + "x" +
-                                                 std::to_string(height) + " but camera " +
-                                                 std::to_string(camera.id.value()) + " is " +
-                                                 std::to_string(camera.width) + "x" + std::to_string(camera.height));
+    return fail(ErrorCode::kInvalidArgument,
+                "cannot undistort: image is " + std::to_string(width) + "x" +
+                    std::to_string(height) + " but camera " + std::to_string(camera.id.value()) +
+                    " is " + std::to_string(camera.width) + "x" + std::to_string(camera.height));
   if (channels < 1 || channels > 4)
     return fail(ErrorCode::kInvalidArgument,
                 "cannot undistort: " + std::to_string(channels) + " channels (supported: 1 to 4)");
@@ -971,8 +1054,8 @@ Result<void> check_undistort_input(int width, int height, int channels, const Co
 }
 
 template <typename T>
-Result<ImageBuffer<T>> remap_image(const ImageBuffer<T>& image, const ColmapCamera& camera, int cv_depth,
-                                   int interpolation) {
+Result<ImageBuffer<T>> remap_image(const ImageBuffer<T>& image, const ColmapCamera& camera,
+                                   int cv_depth, int interpolation) {
   const auto [map_x, map_y] = MVGSR_TRY(undistortion_maps(camera));
   const int type = CV_MAKETYPE(cv_depth, image.channels());
   // OpenCV needs a non-const pointer for a header; the source is only read.
@@ -984,13 +1067,15 @@ Result<ImageBuffer<T>> remap_image(const ImageBuffer<T>& image, const ColmapCame
   } catch (const cv::Exception& e) {
     return fail(ErrorCode::kInternal, std::string("cv::remap failed: ") + e.what());
   }
-  MVGSR_CHECK(dst.data == reinterpret_cast<uchar*>(out.data().data()), "cv::remap reallocated its output");
+  MVGSR_CHECK(dst.data == reinterpret_cast<uchar*>(out.data().data()),
+              "cv::remap reallocated its output");
   return out;
 }
 
 }  // namespace
 
-Result<std::pair<ImageF, Intrinsics>> undistort_to_pinhole(const ImageF& image, const ColmapCamera& camera) {
+Result<std::pair<ImageF, Intrinsics>> undistort_to_pinhole(const ImageF& image,
+                                                           const ColmapCamera& camera) {
   MVGSR_TRY_VOID(check_undistort_input(image.width(), image.height(), image.channels(), camera));
   if (is_pinhole(camera)) return std::pair{image, pinhole_intrinsics(camera)};
   auto out = MVGSR_TRY(remap_image(image, camera, CV_32F, cv::INTER_LINEAR));

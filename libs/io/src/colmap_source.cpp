@@ -6,7 +6,8 @@
 
 namespace mvgsr {
 
-Result<SourceScene> read_colmap_source(const std::filesystem::path& sparse_dir, const std::filesystem::path& images_dir) {
+Result<SourceScene> read_colmap_source(const std::filesystem::path& sparse_dir,
+                                       const std::filesystem::path& images_dir) {
   const ColmapModel model = MVGSR_TRY(read_colmap_model(sparse_dir));
   std::error_code ec;
   if (!std::filesystem::is_directory(images_dir, ec))
@@ -18,11 +19,13 @@ Result<SourceScene> read_colmap_source(const std::filesystem::path& sparse_dir, 
   scene.path = sparse_dir;
   std::vector<const ColmapImage*> images;
   for (const auto& im : model.images) images.push_back(&im);
-  std::sort(images.begin(), images.end(), [](const ColmapImage* a, const ColmapImage* b) { return a->name < b->name; });
+  std::sort(images.begin(), images.end(),
+            [](const ColmapImage* a, const ColmapImage* b) { return a->name < b->name; });
   for (const ColmapImage* im : images) {
     const auto it = cams.find(im->camera_id);
     if (it == cams.end())
-      return fail(ErrorCode::kInconsistent, (sparse_dir / "images").string() + ": image " + im->name + " uses unknown camera " +
+      return fail(ErrorCode::kInconsistent, (sparse_dir / "images").string() + ": image " +
+                                                im->name + " uses unknown camera " +
                                                 std::to_string(im->camera_id.value()));
     const ColmapCamera& cam = *it->second;
     SourceView v;
@@ -34,12 +37,18 @@ Result<SourceScene> read_colmap_source(const std::filesystem::path& sparse_dir, 
     v.camera = {pinhole_intrinsics(cam), im->cam_from_world()};
     const auto& p = cam.params;
     switch (cam.model) {
-      case ColmapCameraModel::kSimpleRadial: v.distortion.k1 = p[3]; break;
-      case ColmapCameraModel::kRadial: v.distortion.k1 = p[3]; v.distortion.k2 = p[4]; break;
+      case ColmapCameraModel::kSimpleRadial:
+        v.distortion.k1 = p[3];
+        break;
+      case ColmapCameraModel::kRadial:
+        v.distortion.k1 = p[3];
+        v.distortion.k2 = p[4];
+        break;
       case ColmapCameraModel::kOpenCV:
         v.distortion = {p[4], p[5], p[6], p[7]};
         break;
-      default: break;
+      default:
+        break;
     }
     scene.views.push_back(std::move(v));
   }

@@ -10,7 +10,8 @@ namespace mvgsr {
 namespace {
 
 Result<Mat4> mat4_from(const NpyArray& a, const std::string& what) {
-  if (a.data.size() != 16 && a.data.size() != 12) return fail(ErrorCode::kParse, what + " must be a 4x4 (or 3x4) matrix");
+  if (a.data.size() != 16 && a.data.size() != 12)
+    return fail(ErrorCode::kParse, what + " must be a 4x4 (or 3x4) matrix");
   Mat4 m = Mat4::Identity();
   const int rows = static_cast<int>(a.data.size() / 4);
   for (int r = 0; r < rows; ++r)
@@ -26,7 +27,8 @@ std::vector<std::filesystem::path> list_images(const std::filesystem::path& dir)
   for (const auto& e : std::filesystem::directory_iterator(dir, ec)) {
     auto ext = e.path().extension().string();
     std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
-    if (e.is_regular_file() && (ext == ".png" || ext == ".jpg" || ext == ".jpeg")) out.push_back(e.path());
+    if (e.is_regular_file() && (ext == ".png" || ext == ".jpg" || ext == ".jpeg"))
+      out.push_back(e.path());
   }
   std::sort(out.begin(), out.end());
   return out;
@@ -34,7 +36,8 @@ std::vector<std::filesystem::path> list_images(const std::filesystem::path& dir)
 
 }  // namespace
 
-Result<SourceScene> read_neus_source(const std::filesystem::path& dir, const NeusReadOptions& options) {
+Result<SourceScene> read_neus_source(const std::filesystem::path& dir,
+                                     const NeusReadOptions& options) {
   const auto npz_path = dir / "cameras_sphere.npz";
   const auto arrays = MVGSR_TRY(read_npz(npz_path));
   const auto image_dir = dir / "image";
@@ -46,12 +49,16 @@ Result<SourceScene> read_neus_source(const std::filesystem::path& dir, const Neu
   std::size_t cams = 0;
   while (arrays.count("world_mat_" + std::to_string(cams))) ++cams;
   if (cams != images.size())
-    return fail(ErrorCode::kInconsistent, npz_path.string() + ": has " + std::to_string(cams) + " cameras (world_mat_i) but " +
-                                              image_dir.string() + " has " + std::to_string(images.size()) + " images");
+    return fail(ErrorCode::kInconsistent, npz_path.string() + ": has " + std::to_string(cams) +
+                                              " cameras (world_mat_i) but " + image_dir.string() +
+                                              " has " + std::to_string(images.size()) + " images");
   const auto mask_dir = dir / "mask";
-  const auto masks = std::filesystem::is_directory(mask_dir, ec) ? list_images(mask_dir) : std::vector<std::filesystem::path>{};
+  const auto masks = std::filesystem::is_directory(mask_dir, ec)
+                         ? list_images(mask_dir)
+                         : std::vector<std::filesystem::path>{};
   if (!masks.empty() && masks.size() != images.size())
-    return fail(ErrorCode::kInconsistent, mask_dir.string() + ": has " + std::to_string(masks.size()) + " masks for " +
+    return fail(ErrorCode::kInconsistent, mask_dir.string() + ": has " +
+                                              std::to_string(masks.size()) + " masks for " +
                                               std::to_string(images.size()) + " images");
 
   SourceScene scene;
@@ -61,7 +68,8 @@ Result<SourceScene> read_neus_source(const std::filesystem::path& dir, const Neu
   int calib_w = options.calib_width, calib_h = options.calib_height;
   for (std::size_t i = 0; i < cams; ++i) {
     const std::string idx = std::to_string(i);
-    const Mat4 world = MVGSR_TRY_CTX(mat4_from(arrays.at("world_mat_" + idx), "world_mat_" + idx), npz_path.string());
+    const Mat4 world = MVGSR_TRY_CTX(mat4_from(arrays.at("world_mat_" + idx), "world_mat_" + idx),
+                                     npz_path.string());
     Mat4 scale = Mat4::Identity();
     if (const auto it = arrays.find("scale_mat_" + idx); it != arrays.end())
       scale = MVGSR_TRY_CTX(mat4_from(it->second, "scale_mat_" + idx), npz_path.string());
@@ -80,7 +88,9 @@ Result<SourceScene> read_neus_source(const std::filesystem::path& dir, const Neu
       const int w = img.rgb.width(), h = img.rgb.height();
       int best = 1;
       for (int s : {1, 2, 4, 8})
-        if (std::abs(cam.intrinsics.cx / s - w / 2.0) < std::abs(cam.intrinsics.cx / best - w / 2.0)) best = s;
+        if (std::abs(cam.intrinsics.cx / s - w / 2.0) <
+            std::abs(cam.intrinsics.cx / best - w / 2.0))
+          best = s;
       calib_w = w * best;
       calib_h = h * best;
     }
@@ -94,11 +104,13 @@ Result<SourceScene> read_neus_source(const std::filesystem::path& dir, const Neu
   n.method = "neus_scale_mat";
   const double s = scale0(0, 0);
   if (!(s > 0) || std::abs(scale0(1, 1) - s) > 1e-6 * s || std::abs(scale0(2, 2) - s) > 1e-6 * s)
-    return fail(ErrorCode::kUnsupported, npz_path.string() + ": scale_mat_0 is not a uniform scale + translation");
+    return fail(ErrorCode::kUnsupported,
+                npz_path.string() + ": scale_mat_0 is not a uniform scale + translation");
   const Sim3 world_from_norm{s, Mat3::Identity(), scale0.topRightCorner<3, 1>()};
   n.normalized_from_world = world_from_norm.inverse();
   double max_dist = 0;
-  for (const auto& v : scene.views) max_dist = std::max(max_dist, v.camera.center_in_world().norm());
+  for (const auto& v : scene.views)
+    max_dist = std::max(max_dist, v.camera.center_in_world().norm());
   n.camera_radius = 1.1 * max_dist;
   scene.normalization = n;
   // Cameras are already in the normalised frame; express them in the source ("world") frame so

@@ -88,7 +88,9 @@ void swap_bytes(std::uint8_t* p, std::size_t n) {
 }
 
 /// Value of a stored scalar (native byte order) as double; exact for every PLY type.
-double as_double(const std::uint8_t* p, Type type) { return load_scalar<double>(p, type); }
+double as_double(const std::uint8_t* p, Type type) {
+  return load_scalar<double>(p, type);
+}
 
 /// Parses one ascii token as `type` and stores it in native byte order at `out`.
 bool parse_ascii_value(std::string_view tok, Type type, std::uint8_t* out) {

@@ -38,13 +38,15 @@ void read_intrinsics(const Json& j, FrameIntrinsics& k) {
   k.dist.p2 = j.value("p2", k.dist.p2);
 }
 
-Result<void> read_frames(const std::filesystem::path& file, SourceScene& scene, const std::string& prefix) {
+Result<void> read_frames(const std::filesystem::path& file, SourceScene& scene,
+                         const std::string& prefix) {
   const std::string src = file.string();
   const Json j = MVGSR_TRY(read_json(file));
   FrameIntrinsics global;
   read_intrinsics(j, global);
   const auto frames = MVGSR_TRY(json_get<Json>(j, "frames", src));
-  if (!frames.is_array() || frames.empty()) return fail(ErrorCode::kParse, src + ": \"frames\" must be a non-empty array");
+  if (!frames.is_array() || frames.empty())
+    return fail(ErrorCode::kParse, src + ": \"frames\" must be a non-empty array");
   const auto base = file.parent_path();
   for (std::size_t i = 0; i < frames.size(); ++i) {
     const auto& f = frames[i];
@@ -55,22 +57,28 @@ Result<void> read_frames(const std::filesystem::path& file, SourceScene& scene, 
     if (!std::filesystem::exists(img, ec)) {
       if (auto found = find_image_file(img.parent_path(), img.filename().string())) img = *found;
     }
-    if (!std::filesystem::exists(img, ec)) return fail(ErrorCode::kNotFound, ctx + ": image " + img.string() + " does not exist");
-    const auto tm = MVGSR_TRY(json_get<std::vector<std::vector<double>>>(f, "transform_matrix", ctx));
+    if (!std::filesystem::exists(img, ec))
+      return fail(ErrorCode::kNotFound, ctx + ": image " + img.string() + " does not exist");
+    const auto tm =
+        MVGSR_TRY(json_get<std::vector<std::vector<double>>>(f, "transform_matrix", ctx));
     if (tm.size() < 3 || tm[0].size() != 4 || tm[1].size() != 4 || tm[2].size() != 4)
       return fail(ErrorCode::kParse, ctx + ": transform_matrix must be 4x4");
     Mat4 c2w = Mat4::Identity();
     for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 4; ++c) c2w(r, c) = tm[static_cast<std::size_t>(r)][static_cast<std::size_t>(c)];
-    if (!c2w.allFinite()) return fail(ErrorCode::kParse, ctx + ": transform_matrix contains NaN or infinity");
+      for (int c = 0; c < 4; ++c)
+        c2w(r, c) = tm[static_cast<std::size_t>(r)][static_cast<std::size_t>(c)];
+    if (!c2w.allFinite())
+      return fail(ErrorCode::kParse, ctx + ": transform_matrix contains NaN or infinity");
     const Mat4 c2w_cv = c2w * gl_to_cv();
     Mat3 R_wc = c2w_cv.topLeftCorner<3, 3>();
     const double det = R_wc.determinant();
-    if (std::abs(det) < 1e-9) return fail(ErrorCode::kParse, ctx + ": transform_matrix rotation is singular");
+    if (std::abs(det) < 1e-9)
+      return fail(ErrorCode::kParse, ctx + ": transform_matrix rotation is singular");
     // Remove any scale in the rotation block (some exporters store scaled axes).
     Eigen::JacobiSVD<Mat3> svd(R_wc, Eigen::ComputeFullU | Eigen::ComputeFullV);
     R_wc = svd.matrixU() * svd.matrixV().transpose();
-    if (R_wc.determinant() < 0) return fail(ErrorCode::kParse, ctx + ": transform_matrix is a reflection");
+    if (R_wc.determinant() < 0)
+      return fail(ErrorCode::kParse, ctx + ": transform_matrix is a reflection");
     const Rigid3 world_from_cam{R_wc, c2w_cv.topRightCorner<3, 1>()};
 
     FrameIntrinsics k = global;
@@ -82,12 +90,18 @@ Result<void> read_frames(const std::filesystem::path& file, SourceScene& scene, 
       h = im.rgb.height();
     }
     Intrinsics K{w, h, 0, 0, k.cx.value_or(w / 2.0), k.cy.value_or(h / 2.0)};
-    if (k.fl_x) K.fx = *k.fl_x;
-    else if (k.angle_x) K.fx = 0.5 * w / std::tan(0.5 * *k.angle_x);
-    else return fail(ErrorCode::kParse, ctx + ": no focal length (fl_x or camera_angle_x)");
-    if (k.fl_y) K.fy = *k.fl_y;
-    else if (k.angle_y) K.fy = 0.5 * h / std::tan(0.5 * *k.angle_y);
-    else K.fy = K.fx;
+    if (k.fl_x)
+      K.fx = *k.fl_x;
+    else if (k.angle_x)
+      K.fx = 0.5 * w / std::tan(0.5 * *k.angle_x);
+    else
+      return fail(ErrorCode::kParse, ctx + ": no focal length (fl_x or camera_angle_x)");
+    if (k.fl_y)
+      K.fy = *k.fl_y;
+    else if (k.angle_y)
+      K.fy = 0.5 * h / std::tan(0.5 * *k.angle_y);
+    else
+      K.fy = K.fx;
     MVGSR_TRY_VOID_CTX(K.validate(), ctx);
 
     SourceView v;
@@ -95,7 +109,8 @@ Result<void> read_frames(const std::filesystem::path& file, SourceScene& scene, 
     v.image_path = img;
     v.camera = {K, world_from_cam.inverse()};
     v.distortion = k.dist;
-    if (f.contains("mask_path") && f["mask_path"].is_string()) v.object_mask_path = base / f["mask_path"].get<std::string>();
+    if (f.contains("mask_path") && f["mask_path"].is_string())
+      v.object_mask_path = base / f["mask_path"].get<std::string>();
     scene.views.push_back(std::move(v));
   }
   return ok();
@@ -115,10 +130,12 @@ Result<SourceScene> read_transforms_source(const std::filesystem::path& path) {
       // Blender synthetic layout: train and test files; names are prefixed to stay unique.
       for (const char* split : {"train", "test"}) {
         const auto f = path / (std::string("transforms_") + split + ".json");
-        if (std::filesystem::exists(f, ec)) MVGSR_TRY_VOID(read_frames(f, scene, std::string(split) + "_"));
+        if (std::filesystem::exists(f, ec))
+          MVGSR_TRY_VOID(read_frames(f, scene, std::string(split) + "_"));
       }
     } else {
-      return fail(ErrorCode::kNotFound, path.string() + ": no transforms.json or transforms_train.json");
+      return fail(ErrorCode::kNotFound,
+                  path.string() + ": no transforms.json or transforms_train.json");
     }
   } else {
     MVGSR_TRY_VOID(read_frames(path, scene, ""));
@@ -126,7 +143,8 @@ Result<SourceScene> read_transforms_source(const std::filesystem::path& path) {
   return scene;
 }
 
-Result<void> write_transforms_json(const std::filesystem::path& path, std::span<const View> views, const std::string& images_rel) {
+Result<void> write_transforms_json(const std::filesystem::path& path, std::span<const View> views,
+                                   const std::string& images_rel) {
   Json frames = Json::array();
   for (const auto& v : views) {
     const Rigid3 world_from_cam = v.camera.cam_from_world.inverse();
@@ -135,7 +153,8 @@ Result<void> write_transforms_json(const std::filesystem::path& path, std::span<
     c2w.topRightCorner<3, 1>() = world_from_cam.t;
     const Mat4 c2w_gl = c2w * gl_to_cv();  // the flip is its own inverse
     Json tm = Json::array();
-    for (int r = 0; r < 4; ++r) tm.push_back({c2w_gl(r, 0), c2w_gl(r, 1), c2w_gl(r, 2), c2w_gl(r, 3)});
+    for (int r = 0; r < 4; ++r)
+      tm.push_back({c2w_gl(r, 0), c2w_gl(r, 1), c2w_gl(r, 2), c2w_gl(r, 3)});
     const auto& k = v.camera.intrinsics;
     frames.push_back({{"file_path", images_rel + "/" + v.name + ".png"},
                       {"transform_matrix", tm},

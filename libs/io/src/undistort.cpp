@@ -9,7 +9,11 @@ namespace {
 /// The OPENCV camera model holds every distortion we support; the remap itself (and its
 /// half-pixel convention) lives in colmap.cpp's undistort_to_pinhole.
 ColmapCamera as_opencv_camera(const Intrinsics& K, const Distortion& d) {
-  return {CameraId(1), ColmapCameraModel::kOpenCV, K.width, K.height, {K.fx, K.fy, K.cx, K.cy, d.k1, d.k2, d.p1, d.p2}};
+  return {CameraId(1),
+          ColmapCameraModel::kOpenCV,
+          K.width,
+          K.height,
+          {K.fx, K.fy, K.cx, K.cy, d.k1, d.k2, d.p1, d.p2}};
 }
 }  // namespace
 

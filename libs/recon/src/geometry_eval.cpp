@@ -3,9 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <numeric>
-
 #include <nanoflann.hpp>
+#include <numeric>
 
 #include "mvgsr/core/parallel.h"
 #include "mvgsr/core/random.h"
@@ -17,13 +16,16 @@ namespace {
 struct CloudAdaptor {
   std::span<const Eigen::Vector3f> pts;
   [[nodiscard]] std::size_t kdtree_get_point_count() const { return pts.size(); }
-  [[nodiscard]] float kdtree_get_pt(std::size_t i, std::size_t dim) const { return pts[i][static_cast<Eigen::Index>(dim)]; }
+  [[nodiscard]] float kdtree_get_pt(std::size_t i, std::size_t dim) const {
+    return pts[i][static_cast<Eigen::Index>(dim)];
+  }
   template <class Box>
   bool kdtree_get_bbox(Box&) const {
     return false;
   }
 };
-using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CloudAdaptor>, CloudAdaptor, 3, std::uint32_t>;
+using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CloudAdaptor>,
+                                                 CloudAdaptor, 3, std::uint32_t>;
 }  // namespace
 
 struct NearestNeighbors::Impl {
@@ -31,43 +33,57 @@ struct NearestNeighbors::Impl {
   CloudAdaptor adaptor;
   Tree tree;
   explicit Impl(std::span<const Eigen::Vector3f> p)
-      : points(p.begin(), p.end()), adaptor{points}, tree(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(10)) {
+      : points(p.begin(), p.end()),
+        adaptor{points},
+        tree(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(10)) {
     tree.buildIndex();
   }
 };
 
-NearestNeighbors::NearestNeighbors(std::span<const Eigen::Vector3f> points) : impl_(std::make_unique<Impl>(points)) {}
+NearestNeighbors::NearestNeighbors(std::span<const Eigen::Vector3f> points)
+    : impl_(std::make_unique<Impl>(points)) {}
 NearestNeighbors::~NearestNeighbors() = default;
 NearestNeighbors::NearestNeighbors(NearestNeighbors&&) noexcept = default;
 NearestNeighbors& NearestNeighbors::operator=(NearestNeighbors&&) noexcept = default;
-std::size_t NearestNeighbors::size() const { return impl_->points.size(); }
+std::size_t NearestNeighbors::size() const {
+  return impl_->points.size();
+}
 
-std::vector<double> NearestNeighbors::knn_distances(std::span<const Eigen::Vector3f> queries, int k, int threads) const {
-  const auto kk = static_cast<std::size_t>(std::min<std::size_t>(static_cast<std::size_t>(std::max(k, 1)), impl_->points.size()));
-  std::vector<double> out(queries.size() * static_cast<std::size_t>(k), std::numeric_limits<double>::infinity());
+std::vector<double> NearestNeighbors::knn_distances(std::span<const Eigen::Vector3f> queries, int k,
+                                                    int threads) const {
+  const auto kk = static_cast<std::size_t>(
+      std::min<std::size_t>(static_cast<std::size_t>(std::max(k, 1)), impl_->points.size()));
+  std::vector<double> out(queries.size() * static_cast<std::size_t>(k),
+                          std::numeric_limits<double>::infinity());
   if (impl_->points.empty()) return out;
-  parallel_for(static_cast<std::int64_t>(queries.size()), threads, [&](std::int64_t qi) {
-    std::uint32_t idx[64];
-    float d2[64];
-    const std::size_t n = std::min<std::size_t>(kk, 64);
-    nanoflann::KNNResultSet<float, std::uint32_t> rs(n);
-    rs.init(idx, d2);
-    impl_->tree.findNeighbors(rs, queries[static_cast<std::size_t>(qi)].data(), nanoflann::SearchParams());
-    for (std::size_t j = 0; j < n; ++j) {
-      // Exact distance in double from the original coordinates (the tree works in float).
-      const Eigen::Vector3d a = queries[static_cast<std::size_t>(qi)].cast<double>();
-      const Eigen::Vector3d b = impl_->points[idx[j]].cast<double>();
-      out[static_cast<std::size_t>(qi) * static_cast<std::size_t>(k) + j] = (a - b).norm();
-    }
-  }, 256);
+  parallel_for(
+      static_cast<std::int64_t>(queries.size()), threads,
+      [&](std::int64_t qi) {
+        std::uint32_t idx[64];
+        float d2[64];
+        const std::size_t n = std::min<std::size_t>(kk, 64);
+        nanoflann::KNNResultSet<float, std::uint32_t> rs(n);
+        rs.init(idx, d2);
+        impl_->tree.findNeighbors(rs, queries[static_cast<std::size_t>(qi)].data(),
+                                  nanoflann::SearchParams());
+        for (std::size_t j = 0; j < n; ++j) {
+          // Exact distance in double from the original coordinates (the tree works in float).
+          const Eigen::Vector3d a = queries[static_cast<std::size_t>(qi)].cast<double>();
+          const Eigen::Vector3d b = impl_->points[idx[j]].cast<double>();
+          out[static_cast<std::size_t>(qi) * static_cast<std::size_t>(k) + j] = (a - b).norm();
+        }
+      },
+      256);
   return out;
 }
 
-std::vector<double> NearestNeighbors::distances(std::span<const Eigen::Vector3f> queries, int threads) const {
+std::vector<double> NearestNeighbors::distances(std::span<const Eigen::Vector3f> queries,
+                                                int threads) const {
   return knn_distances(queries, 1, threads);
 }
 
-std::vector<Eigen::Vector3f> sample_surface(const TriangleMesh& mesh, double spacing, std::uint64_t seed) {
+std::vector<Eigen::Vector3f> sample_surface(const TriangleMesh& mesh, double spacing,
+                                            std::uint64_t seed) {
   std::vector<double> cumulative(mesh.faces.size());
   double total = 0;
   for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
@@ -85,7 +101,8 @@ std::vector<Eigen::Vector3f> sample_surface(const TriangleMesh& mesh, double spa
   Rng rng(Rng::mix(seed));
   for (std::size_t s = 0; s < count; ++s) {
     const double r = rng.uniform() * total;
-    const auto f = static_cast<std::size_t>(std::upper_bound(cumulative.begin(), cumulative.end(), r) - cumulative.begin());
+    const auto f = static_cast<std::size_t>(
+        std::upper_bound(cumulative.begin(), cumulative.end(), r) - cumulative.begin());
     const auto& F = mesh.faces[std::min(f, mesh.faces.size() - 1)];
     double u = rng.uniform(), v = rng.uniform();
     if (u + v > 1) u = 1 - u, v = 1 - v;
@@ -104,7 +121,8 @@ Result<void> GeometryEvalOptions::validate() const {
 }
 
 namespace {
-std::vector<Eigen::Vector3f> cropped(std::span<const Eigen::Vector3f> pts, const std::optional<Eigen::AlignedBox3f>& box) {
+std::vector<Eigen::Vector3f> cropped(std::span<const Eigen::Vector3f> pts,
+                                     const std::optional<Eigen::AlignedBox3f>& box) {
   std::vector<Eigen::Vector3f> out;
   out.reserve(pts.size());
   for (const auto& p : pts)
@@ -131,12 +149,15 @@ std::pair<double, double> summarise(const std::vector<double>& d, const Geometry
 }  // namespace
 
 Result<GeometryEvalResult> evaluate_point_clouds(std::span<const Eigen::Vector3f> prediction,
-                                                 std::span<const Eigen::Vector3f> ground_truth, const GeometryEvalOptions& o) {
+                                                 std::span<const Eigen::Vector3f> ground_truth,
+                                                 const GeometryEvalOptions& o) {
   MVGSR_TRY_VOID(o.validate());
   const auto pred = cropped(prediction, o.crop);
   const auto gt = cropped(ground_truth, o.crop);
-  if (pred.empty()) return fail(ErrorCode::kInvalidArgument, "the prediction has no points (after cropping)");
-  if (gt.empty()) return fail(ErrorCode::kInvalidArgument, "the ground truth has no points (after cropping)");
+  if (pred.empty())
+    return fail(ErrorCode::kInvalidArgument, "the prediction has no points (after cropping)");
+  if (gt.empty())
+    return fail(ErrorCode::kInvalidArgument, "the ground truth has no points (after cropping)");
   const NearestNeighbors gt_nn(gt), pred_nn(pred);
   const auto d2s = gt_nn.distances(pred, o.threads);
   const auto s2d = pred_nn.distances(gt, o.threads);
@@ -150,7 +171,8 @@ Result<GeometryEvalResult> evaluate_point_clouds(std::span<const Eigen::Vector3f
   return r;
 }
 
-Result<GeometryEvalResult> evaluate_meshes(const TriangleMesh& prediction, const TriangleMesh& ground_truth, double spacing,
+Result<GeometryEvalResult> evaluate_meshes(const TriangleMesh& prediction,
+                                           const TriangleMesh& ground_truth, double spacing,
                                            const GeometryEvalOptions& options) {
   if (!(spacing > 0)) return fail(ErrorCode::kInvalidArgument, "sampling spacing must be > 0");
   const auto a = sample_surface(prediction, spacing, 1);

@@ -17,7 +17,8 @@ std::vector<ViewIdx> Scene::indices(Split split) const {
 
 Result<void> SplitOptions::validate() const {
   if (test_every < 0) return fail(ErrorCode::kInvalidArgument, "split.test-every must be >= 0");
-  if (test_every == 1) return fail(ErrorCode::kInvalidArgument, "split.test-every = 1 leaves no training views");
+  if (test_every == 1)
+    return fail(ErrorCode::kInvalidArgument, "split.test-every = 1 leaves no training views");
   if (test_every > 0 && (test_offset < 0 || test_offset >= test_every))
     return fail(ErrorCode::kInvalidArgument, "split.test-offset must be in [0, split.test-every)");
   return ok();
@@ -25,10 +26,11 @@ Result<void> SplitOptions::validate() const {
 
 void assign_split(Scene& scene, const SplitOptions& options) {
   for (std::size_t i = 0; i < scene.views.size(); ++i)
-    scene.views[i].split = (options.test_every > 0 &&
-                                i % static_cast<std::size_t>(options.test_every) == static_cast<std::size_t>(options.test_offset))
-                               ? Split::kTest
-                               : Split::kTrain;
+    scene.views[i].split =
+        (options.test_every > 0 && i % static_cast<std::size_t>(options.test_every) ==
+                                       static_cast<std::size_t>(options.test_offset))
+            ? Split::kTest
+            : Split::kTrain;
 }
 
 Normalization normalization_from_cameras(std::span<const Camera> cameras) {
@@ -36,7 +38,8 @@ Normalization normalization_from_cameras(std::span<const Camera> cameras) {
   for (const auto& c : cameras) centroid += c.center_in_world();
   if (!cameras.empty()) centroid /= static_cast<double>(cameras.size());
   double max_dist = 0;
-  for (const auto& c : cameras) max_dist = std::max(max_dist, (c.center_in_world() - centroid).norm());
+  for (const auto& c : cameras)
+    max_dist = std::max(max_dist, (c.center_in_world() - centroid).norm());
   const double radius = max_dist > 0 ? 1.1 * max_dist : 1.0;
   Normalization n;
   n.normalized_from_world = {1.0 / radius, Mat3::Identity(), -centroid / radius};
@@ -61,7 +64,8 @@ Result<void> NeighborOptions::validate() const {
   return ok();
 }
 
-std::vector<std::vector<ViewIdx>> select_neighbors(const Scene& scene, const NeighborOptions& options) {
+std::vector<std::vector<ViewIdx>> select_neighbors(const Scene& scene,
+                                                   const NeighborOptions& options) {
   const double cos_max = std::cos(options.max_angle_deg * std::numbers::pi / 180.0);
   std::vector<std::vector<ViewIdx>> out(scene.views.size());
   for (std::size_t i = 0; i < scene.views.size(); ++i) {
@@ -75,14 +79,18 @@ std::vector<std::vector<ViewIdx>> select_neighbors(const Scene& scene, const Nei
       if (j == i || scene.views[j].split != Split::kTrain) continue;
       const auto& cj = scene.views[j].camera;
       const double dist = (ci.center_in_world() - cj.center_in_world()).norm();
-      const double cosang = std::clamp(ci.view_dir_in_world().dot(cj.view_dir_in_world()), -1.0, 1.0);
-      if (dist <= options.min_distance || dist >= options.max_distance || cosang < cos_max) continue;
+      const double cosang =
+          std::clamp(ci.view_dir_in_world().dot(cj.view_dir_in_world()), -1.0, 1.0);
+      if (dist <= options.min_distance || dist >= options.max_distance || cosang < cos_max)
+        continue;
       cands.push_back({dist, std::acos(cosang), static_cast<std::uint32_t>(j)});
     }
     std::sort(cands.begin(), cands.end(), [](const Cand& a, const Cand& b) {
-      return a.dist != b.dist ? a.dist < b.dist : (a.angle != b.angle ? a.angle < b.angle : a.idx < b.idx);
+      return a.dist != b.dist ? a.dist < b.dist
+                              : (a.angle != b.angle ? a.angle < b.angle : a.idx < b.idx);
     });
-    for (std::size_t k = 0; k < cands.size() && k < static_cast<std::size_t>(options.max_neighbors); ++k)
+    for (std::size_t k = 0; k < cands.size() && k < static_cast<std::size_t>(options.max_neighbors);
+         ++k)
       out[i].emplace_back(cands[k].idx);
   }
   return out;
@@ -90,12 +98,16 @@ std::vector<std::vector<ViewIdx>> select_neighbors(const Scene& scene, const Nei
 
 namespace {
 Json mat3_json(const Mat3& m) {
-  return Json::array({m(0, 0), m(0, 1), m(0, 2), m(1, 0), m(1, 1), m(1, 2), m(2, 0), m(2, 1), m(2, 2)});
+  return Json::array(
+      {m(0, 0), m(0, 1), m(0, 2), m(1, 0), m(1, 1), m(1, 2), m(2, 0), m(2, 1), m(2, 2)});
 }
-Json vec3_json(const Vec3& v) { return Json::array({v.x(), v.y(), v.z()}); }
+Json vec3_json(const Vec3& v) {
+  return Json::array({v.x(), v.y(), v.z()});
+}
 
 Result<Mat3> mat3_from(const Json& j, std::string_view what) {
-  if (!j.is_array() || j.size() != 9) return fail(ErrorCode::kParse, std::string(what) + " must be 9 numbers");
+  if (!j.is_array() || j.size() != 9)
+    return fail(ErrorCode::kParse, std::string(what) + " must be 9 numbers");
   Mat3 m;
   for (int k = 0; k < 9; ++k) {
     if (!j[k].is_number()) return fail(ErrorCode::kParse, std::string(what) + " must be numbers");
@@ -104,7 +116,8 @@ Result<Mat3> mat3_from(const Json& j, std::string_view what) {
   return m;
 }
 Result<Vec3> vec3_from(const Json& j, std::string_view what) {
-  if (!j.is_array() || j.size() != 3) return fail(ErrorCode::kParse, std::string(what) + " must be 3 numbers");
+  if (!j.is_array() || j.size() != 3)
+    return fail(ErrorCode::kParse, std::string(what) + " must be 3 numbers");
   Vec3 v;
   for (int k = 0; k < 3; ++k) {
     if (!j[k].is_number()) return fail(ErrorCode::kParse, std::string(what) + " must be numbers");
@@ -125,9 +138,14 @@ Json scene_to_json(const Scene& scene) {
                      {"fy", k.fy},
                      {"cx", k.cx},
                      {"cy", k.cy},
-                     {"cam_from_world", {{"R", mat3_json(v.camera.cam_from_world.R)}, {"t", vec3_json(v.camera.cam_from_world.t)}}},
+                     {"cam_from_world",
+                      {{"R", mat3_json(v.camera.cam_from_world.R)},
+                       {"t", vec3_json(v.camera.cam_from_world.t)}}},
                      {"split", v.split == Split::kTrain ? "train" : "test"},
-                     {"masks", {{"object", v.has_object_mask}, {"ignore", v.has_ignore_mask}, {"distractor_gt", v.has_distractor_gt}}}});
+                     {"masks",
+                      {{"object", v.has_object_mask},
+                       {"ignore", v.has_ignore_mask},
+                       {"distractor_gt", v.has_distractor_gt}}}});
   }
   const auto& n = scene.normalization;
   return Json{{"layout_version", kRunDirLayoutVersion},
@@ -148,7 +166,8 @@ Result<Scene> scene_from_json(const Json& j, std::string_view source) {
   if (!j.is_object()) return fail(ErrorCode::kParse, src + ": top level must be an object");
   const int layout = j.value("layout_version", -1);
   if (layout != kRunDirLayoutVersion)
-    return fail(ErrorCode::kUnsupported, src + ": layout_version " + std::to_string(layout) + ", this build reads " +
+    return fail(ErrorCode::kUnsupported, src + ": layout_version " + std::to_string(layout) +
+                                             ", this build reads " +
                                              std::to_string(kRunDirLayoutVersion));
   if (j.contains("source")) {
     scene.source_kind = j["source"].value("kind", "");
@@ -158,8 +177,10 @@ Result<Scene> scene_from_json(const Json& j, std::string_view source) {
   scene.normalization.method = norm.value("method", "cameras");
   scene.normalization.camera_radius = norm.value("camera_radius", 1.0);
   scene.normalization.normalized_from_world.scale = norm.value("scale", 1.0);
-  scene.normalization.normalized_from_world.R = MVGSR_TRY_CTX(mat3_from(norm.value("R", Json()), "normalization.R"), src);
-  scene.normalization.normalized_from_world.t = MVGSR_TRY_CTX(vec3_from(norm.value("t", Json()), "normalization.t"), src);
+  scene.normalization.normalized_from_world.R =
+      MVGSR_TRY_CTX(mat3_from(norm.value("R", Json()), "normalization.R"), src);
+  scene.normalization.normalized_from_world.t =
+      MVGSR_TRY_CTX(vec3_from(norm.value("t", Json()), "normalization.t"), src);
   const auto views = MVGSR_TRY(json_get<Json>(j, "views", source));
   if (!views.is_array()) return fail(ErrorCode::kParse, src + ": views must be an array");
   for (std::size_t i = 0; i < views.size(); ++i) {
@@ -176,10 +197,13 @@ Result<Scene> scene_from_json(const Json& j, std::string_view source) {
     k.cy = MVGSR_TRY(json_get<double>(vj, "cy", ctx));
     MVGSR_TRY_VOID_CTX(k.validate(), ctx);
     const auto pose = MVGSR_TRY(json_get<Json>(vj, "cam_from_world", ctx));
-    v.camera.cam_from_world.R = MVGSR_TRY_CTX(mat3_from(pose.value("R", Json()), "cam_from_world.R"), ctx);
-    v.camera.cam_from_world.t = MVGSR_TRY_CTX(vec3_from(pose.value("t", Json()), "cam_from_world.t"), ctx);
+    v.camera.cam_from_world.R =
+        MVGSR_TRY_CTX(mat3_from(pose.value("R", Json()), "cam_from_world.R"), ctx);
+    v.camera.cam_from_world.t =
+        MVGSR_TRY_CTX(vec3_from(pose.value("t", Json()), "cam_from_world.t"), ctx);
     const std::string split = vj.value("split", "train");
-    if (split != "train" && split != "test") return fail(ErrorCode::kParse, ctx + ": split must be train or test");
+    if (split != "train" && split != "test")
+      return fail(ErrorCode::kParse, ctx + ": split must be train or test");
     v.split = split == "train" ? Split::kTrain : Split::kTest;
     if (vj.contains("masks")) {
       v.has_object_mask = vj["masks"].value("object", false);
@@ -191,7 +215,8 @@ Result<Scene> scene_from_json(const Json& j, std::string_view source) {
   return scene;
 }
 
-Json neighbors_to_json(const Scene& scene, const std::vector<std::vector<ViewIdx>>& nbrs, const NeighborOptions& o) {
+Json neighbors_to_json(const Scene& scene, const std::vector<std::vector<ViewIdx>>& nbrs,
+                       const NeighborOptions& o) {
   Json list = Json::object();
   for (std::size_t i = 0; i < scene.views.size(); ++i) {
     Json names = Json::array();
@@ -213,11 +238,15 @@ Result<std::vector<std::vector<ViewIdx>>> load_neighbors(const RunDir& run, cons
   std::vector<std::vector<ViewIdx>> out(scene.views.size());
   for (std::size_t i = 0; i < scene.views.size(); ++i) {
     const auto it = list.find(scene.views[i].name);
-    if (it == list.end()) return fail(ErrorCode::kInconsistent, path.string() + ": no entry for view " + scene.views[i].name);
+    if (it == list.end())
+      return fail(ErrorCode::kInconsistent,
+                  path.string() + ": no entry for view " + scene.views[i].name);
     for (const auto& name : *it) {
       const auto nm = name.get<std::string>();
-      const auto pos = std::find_if(scene.views.begin(), scene.views.end(), [&](const View& v) { return v.name == nm; });
-      if (pos == scene.views.end()) return fail(ErrorCode::kInconsistent, path.string() + ": unknown view " + nm);
+      const auto pos = std::find_if(scene.views.begin(), scene.views.end(),
+                                    [&](const View& v) { return v.name == nm; });
+      if (pos == scene.views.end())
+        return fail(ErrorCode::kInconsistent, path.string() + ": unknown view " + nm);
       out[i].emplace_back(static_cast<std::uint32_t>(pos - scene.views.begin()));
     }
   }

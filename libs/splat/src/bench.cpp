@@ -32,6 +32,10 @@ std::string count_label(std::size_t n) {
   return n % 1000 == 0 ? std::to_string(n / 1000) + "k" : std::to_string(n);
 }
 
+std::string maps_label(const RasterBenchRow& r) {
+  return r.geometry ? "all" : "rgb+α";
+}
+
 std::string fmt(const char* f, double v) {
   char buf[64];
   std::snprintf(buf, sizeof(buf), f, v);
@@ -42,8 +46,8 @@ std::string fmt(const char* f, double v) {
 
 Result<void> RasterBenchOptions::validate() const {
   const auto bad = [](const char* what) { return fail(ErrorCode::kInvalidArgument, what); };
-  if (gaussian_counts.empty() || widths.empty() || threads.empty())
-    return bad("gaussian counts, widths and threads must not be empty");
+  if (gaussian_counts.empty() || widths.empty() || threads.empty() || geometry.empty())
+    return bad("gaussian counts, widths, threads and map sets must not be empty");
   for (const std::size_t c : gaussian_counts)
     if (c < 1) return bad("gaussian counts must be >= 1");
   for (const int w : widths)
@@ -80,96 +84,107 @@ Result<std::vector<RasterBenchRow>> run_raster_bench(const TriangleMesh& mesh, c
     so.sh_degree = options.sh_degree;
     const GaussianSet model = MVGSR_TRY(sample_surface_gaussians(mesh, so));
     for (const int width : options.widths) {
-      const int height = static_cast<int>(
-          std::lround(static_cast<double>(width) * camera.intrinsics.height / camera.intrinsics.width));
+      const int height = static_cast<int>(std::lround(
+          static_cast<double>(width) * camera.intrinsics.height / camera.intrinsics.width));
       Camera cam = camera;
       cam.intrinsics = camera.intrinsics.resized(width, height);
-      MapGradients mg;
-      mg.rgb = random_image(width, height, 3, 1);
-      mg.alpha = random_image(width, height, 1, 2);
-      if (options.geometry) {
-        mg.normal = random_image(width, height, 3, 3);
-        mg.distance = random_image(width, height, 1, 4);
-        mg.depth = random_image(width, height, 1, 5);
-        mg.expected_depth = random_image(width, height, 1, 6);
-      }
-      for (const int threads : options.threads) {
-        RenderOptions ro;
-        ro.threads = threads;
-        ro.geometry = options.geometry;
-        ro.sh_degree = options.sh_degree;
-        ForwardOutput out;
-        GaussianGradients grads;
-        for (int i = 0; i < options.warmup; ++i) {
-          MVGSR_TRY_VOID(rast->forward(model, cam, ro, out));
-          MVGSR_TRY_VOID(rast->backward(mg, grads));
+      for (const bool geometry : options.geometry) {
+        MapGradients mg;
+        mg.rgb = random_image(width, height, 3, 1);
+        mg.alpha = random_image(width, height, 1, 2);
+        if (geometry) {
+          mg.normal = random_image(width, height, 3, 3);
+          mg.distance = random_image(width, height, 1, 4);
+          mg.depth = random_image(width, height, 1, 5);
+          mg.expected_depth = random_image(width, height, 1, 6);
         }
-        std::vector<double> fwd, bwd, pre, bin, blend, fin, bblend, bred;
-        RasterBenchRow row;
-        for (int i = 0; i < options.repeats; ++i) {
-          const auto t0 = std::chrono::steady_clock::now();
-          MVGSR_TRY_VOID(rast->forward(model, cam, ro, out));
-          const auto t1 = std::chrono::steady_clock::now();
-          MVGSR_TRY_VOID(rast->backward(mg, grads));
-          const auto t2 = std::chrono::steady_clock::now();
-          fwd.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
-          bwd.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
-          pre.push_back(out.counters.preprocess_ms);
-          bin.push_back(out.counters.binning_ms);
-          blend.push_back(out.counters.blend_ms);
-          fin.push_back(out.counters.finish_ms);
-          bblend.push_back(grads.counters.blend_ms);
-          bred.push_back(grads.counters.reduce_ms);
+        for (const int threads : options.threads) {
+          RenderOptions ro;
+          ro.threads = threads;
+          ro.geometry = geometry;
+          ro.sh_degree = options.sh_degree;
+          ForwardOutput out;
+          GaussianGradients grads;
+          for (int i = 0; i < options.warmup; ++i) {
+            MVGSR_TRY_VOID(rast->forward(model, cam, ro, out));
+            MVGSR_TRY_VOID(rast->backward(mg, grads));
+          }
+          std::vector<double> fwd, bwd, pre, bin, blend, fin, bblend, bred;
+          RasterBenchRow row;
+          for (int i = 0; i < options.repeats; ++i) {
+            const auto t0 = std::chrono::steady_clock::now();
+            MVGSR_TRY_VOID(rast->forward(model, cam, ro, out));
+            const auto t1 = std::chrono::steady_clock::now();
+            MVGSR_TRY_VOID(rast->backward(mg, grads));
+            const auto t2 = std::chrono::steady_clock::now();
+            fwd.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+            bwd.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
+            pre.push_back(out.counters.preprocess_ms);
+            bin.push_back(out.counters.binning_ms);
+            blend.push_back(out.counters.blend_ms);
+            fin.push_back(out.counters.finish_ms);
+            bblend.push_back(grads.counters.blend_ms);
+            bred.push_back(grads.counters.reduce_ms);
+          }
+          row.geometry = geometry;
+          row.gaussians = count;
+          row.width = width;
+          row.height = height;
+          row.threads = threads;
+          row.visible = out.counters.visible;
+          row.tile_pairs = out.counters.tile_pairs;
+          row.evaluations = out.counters.evaluations;
+          row.traversed = out.counters.traversed;
+          row.forward_ms = median(fwd);
+          row.backward_ms = median(bwd);
+          row.preprocess_ms = median(pre);
+          row.binning_ms = median(bin);
+          row.blend_ms = median(blend);
+          row.finish_ms = median(fin);
+          row.backward_blend_ms = median(bblend);
+          row.backward_reduce_ms = median(bred);
+          rows.push_back(row);
         }
-        row.gaussians = count;
-        row.width = width;
-        row.height = height;
-        row.threads = threads;
-        row.visible = out.counters.visible;
-        row.tile_pairs = out.counters.tile_pairs;
-        row.evaluations = out.counters.evaluations;
-        row.traversed = out.counters.traversed;
-        row.forward_ms = median(fwd);
-        row.backward_ms = median(bwd);
-        row.preprocess_ms = median(pre);
-        row.binning_ms = median(bin);
-        row.blend_ms = median(blend);
-        row.finish_ms = median(fin);
-        row.backward_blend_ms = median(bblend);
-        row.backward_reduce_ms = median(bred);
-        rows.push_back(row);
       }
     }
   }
   return rows;
 }
 
-std::string format_raster_bench(const std::vector<RasterBenchRow>& rows, const RasterBenchOptions& o) {
+std::string format_raster_bench(const std::vector<RasterBenchRow>& rows,
+                                const RasterBenchOptions& o) {
   std::string s;
-  s += "| Gaussians | image | threads | visible | tile pairs | evaluations (M) | forward ms | backward ms | fwd G eval/s | fwd ratio | fwd+bwd G eval/s | fwd+bwd ratio |\n";
-  s += "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+  s += "| Gaussians | image | maps | threads | visible | tile pairs | evaluations (M) | forward ms "
+       "| backward ms | fwd G eval/s | fwd ratio | fwd+bwd G eval/s | fwd+bwd ratio |\n";
+  s += "|---:|---:|:--|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   for (const auto& r : rows) {
     s += "| " + count_label(r.gaussians) + " | " + std::to_string(r.width) + "×" +
-         std::to_string(r.height) + " | " + std::to_string(r.threads) + " | " +
-         std::to_string(r.visible) + " | " + std::to_string(r.tile_pairs) + " | " +
-         fmt("%.1f", static_cast<double>(r.evaluations) * 1e-6) + " | " + fmt("%.2f", r.forward_ms) +
-         " | " + fmt("%.2f", r.backward_ms) + " | " + fmt("%.2f", r.forward_rate()) + " | " +
+         std::to_string(r.height) + " | " + maps_label(r) + " | " + std::to_string(r.threads) +
+         " | " + std::to_string(r.visible) + " | " + std::to_string(r.tile_pairs) + " | " +
+         fmt("%.1f", static_cast<double>(r.evaluations) * 1e-6) + " | " +
+         fmt("%.2f", r.forward_ms) + " | " + fmt("%.2f", r.backward_ms) + " | " +
+         fmt("%.2f", r.forward_rate()) + " | " +
          fmt("%.2f", r.forward_rate() / o.reference_forward) + " | " +
          fmt("%.2f", r.forward_backward_rate()) + " | " +
          fmt("%.2f", r.forward_backward_rate() / o.reference_forward_backward) + " |\n";
   }
   s += "\nStage medians (ms): forward = preprocess + binning + blend + per-Gaussian max weight; "
        "backward = reverse blend + per-Gaussian reduction and chain rule. Traversed = (pixel, "
-       "Gaussian) pairs a plain 3DGS tile loop would evaluate (no row skip).\n\n";
-  s += "| Gaussians | image | threads | preprocess | binning | blend | max weight | bwd blend | bwd reduce | traversed (M) |\n";
-  s += "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+       "Gaussian) pairs a plain 3DGS tile loop walks (every pixel of a tile visits the tile's list "
+       "until it stops); the kernel skips the tile rows outside each Gaussian's 3σ y-extent, so it "
+       "evaluates fewer. The last column divides them by the forward time, for comparison with "
+       "kernels that evaluate every traversed pair.\n\n";
+  s += "| Gaussians | image | maps | threads | preprocess | binning | blend | max weight | bwd "
+       "blend | bwd reduce | traversed (M) | traversed/s fwd (G) |\n";
+  s += "|---:|---:|:--|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   for (const auto& r : rows) {
     s += "| " + count_label(r.gaussians) + " | " + std::to_string(r.width) + "×" +
-         std::to_string(r.height) + " | " + std::to_string(r.threads) + " | " +
-         fmt("%.2f", r.preprocess_ms) + " | " + fmt("%.2f", r.binning_ms) + " | " +
+         std::to_string(r.height) + " | " + maps_label(r) + " | " + std::to_string(r.threads) +
+         " | " + fmt("%.2f", r.preprocess_ms) + " | " + fmt("%.2f", r.binning_ms) + " | " +
          fmt("%.2f", r.blend_ms) + " | " + fmt("%.2f", r.finish_ms) + " | " +
          fmt("%.2f", r.backward_blend_ms) + " | " + fmt("%.2f", r.backward_reduce_ms) + " | " +
-         fmt("%.1f", static_cast<double>(r.traversed) * 1e-6) + " |\n";
+         fmt("%.1f", static_cast<double>(r.traversed) * 1e-6) + " | " +
+         fmt("%.2f", static_cast<double>(r.traversed) / (r.forward_ms * 1e6)) + " |\n";
   }
   return s;
 }

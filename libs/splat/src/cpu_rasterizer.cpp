@@ -59,7 +59,22 @@ struct alignas(64) SlotLine {
 
 /// Slot layout of the per-(tile, Gaussian) backward sums (16 floats, one vector).
 enum Slot : int {
-  kSdx, kSdy, kSxx, kSxy, kSyy, kAbsU, kAbsV, kDog, kCr, kCg, kCb, kNx, kNy, kNz, kDist, kDepth
+  kSdx,
+  kSdy,
+  kSxx,
+  kSxy,
+  kSyy,
+  kAbsU,
+  kAbsV,
+  kDog,
+  kCr,
+  kCg,
+  kCb,
+  kNx,
+  kNy,
+  kNz,
+  kDist,
+  kDepth
 };
 
 CameraF to_camera_f(const Camera& camera) {
@@ -85,7 +100,8 @@ CameraF to_camera_f(const Camera& camera) {
 }
 
 void ensure_image(ImageF& img, int w, int h, int c) {
-  if (img.width() != w || img.height() != h || img.channels() != c || img.empty()) img = ImageF(w, h, c);
+  if (img.width() != w || img.height() != h || img.channels() != c || img.empty())
+    img = ImageF(w, h, c);
 }
 
 /// Splits [0, n) into `chunks` nearly equal ranges; returns the start of chunk c.
@@ -112,7 +128,8 @@ void radix_sort(std::vector<std::uint32_t>& keys, std::vector<std::uint32_t>& va
       std::uint32_t* h = &hist[static_cast<std::size_t>(c) * kBuckets];
       std::fill(h, h + kBuckets, 0u);
       const std::size_t e = chunk_begin(n, chunks, static_cast<int>(c) + 1);
-      for (std::size_t i = chunk_begin(n, chunks, static_cast<int>(c)); i < e; ++i) ++h[(keys[i] >> shift) & (kBuckets - 1)];
+      for (std::size_t i = chunk_begin(n, chunks, static_cast<int>(c)); i < e; ++i)
+        ++h[(keys[i] >> shift) & (kBuckets - 1)];
     });
     std::uint32_t sum = 0;
     for (int d = 0; d < kBuckets; ++d)
@@ -149,10 +166,10 @@ struct TileGeom {
 
 /// Per-thread scratch of the tile kernels.
 struct TileScratch {
-  std::vector<Record> records;        // the tile's records, front to back
-  std::vector<std::uint16_t> rows;    // per entry: bit r = tile row r meets the 3σ y-extent
-  std::vector<std::uint32_t> list;    // capacity + 16: the entries meeting the current row
-  std::vector<float> entry_max;       // 16 × capacity: per entry, per column max of T·α
+  std::vector<Record> records;      // the tile's records, front to back
+  std::vector<std::uint16_t> rows;  // per entry: bit r = tile row r meets the 3σ y-extent
+  std::vector<std::uint32_t> list;  // capacity + 16: the entries meeting the current row
+  std::vector<float> entry_max;     // 16 × capacity: per entry, per column max of T·α
   // Structure-of-arrays copies for the per-row scalars of the forward kernel (capacity + 16 each).
   std::vector<float> v, b2, c2, lo, row_b, row_c;
   std::size_t capacity = 0;
@@ -259,7 +276,8 @@ void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
       const F dx = set1(r.u) - px;
       // Exponent with log2(o) folded in (see Record); the cut-off moves by the same constant.
       const F pw = fmadd(dx, fmadd(dx, set1(r.a2), set1(row_b[i])), set1(row_c[i]));
-      const M inside = cmp_ge(pw, set1(kCutoff2 + r.log2_opacity));  // not masked by `active`: off the T chain
+      const M inside =
+          cmp_ge(pw, set1(kCutoff2 + r.log2_opacity));  // not masked by `active`: off the T chain
       const F alpha = min(max_alpha, exp2_masked(inside, pw));
       const M valid = mask_and(cmp_ge(inside, alpha, min_alpha), active);
       const F test_T = fnmadd(T, alpha, T);
@@ -370,7 +388,8 @@ void backward_tile(const TileGeom& tg, BackwardTileIo& io, const TileScratch& sc
   int nmax = 0;
   std::memcpy(T, io.final_T, sizeof(T));
   std::memset(L, 0, sizeof(L));
-  for (float* g : {Gr, Gg, Gb, Ga, Gnx, Gny, Gnz, Gd, Gz}) std::memset(g, 0, sizeof(float) * kTilePixels);
+  for (float* g : {Gr, Gg, Gb, Ga, Gnx, Gny, Gnz, Gd, Gz})
+    std::memset(g, 0, sizeof(float) * kTilePixels);
   const float bg0 = io.bg[0], bg1 = io.bg[1], bg2 = io.bg[2];
   for (int row = 0; row < kTileSize; ++row) {
     float rl = 0;
@@ -387,7 +406,8 @@ void backward_tile(const TileGeom& tg, BackwardTileIo& io, const TileScratch& sc
           Gb[base + l] = src[3 * l + 2];
         }
       }
-      if (!mg.alpha.empty()) std::memcpy(Ga + base, mg.alpha.row(y).data() + tg.x0, sizeof(float) * w);
+      if (!mg.alpha.empty())
+        std::memcpy(Ga + base, mg.alpha.row(y).data() + tg.x0, sizeof(float) * w);
       if constexpr (kGeom) {
         if (!mg.normal.empty()) {
           const float* src = mg.normal.row(y).data() + 3 * tg.x0;
@@ -397,7 +417,8 @@ void backward_tile(const TileGeom& tg, BackwardTileIo& io, const TileScratch& sc
             Gnz[base + l] = src[3 * l + 2];
           }
         }
-        if (!mg.distance.empty()) std::memcpy(Gd + base, mg.distance.row(y).data() + tg.x0, sizeof(float) * w);
+        if (!mg.distance.empty())
+          std::memcpy(Gd + base, mg.distance.row(y).data() + tg.x0, sizeof(float) * w);
         if (!mg.expected_depth.empty())
           std::memcpy(Gz + base, mg.expected_depth.row(y).data() + tg.x0, sizeof(float) * w);
         if (!mg.depth.empty()) {
@@ -419,7 +440,8 @@ void backward_tile(const TileGeom& tg, BackwardTileIo& io, const TileScratch& sc
       }
       for (int l = 0; l < w; ++l) rl = std::max(rl, L[base + l]);
     }
-    for (int l = 0; l < kTileSize; ++l) A[base + l] = Gr[base + l] * bg0 + Gg[base + l] * bg1 + Gb[base + l] * bg2;
+    for (int l = 0; l < kTileSize; ++l)
+      A[base + l] = Gr[base + l] * bg0 + Gg[base + l] * bg1 + Gb[base + l] * bg2;
     row_last[row] = rl;
     nmax = std::max(nmax, static_cast<int>(rl));
   }
@@ -457,7 +479,8 @@ void backward_tile(const TileGeom& tg, BackwardTileIo& io, const TileScratch& sc
       const F dx = set1(r.u) - px;
       // Exactly the forward's exponent and decisions (see forward_tile).
       const F pw = fmadd(dx, fmadd(dx, set1(r.a2), set1(rb[row])), set1(rc[row]));
-      const M inside = cmp_ge(cmp_gt(all_lanes(), Lv, set1(fi)), pw, set1(kCutoff2 + r.log2_opacity));
+      const M inside =
+          cmp_ge(cmp_gt(all_lanes(), Lv, set1(fi)), pw, set1(kCutoff2 + r.log2_opacity));
       if (none(inside)) continue;
       const F og = exp2_masked(inside, pw);  // o·G
       const F G = og * inv_opacity;
@@ -549,18 +572,18 @@ struct CpuRasterizer::Workspace {
   // Per visible Gaussian, in depth order.
   std::vector<std::uint32_t> sort_keys, sort_vals, tmp_keys, tmp_vals;
   // Tiles and pairs.
-  std::vector<std::uint32_t> tile_start;   // tiles + 1
+  std::vector<std::uint32_t> tile_start;    // tiles + 1
   std::vector<std::uint32_t> hist;          // radix sort: chunks × 2048
   std::vector<std::uint32_t> tile_hist;     // chunks × tiles: counts, then write cursors
   std::vector<std::uint64_t> chunk_counts;  // 2 × (chunks + 1): visible and pair prefix sums
-  std::vector<std::uint32_t> tile_list;    // pairs: Gaussian index, per tile front to back
+  std::vector<std::uint32_t> tile_list;     // pairs: Gaussian index, per tile front to back
   // Pairs are numbered in Gaussian order (Gaussian g owns [pair_offset[g], pair_offset[g + 1]),
   // its tiles row-major), so per-Gaussian sums read them sequentially in a fixed order.
-  std::vector<std::uint32_t> pair_q;       // pairs, tile_list order: the pair's Gaussian-order index
-  std::vector<float> pair_weight;          // pairs (Gaussian order): max T·α per (tile, Gaussian)
-  std::vector<SlotLine> pair_slots;        // pairs (Gaussian order): backward sums
+  std::vector<std::uint32_t> pair_q;  // pairs, tile_list order: the pair's Gaussian-order index
+  std::vector<float> pair_weight;     // pairs (Gaussian order): max T·α per (tile, Gaussian)
+  std::vector<SlotLine> pair_slots;   // pairs (Gaussian order): backward sums
   std::vector<std::uint64_t> tile_evals, tile_traversed;
-  std::vector<TileScratch> scratch;        // per thread
+  std::vector<TileScratch> scratch;  // per thread
   // Tile-major per-pixel state (tiles × 256).
   std::vector<float> final_T, last, inv_den, pdepth;
 
@@ -569,7 +592,8 @@ struct CpuRasterizer::Workspace {
     std::size_t longest = 1;
     for (int t = 0; t < num_tiles; ++t)
       longest = std::max<std::size_t>(longest, tile_start[t + 1] - tile_start[t]);
-    if (scratch.size() < static_cast<std::size_t>(threads)) scratch.resize(static_cast<std::size_t>(threads));
+    if (scratch.size() < static_cast<std::size_t>(threads))
+      scratch.resize(static_cast<std::size_t>(threads));
     for (auto& s : scratch) s.reserve(longest);
   }
 };
@@ -577,14 +601,17 @@ struct CpuRasterizer::Workspace {
 CpuRasterizer::CpuRasterizer() : ws_(std::make_unique<Workspace>()) {}
 CpuRasterizer::~CpuRasterizer() = default;
 
-const char* CpuRasterizer::kernel_isa() { return simd::kIsa; }
+const char* CpuRasterizer::kernel_isa() {
+  return simd::kIsa;
+}
 
 namespace {
 
 Result<void> check_model(const GaussianSet& m) {
   const std::size_t n = m.size();
   if (m.sh_degree < 0 || m.sh_degree > 3)
-    return fail(ErrorCode::kInvalidArgument, "model SH degree must be 0..3, got " + std::to_string(m.sh_degree));
+    return fail(ErrorCode::kInvalidArgument,
+                "model SH degree must be 0..3, got " + std::to_string(m.sh_degree));
   if (m.means.size() != 3 * n || m.log_scales.size() != 3 * n || m.quats.size() != 4 * n ||
       m.sh.size() != n * static_cast<std::size_t>(m.coeffs()) * 3)
     return fail(ErrorCode::kInconsistent, "Gaussian arrays disagree in size (means " +
@@ -630,7 +657,8 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
   const int degree = options.sh_degree < 0 ? model.sh_degree : options.sh_degree;
   if (degree > model.sh_degree)
     return fail(ErrorCode::kInvalidArgument, "active SH degree " + std::to_string(degree) +
-                                                 " exceeds the model's " + std::to_string(model.sh_degree));
+                                                 " exceeds the model's " +
+                                                 std::to_string(model.sh_degree));
   if (camera.intrinsics.width > 65535 || camera.intrinsics.height > 65535)
     return fail(ErrorCode::kInvalidArgument, "image too large for the tile rectangles");
   Workspace& ws = *ws_;
@@ -675,7 +703,8 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
   parallel_for(
       static_cast<std::int64_t>((batches + kBatchesPerTask - 1) / kBatchesPerTask), threads,
       [&](std::int64_t task) {
-        const std::size_t b_end = std::min(batches, static_cast<std::size_t>(task + 1) * kBatchesPerTask);
+        const std::size_t b_end =
+            std::min(batches, static_cast<std::size_t>(task + 1) * kBatchesPerTask);
         Batch b;
         for (std::size_t bi = static_cast<std::size_t>(task) * kBatchesPerTask; bi < b_end; ++bi) {
           const std::size_t i0 = bi * kBatch;
@@ -683,7 +712,8 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
           detail::project_batch(model, i0, count, cam, near_plane, degree, b);
           // 3σ box in pixels and 3DGS's radius.
           const F ex = set1(3.0f) * sqrt(b.A), ey = set1(3.0f) * sqrt(b.C);
-          const F lo_w = set1(-1.0f), hi_w = set1(static_cast<float>(W)), hi_h = set1(static_cast<float>(H));
+          const F lo_w = set1(-1.0f), hi_w = set1(static_cast<float>(W)),
+                  hi_h = set1(static_cast<float>(H));
           const F half = set1(0.5f);
           const F x_lo = ceil(min(max(b.u - ex - half, lo_w), hi_w));
           const F x_hi = floor(min(max(b.u + ex - half, lo_w), hi_w));
@@ -703,9 +733,21 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
           // Records: 16 fields × 16 lanes, transposed into one cache line per Gaussian.
           const F l2e = set1(kLog2e);
           const F log2_opacity = log2(max(b.opacity, set1(1e-30f)));
-          F rec[16] = {b.u,        b.v,        -(half * b.ca * l2e), -(b.cb * l2e), -(half * b.cc * l2e),
-                       log2_opacity, b.color[0], b.color[1],        b.color[2],    b.n[0],
-                       b.n[1],     b.n[2],     b.dist,              b.tz,          ey,
+          F rec[16] = {b.u,
+                       b.v,
+                       -(half * b.ca * l2e),
+                       -(b.cb * l2e),
+                       -(half * b.cc * l2e),
+                       log2_opacity,
+                       b.color[0],
+                       b.color[1],
+                       b.color[2],
+                       b.n[0],
+                       b.n[1],
+                       b.n[2],
+                       b.dist,
+                       b.tz,
+                       ey,
                        zero()};
           transpose16(rec);
           for (int l = 0; l < count; ++l) {
@@ -715,11 +757,15 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
             out.visible[i] = 0;
             out.max_weight[i] = 0;
             if (!lane_set(b.valid, l)) continue;
-            const int xl = std::max(0, static_cast<int>(a_xlo[l])), xh = std::min(W - 1, static_cast<int>(a_xhi[l]));
-            const int yl = std::max(0, static_cast<int>(a_ylo[l])), yh = std::min(H - 1, static_cast<int>(a_yhi[l]));
+            const int xl = std::max(0, static_cast<int>(a_xlo[l])),
+                      xh = std::min(W - 1, static_cast<int>(a_xhi[l]));
+            const int yl = std::max(0, static_cast<int>(a_ylo[l])),
+                      yh = std::min(H - 1, static_cast<int>(a_yhi[l]));
             if (xl > xh || yl > yh) continue;
-            const Rect rc{static_cast<std::uint16_t>(xl / kTileSize), static_cast<std::uint16_t>(yl / kTileSize),
-                          static_cast<std::uint16_t>(xh / kTileSize), static_cast<std::uint16_t>(yh / kTileSize)};
+            const Rect rc{static_cast<std::uint16_t>(xl / kTileSize),
+                          static_cast<std::uint16_t>(yl / kTileSize),
+                          static_cast<std::uint16_t>(xh / kTileSize),
+                          static_cast<std::uint16_t>(yh / kTileSize)};
             ws.rects[i] = rc;
             ws.tile_counts[i] = static_cast<std::uint32_t>(rc.width() * (rc.y1 - rc.y0 + 1));
             std::memcpy(&ws.depth_keys[i], &a_tz[l], sizeof(float));
@@ -751,8 +797,10 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
     ws.chunk_counts[2 * static_cast<std::size_t>(c) + 3] = pr;
   });
   for (int c = 0; c < chunks; ++c) {
-    ws.chunk_counts[2 * static_cast<std::size_t>(c) + 2] += ws.chunk_counts[2 * static_cast<std::size_t>(c)];
-    ws.chunk_counts[2 * static_cast<std::size_t>(c) + 3] += ws.chunk_counts[2 * static_cast<std::size_t>(c) + 1];
+    ws.chunk_counts[2 * static_cast<std::size_t>(c) + 2] +=
+        ws.chunk_counts[2 * static_cast<std::size_t>(c)];
+    ws.chunk_counts[2 * static_cast<std::size_t>(c) + 3] +=
+        ws.chunk_counts[2 * static_cast<std::size_t>(c) + 1];
   }
   const std::size_t visible = ws.chunk_counts[2 * static_cast<std::size_t>(chunks)];
   const std::uint64_t pairs = ws.chunk_counts[2 * static_cast<std::size_t>(chunks) + 1];
@@ -853,9 +901,17 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
         const std::size_t st = static_cast<std::size_t>(t) * kTilePixels;
         TileScratch& scratch = ws.scratch[static_cast<std::size_t>(omp_get_thread_num())];
         gather_tile(ws.records.data(), ws.tile_list.data() + start, count, tg, scratch);
-        ForwardTileIo io{&scratch, count, ws.pair_weight.data(), ws.pair_q.data() + start, ws.final_T.data() + st,
-                         ws.last.data() + st, geom ? ws.inv_den.data() + st : nullptr,
-                         geom ? ws.pdepth.data() + st : nullptr, &out, &cam, options.background};
+        ForwardTileIo io{&scratch,
+                         count,
+                         ws.pair_weight.data(),
+                         ws.pair_q.data() + start,
+                         ws.final_T.data() + st,
+                         ws.last.data() + st,
+                         geom ? ws.inv_den.data() + st : nullptr,
+                         geom ? ws.pdepth.data() + st : nullptr,
+                         &out,
+                         &cam,
+                         options.background};
         // Pixels of the tile outside the image keep T = 1 and last = 0.
         std::fill(io.final_T, io.final_T + kTilePixels, 1.0f);
         std::fill(io.last, io.last + kTilePixels, 0.0f);
@@ -881,7 +937,8 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
         const std::size_t end = std::min(n, static_cast<std::size_t>(chunk + 1) * 4096);
         for (std::size_t i = static_cast<std::size_t>(chunk) * 4096; i < end; ++i) {
           float m = 0;
-          for (std::uint32_t q = ws.pair_offset[i]; q < ws.pair_offset[i + 1]; ++q) m = std::max(m, ws.pair_weight[q]);
+          for (std::uint32_t q = ws.pair_offset[i]; q < ws.pair_offset[i + 1]; ++q)
+            m = std::max(m, ws.pair_weight[q]);
           out.max_weight[i] = m;
         }
       },
@@ -904,7 +961,8 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
 Result<void> CpuRasterizer::backward(const MapGradients& grads, GaussianGradients& out) {
   using namespace simd;
   Workspace& ws = *ws_;
-  if (!ws.have_forward) return fail(ErrorCode::kInvalidArgument, "backward() needs a forward() first");
+  if (!ws.have_forward)
+    return fail(ErrorCode::kInvalidArgument, "backward() needs a forward() first");
   const GaussianSet& model = *ws.model;
   if (model.size() != ws.model_size)
     return fail(ErrorCode::kInconsistent, "the model changed size since forward()");
@@ -939,12 +997,19 @@ Result<void> CpuRasterizer::backward(const MapGradients& grads, GaussianGradient
         const std::size_t st = static_cast<std::size_t>(t) * kTilePixels;
         // Entries past the largest last-contributor index are never read: gather only those.
         std::uint32_t nmax = 0;
-        for (int p = 0; p < kTilePixels; ++p) nmax = std::max(nmax, static_cast<std::uint32_t>(ws.last[st + p]));
+        for (int p = 0; p < kTilePixels; ++p)
+          nmax = std::max(nmax, static_cast<std::uint32_t>(ws.last[st + p]));
         TileScratch& scratch = ws.scratch[static_cast<std::size_t>(omp_get_thread_num())];
-        gather_tile(ws.records.data(), ws.tile_list.data() + start, static_cast<int>(nmax), tg, scratch);
-        BackwardTileIo io{ws.final_T.data() + st, ws.last.data() + st,
-                          geom ? ws.inv_den.data() + st : nullptr, geom ? ws.pdepth.data() + st : nullptr,
-                          &grads, &ws.cam, ws.options.background, ws.pair_slots.data(),
+        gather_tile(ws.records.data(), ws.tile_list.data() + start, static_cast<int>(nmax), tg,
+                    scratch);
+        BackwardTileIo io{ws.final_T.data() + st,
+                          ws.last.data() + st,
+                          geom ? ws.inv_den.data() + st : nullptr,
+                          geom ? ws.pdepth.data() + st : nullptr,
+                          &grads,
+                          &ws.cam,
+                          ws.options.background,
+                          ws.pair_slots.data(),
                           ws.pair_q.data() + start,
                           static_cast<int>(ws.tile_start[static_cast<std::size_t>(t) + 1] - start)};
         if (geom)
@@ -973,7 +1038,8 @@ Result<void> CpuRasterizer::backward(const MapGradients& grads, GaussianGradient
   parallel_for(
       static_cast<std::int64_t>((batches + kBatchesPerTask - 1) / kBatchesPerTask), threads,
       [&](std::int64_t task) {
-        const std::size_t b_end = std::min(batches, static_cast<std::size_t>(task + 1) * kBatchesPerTask);
+        const std::size_t b_end =
+            std::min(batches, static_cast<std::size_t>(task + 1) * kBatchesPerTask);
         Batch b;
         detail::BatchGrads gr;
         for (std::size_t bi = static_cast<std::size_t>(task) * kBatchesPerTask; bi < b_end; ++bi) {
@@ -985,14 +1051,23 @@ Result<void> CpuRasterizer::backward(const MapGradients& grads, GaussianGradient
             if (l >= count) continue;
             const std::size_t g = i0 + static_cast<std::size_t>(l);
             F acc = zero();
-            for (std::uint32_t q = ws.pair_offset[g]; q < ws.pair_offset[g + 1]; ++q) acc = acc + load(ws.pair_slots[q].v);
+            for (std::uint32_t q = ws.pair_offset[g]; q < ws.pair_offset[g + 1]; ++q)
+              acc = acc + load(ws.pair_slots[q].v);
             sums[l] = acc;
           }
           transpose16(sums);
-          detail::BatchSums s{sums[kSdx], sums[kSdy], sums[kSxx], sums[kSxy], sums[kSyy],
-                              sums[kAbsU] * inv_log2e, sums[kAbsV] * inv_log2e, sums[kDog],
-                              {sums[kCr], sums[kCg], sums[kCb]}, {sums[kNx], sums[kNy], sums[kNz]},
-                              sums[kDist], sums[kDepth]};
+          detail::BatchSums s{sums[kSdx],
+                              sums[kSdy],
+                              sums[kSxx],
+                              sums[kSxy],
+                              sums[kSyy],
+                              sums[kAbsU] * inv_log2e,
+                              sums[kAbsV] * inv_log2e,
+                              sums[kDog],
+                              {sums[kCr], sums[kCg], sums[kCb]},
+                              {sums[kNx], sums[kNy], sums[kNz]},
+                              sums[kDist],
+                              sums[kDepth]};
           detail::project_batch(model, i0, count, ws.cam, ws.options.near_plane, ws.degree, b);
           // Gaussians that touched no tile get exactly zero (their lanes may still be "valid").
           std::uint32_t touched = 0;
@@ -1001,7 +1076,8 @@ Result<void> CpuRasterizer::backward(const MapGradients& grads, GaussianGradient
           b.valid = mask_and(b.valid, mask_from_bits(touched));
           detail::backward_batch(model, i0, count, ws.cam, ws.degree, b, s, gr);
           store_stride3(&out.means[3 * i0], count, gr.mean[0], gr.mean[1], gr.mean[2]);
-          store_stride3(&out.log_scales[3 * i0], count, gr.log_scale[0], gr.log_scale[1], gr.log_scale[2]);
+          store_stride3(&out.log_scales[3 * i0], count, gr.log_scale[0], gr.log_scale[1],
+                        gr.log_scale[2]);
           alignas(64) float q[4][16], m2[4][16];
           for (int c = 0; c < 4; ++c) store(q[c], gr.quat[c]);
           store(m2[0], gr.mean2d[0]);
@@ -1023,7 +1099,8 @@ Result<void> CpuRasterizer::backward(const MapGradients& grads, GaussianGradient
             for (int jj = 0; jj < 16; ++jj) m[jj] = b0 + jj < stride ? gr.sh[b0 + jj] : zero();
             transpose16(m);
             const int width = std::min(16, stride - b0);
-            for (int l = 0; l < count; ++l) store_first(sh_out + static_cast<std::size_t>(l) * stride + b0, m[l], width);
+            for (int l = 0; l < count; ++l)
+              store_first(sh_out + static_cast<std::size_t>(l) * stride + b0, m[l], width);
           }
         }
       },

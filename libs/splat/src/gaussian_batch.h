@@ -19,13 +19,13 @@ using simd::M;
 inline constexpr float kShC1 = 0.4886025119029199f;
 inline constexpr float kShC2[5] = {1.0925484305920792f, -1.0925484305920792f, 0.31539156525252005f,
                                    -1.0925484305920792f, 0.5462742152960396f};
-inline constexpr float kShC3[7] = {-0.5900435899266435f, 2.890611442640554f, -0.4570457994644658f,
+inline constexpr float kShC3[7] = {-0.5900435899266435f, 2.890611442640554f,   -0.4570457994644658f,
                                    0.3731763325901154f,  -0.4570457994644658f, 1.445305721320277f,
                                    -0.5900435899266435f};
 
 /// The camera in float, with the tangent limits of the mean clamp used in J.
 struct CameraF {
-  float R[9];       // cam_from_world rotation W, row-major
+  float R[9];  // cam_from_world rotation W, row-major
   float t[3];
   float center[3];  // camera centre in world
   float fx, fy, cx, cy;
@@ -37,7 +37,8 @@ struct CameraF {
 
 /// Everything the forward computes for 16 Gaussians (and the backward recomputes).
 struct Batch {
-  M valid;  // lane < count, in front of the near plane, unit quaternion defined, Σ2d positive definite
+  M valid;  // lane < count, in front of the near plane, unit quaternion defined, Σ2d positive
+            // definite
   F tx, ty, tz, inv_tz;
   F txc, tyc;          // mean clamped for J
   M clamp_x, clamp_y;  // lanes where the clamp is active
@@ -49,13 +50,13 @@ struct Batch {
   F A, B, C;           // Σ2d (dilated)
   F ca, cb, cc;        // conic
   F u, v;
-  M axis0, axis1;      // smallest-scale axis is 0 / 1 (else 2)
-  M flip;              // the normal was negated to face the camera
-  F n[3];              // camera-space normal facing the camera
-  F dist;              // −n·t
+  M axis0, axis1;  // smallest-scale axis is 0 / 1 (else 2)
+  M flip;          // the normal was negated to face the camera
+  F n[3];          // camera-space normal facing the camera
+  F dist;          // −n·t
   F opacity;
-  F dir[3], dir_len;   // unit (μ − camera centre) and its length
-  F Y[16];             // SH basis at dir (first sh_coeff_count(degree) set)
+  F dir[3], dir_len;  // unit (μ − camera centre) and its length
+  F Y[16];            // SH basis at dir (first sh_coeff_count(degree) set)
   F color[3];
   M color_clamped[3];
 };
@@ -92,24 +93,26 @@ inline void sh_basis_grad(const F& x, const F& y, const F& z, int degree, const 
   g[2] = set1(kShC1) * e[2];
   if (degree < 2) return;
   const F xx = x * x, yy = y * y, zz = z * z;
-  const F two = set1(2.0f), three = set1(3.0f), four = set1(4.0f), six = set1(6.0f), eight = set1(8.0f);
-  g[0] = g[0] + set1(kShC2[0]) * y * e[4] + set1(kShC2[2]) * (-two * x) * e[6] + set1(kShC2[3]) * z * e[7] +
-         set1(kShC2[4]) * two * x * e[8];
-  g[1] = g[1] + set1(kShC2[0]) * x * e[4] + set1(kShC2[1]) * z * e[5] + set1(kShC2[2]) * (-two * y) * e[6] +
-         set1(kShC2[4]) * (-two * y) * e[8];
-  g[2] = g[2] + set1(kShC2[1]) * y * e[5] + set1(kShC2[2]) * four * z * e[6] + set1(kShC2[3]) * x * e[7];
+  const F two = set1(2.0f), three = set1(3.0f), four = set1(4.0f), six = set1(6.0f),
+          eight = set1(8.0f);
+  g[0] = g[0] + set1(kShC2[0]) * y * e[4] + set1(kShC2[2]) * (-two * x) * e[6] +
+         set1(kShC2[3]) * z * e[7] + set1(kShC2[4]) * two * x * e[8];
+  g[1] = g[1] + set1(kShC2[0]) * x * e[4] + set1(kShC2[1]) * z * e[5] +
+         set1(kShC2[2]) * (-two * y) * e[6] + set1(kShC2[4]) * (-two * y) * e[8];
+  g[2] = g[2] + set1(kShC2[1]) * y * e[5] + set1(kShC2[2]) * four * z * e[6] +
+         set1(kShC2[3]) * x * e[7];
   if (degree < 3) return;
   g[0] = g[0] + set1(kShC3[0]) * six * x * y * e[9] + set1(kShC3[1]) * y * z * e[10] +
          set1(kShC3[2]) * (-two * x * y) * e[11] + set1(kShC3[3]) * (-six * x * z) * e[12] +
-         set1(kShC3[4]) * (four * zz - three * xx - yy) * e[13] + set1(kShC3[5]) * two * x * z * e[14] +
-         set1(kShC3[6]) * (three * xx - three * yy) * e[15];
+         set1(kShC3[4]) * (four * zz - three * xx - yy) * e[13] +
+         set1(kShC3[5]) * two * x * z * e[14] + set1(kShC3[6]) * (three * xx - three * yy) * e[15];
   g[1] = g[1] + set1(kShC3[0]) * (three * xx - three * yy) * e[9] + set1(kShC3[1]) * x * z * e[10] +
-         set1(kShC3[2]) * (four * zz - xx - three * yy) * e[11] + set1(kShC3[3]) * (-six * y * z) * e[12] +
-         set1(kShC3[4]) * (-two * x * y) * e[13] + set1(kShC3[5]) * (-two * y * z) * e[14] +
-         set1(kShC3[6]) * (-six * x * y) * e[15];
+         set1(kShC3[2]) * (four * zz - xx - three * yy) * e[11] +
+         set1(kShC3[3]) * (-six * y * z) * e[12] + set1(kShC3[4]) * (-two * x * y) * e[13] +
+         set1(kShC3[5]) * (-two * y * z) * e[14] + set1(kShC3[6]) * (-six * x * y) * e[15];
   g[2] = g[2] + set1(kShC3[1]) * x * y * e[10] + set1(kShC3[2]) * eight * y * z * e[11] +
-         set1(kShC3[3]) * (six * zz - three * xx - three * yy) * e[12] + set1(kShC3[4]) * eight * x * z * e[13] +
-         set1(kShC3[5]) * (xx - yy) * e[14];
+         set1(kShC3[3]) * (six * zz - three * xx - three * yy) * e[12] +
+         set1(kShC3[4]) * eight * x * z * e[13] + set1(kShC3[5]) * (xx - yy) * e[14];
 }
 
 /// Loads the SH coefficients of Gaussians [i0, i0 + count) transposed: out[k·3 + c] holds
@@ -122,7 +125,8 @@ inline void load_sh(const GaussianSet& g, std::size_t i0, int count, int nk, F* 
     F m[16];
     const int width = std::min(16, stride - b0);
     for (int l = 0; l < 16; ++l)
-      m[l] = l < count ? simd::load_first(base + static_cast<std::size_t>(l) * stride + b0, width) : simd::zero();
+      m[l] = l < count ? simd::load_first(base + static_cast<std::size_t>(l) * stride + b0, width)
+                       : simd::zero();
     simd::transpose16(m);
     for (int j = 0; j < 16 && b0 + j < used; ++j) out[b0 + j] = m[j];
   }
@@ -174,7 +178,8 @@ inline void project_batch(const GaussianSet& g, std::size_t i0, int count, const
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) Mm[3 * r + c] = b.R[3 * r + c] * b.s[c];
   const auto mm = [&](int r1, int r2) {
-    return fmadd(Mm[3 * r1], Mm[3 * r2], fmadd(Mm[3 * r1 + 1], Mm[3 * r2 + 1], Mm[3 * r1 + 2] * Mm[3 * r2 + 2]));
+    return fmadd(Mm[3 * r1], Mm[3 * r2],
+                 fmadd(Mm[3 * r1 + 1], Mm[3 * r2 + 1], Mm[3 * r1 + 2] * Mm[3 * r2 + 2]));
   };
   b.cov[0] = mm(0, 0);
   b.cov[1] = mm(0, 1);
@@ -205,7 +210,8 @@ inline void project_batch(const GaussianSet& g, std::size_t i0, int count, const
   F P[6];  // T·Σ
   for (int r = 0; r < 2; ++r)
     for (int c = 0; c < 3; ++c)
-      P[3 * r + c] = fmadd(b.T[3 * r], cv(0, c), fmadd(b.T[3 * r + 1], cv(1, c), b.T[3 * r + 2] * cv(2, c)));
+      P[3 * r + c] =
+          fmadd(b.T[3 * r], cv(0, c), fmadd(b.T[3 * r + 1], cv(1, c), b.T[3 * r + 2] * cv(2, c)));
   b.A = fmadd(P[0], b.T[0], fmadd(P[1], b.T[1], P[2] * b.T[2])) + set1(kDilation);
   b.B = fmadd(P[0], b.T[3], fmadd(P[1], b.T[4], P[2] * b.T[5]));
   b.C = fmadd(P[3], b.T[3], fmadd(P[4], b.T[4], P[5] * b.T[5])) + set1(kDilation);
@@ -224,16 +230,19 @@ inline void project_batch(const GaussianSet& g, std::size_t i0, int count, const
   b.axis0 = mask_and(cmp_le(l0, l1), cmp_le(l0, l2));
   b.axis1 = mask_andnot(cmp_le(l1, l2), b.axis0);
   F nw[3];
-  for (int r = 0; r < 3; ++r) nw[r] = select(b.axis0, b.R[3 * r], select(b.axis1, b.R[3 * r + 1], b.R[3 * r + 2]));
+  for (int r = 0; r < 3; ++r)
+    nw[r] = select(b.axis0, b.R[3 * r], select(b.axis1, b.R[3 * r + 1], b.R[3 * r + 2]));
   F nc[3];
-  for (int r = 0; r < 3; ++r) nc[r] = fmadd(wr(3 * r), nw[0], fmadd(wr(3 * r + 1), nw[1], wr(3 * r + 2) * nw[2]));
+  for (int r = 0; r < 3; ++r)
+    nc[r] = fmadd(wr(3 * r), nw[0], fmadd(wr(3 * r + 1), nw[1], wr(3 * r + 2) * nw[2]));
   const F ndt = fmadd(nc[0], b.tx, fmadd(nc[1], b.ty, nc[2] * b.tz));
   b.flip = cmp_gt(ndt, zero());
   for (int r = 0; r < 3; ++r) b.n[r] = select(b.flip, -nc[r], nc[r]);
   b.dist = -fmadd(b.n[0], b.tx, fmadd(b.n[1], b.ty, b.n[2] * b.tz));
   b.opacity = one / (one + exp(-logit));
   // Colour: SH at the view direction.
-  const F dx = mx - set1(cam.center[0]), dy = my - set1(cam.center[1]), dz = mz - set1(cam.center[2]);
+  const F dx = mx - set1(cam.center[0]), dy = my - set1(cam.center[1]),
+          dz = mz - set1(cam.center[2]);
   b.dir_len = sqrt(dx * dx + dy * dy + dz * dz);
   const F inv_len = one / select(valid, b.dir_len, one);
   b.dir[0] = dx * inv_len;
@@ -299,10 +308,13 @@ inline void backward_batch(const GaussianSet& g, std::size_t i0, int count, cons
   F GT[6];
   for (int r = 0; r < 2; ++r)
     for (int k = 0; k < 3; ++k)
-      GT[3 * r + k] = two * fmadd(U[3 * r], b.cov[kIdx[k]], fmadd(U[3 * r + 1], b.cov[kIdx[3 + k]], U[3 * r + 2] * b.cov[kIdx[6 + k]]));
+      GT[3 * r + k] =
+          two * fmadd(U[3 * r], b.cov[kIdx[k]],
+                      fmadd(U[3 * r + 1], b.cov[kIdx[3 + k]], U[3 * r + 2] * b.cov[kIdx[6 + k]]));
   // ∂L/∂J = ∂L/∂T · Wᵀ: entries (0,0), (0,2), (1,1), (1,2).
   const auto gj = [&](int r, int c) {
-    return fmadd(GT[3 * r], wr(3 * c), fmadd(GT[3 * r + 1], wr(3 * c + 1), GT[3 * r + 2] * wr(3 * c + 2)));
+    return fmadd(GT[3 * r], wr(3 * c),
+                 fmadd(GT[3 * r + 1], wr(3 * c + 1), GT[3 * r + 2] * wr(3 * c + 2)));
   };
   const F GJ00 = gj(0, 0), GJ02 = gj(0, 2), GJ11 = gj(1, 1), GJ12 = gj(1, 2);
   const F fx = set1(cam.fx), fy = set1(cam.fy);
@@ -310,7 +322,8 @@ inline void backward_batch(const GaussianSet& g, std::size_t i0, int count, cons
   F dt[3];
   dt[0] = dL_du * fx * inv_tz + select(b.clamp_x, zero_v, -(GJ02 * fx * inv_tz2));
   dt[1] = dL_dv * fy * inv_tz + select(b.clamp_y, zero_v, -(GJ12 * fy * inv_tz2));
-  // J02 = −fx·txc/tz²: txc = tx (∂/∂tz = 2 fx tx/tz³) or txc = L·tz (∂/∂tz = fx L/tz² = fx txc/tz³).
+  // J02 = −fx·txc/tz²: txc = tx (∂/∂tz = 2 fx tx/tz³) or txc = L·tz (∂/∂tz = fx L/tz² = fx
+  // txc/tz³).
   const F kx = select(b.clamp_x, set1(1.0f), two), ky = select(b.clamp_y, set1(1.0f), two);
   dt[2] = -(dL_du * fx * b.tx * inv_tz2) - dL_dv * fy * b.ty * inv_tz2 - GJ00 * fx * inv_tz2 -
           GJ11 * fy * inv_tz2 + GJ02 * fx * b.txc * inv_tz3 * kx + GJ12 * fy * b.tyc * inv_tz3 * ky;
@@ -328,10 +341,12 @@ inline void backward_batch(const GaussianSet& g, std::size_t i0, int count, cons
     for (int c = 0; c < 3; ++c) Mm[3 * r + c] = b.R[3 * r + c] * b.s[c];
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c)
-      GM[3 * r + c] = two * fmadd(G3[3 * r], Mm[c], fmadd(G3[3 * r + 1], Mm[3 + c], G3[3 * r + 2] * Mm[6 + c]));
+      GM[3 * r + c] =
+          two * fmadd(G3[3 * r], Mm[c], fmadd(G3[3 * r + 1], Mm[3 + c], G3[3 * r + 2] * Mm[6 + c]));
   F GR[9];
   for (int c = 0; c < 3; ++c) {
-    out.log_scale[c] = fmadd(b.R[c], GM[c], fmadd(b.R[3 + c], GM[3 + c], b.R[6 + c] * GM[6 + c])) * b.s[c];
+    out.log_scale[c] =
+        fmadd(b.R[c], GM[c], fmadd(b.R[3 + c], GM[3 + c], b.R[6 + c] * GM[6 + c])) * b.s[c];
     for (int r = 0; r < 3; ++r) GR[3 * r + c] = GM[3 * r + c] * b.s[c];
   }
   // The normal is ±(column `axis` of R) in camera space: ∂L/∂R[:, axis] += ±Wᵀ ∂L/∂n.
@@ -350,20 +365,22 @@ inline void backward_batch(const GaussianSet& g, std::size_t i0, int count, cons
   const F w = b.qn[0], x = b.qn[1], y = b.qn[2], z = b.qn[3];
   const auto G = [&](int r, int c) { return GR[3 * r + c]; };
   F gq[4];
-  gq[0] = two * (-(z * G(0, 1)) + y * G(0, 2) + z * G(1, 0) - x * G(1, 2) - y * G(2, 0) + x * G(2, 1));
-  gq[1] = two * (y * G(0, 1) + z * G(0, 2) + y * G(1, 0) - two * x * G(1, 1) - w * G(1, 2) + z * G(2, 0) +
-                 w * G(2, 1) - two * x * G(2, 2));
-  gq[2] = two * (-(two * y * G(0, 0)) + x * G(0, 1) + w * G(0, 2) + x * G(1, 0) + z * G(1, 2) - w * G(2, 0) +
-                 z * G(2, 1) - two * y * G(2, 2));
-  gq[3] = two * (-(two * z * G(0, 0)) - w * G(0, 1) + x * G(0, 2) + w * G(1, 0) - two * z * G(1, 1) +
-                 y * G(1, 2) + x * G(2, 0) + y * G(2, 1));
+  gq[0] =
+      two * (-(z * G(0, 1)) + y * G(0, 2) + z * G(1, 0) - x * G(1, 2) - y * G(2, 0) + x * G(2, 1));
+  gq[1] = two * (y * G(0, 1) + z * G(0, 2) + y * G(1, 0) - two * x * G(1, 1) - w * G(1, 2) +
+                 z * G(2, 0) + w * G(2, 1) - two * x * G(2, 2));
+  gq[2] = two * (-(two * y * G(0, 0)) + x * G(0, 1) + w * G(0, 2) + x * G(1, 0) + z * G(1, 2) -
+                 w * G(2, 0) + z * G(2, 1) - two * y * G(2, 2));
+  gq[3] = two * (-(two * z * G(0, 0)) - w * G(0, 1) + x * G(0, 2) + w * G(1, 0) -
+                 two * z * G(1, 1) + y * G(1, 2) + x * G(2, 0) + y * G(2, 1));
   const F qdot = fmadd(w, gq[0], fmadd(x, gq[1], fmadd(y, gq[2], z * gq[3])));
   const F inv_q = set1(1.0f) / select(b.valid, b.qnorm, set1(1.0f));
   for (int k = 0; k < 4; ++k) out.quat[k] = (gq[k] - b.qn[k] * qdot) * inv_q;
   out.logit = s.d_og * b.opacity * (set1(1.0f) - b.opacity);
   // Mean: camera-space part, then the SH view direction.
   F dmu[3];
-  for (int r = 0; r < 3; ++r) dmu[r] = fmadd(wr(r), dt[0], fmadd(wr(3 + r), dt[1], wr(6 + r) * dt[2]));
+  for (int r = 0; r < 3; ++r)
+    dmu[r] = fmadd(wr(r), dt[0], fmadd(wr(3 + r), dt[1], wr(6 + r) * dt[2]));
   const int nk = sh_coeff_count(degree);
   F gcol[3];
   for (int c = 0; c < 3; ++c) gcol[c] = select(b.color_clamped[c], zero_v, s.d_color[c]);
@@ -373,7 +390,8 @@ inline void backward_batch(const GaussianSet& g, std::size_t i0, int count, cons
   if (degree > 0) {
     F sh[48], e[16];
     load_sh(g, i0, count, nk, sh);
-    for (int k = 0; k < nk; ++k) e[k] = fmadd(gcol[0], sh[3 * k], fmadd(gcol[1], sh[3 * k + 1], gcol[2] * sh[3 * k + 2]));
+    for (int k = 0; k < nk; ++k)
+      e[k] = fmadd(gcol[0], sh[3 * k], fmadd(gcol[1], sh[3 * k + 1], gcol[2] * sh[3 * k + 2]));
     F gd[3];
     sh_basis_grad(b.dir[0], b.dir[1], b.dir[2], degree, e, gd);
     const F ddot = fmadd(b.dir[0], gd[0], fmadd(b.dir[1], gd[1], b.dir[2] * gd[2]));

@@ -15,7 +15,7 @@ constexpr double kC0 = 0.28209479177387814;
 constexpr double kC1 = 0.4886025119029199;
 constexpr double kC2[5] = {1.0925484305920792, -1.0925484305920792, 0.31539156525252005,
                            -1.0925484305920792, 0.5462742152960396};
-constexpr double kC3[7] = {-0.5900435899266435, 2.890611442640554, -0.4570457994644658,
+constexpr double kC3[7] = {-0.5900435899266435, 2.890611442640554,   -0.4570457994644658,
                            0.3731763325901154,  -0.4570457994644658, 1.445305721320277,
                            -0.5900435899266435};
 
@@ -118,10 +118,13 @@ Result<ReferenceImage> render_reference(const ReferenceGaussians& g, const Camer
       d.clamp_x = xr < -lim_x_neg ? -1 : (xr > lim_x_pos ? 1 : 0);
       d.clamp_y = yr < -lim_y_neg ? -1 : (yr > lim_y_pos ? 1 : 0);
     }
-    const double txc = d.clamp_x < 0 ? -lim_x_neg * t.z() : (d.clamp_x > 0 ? lim_x_pos * t.z() : t.x());
-    const double tyc = d.clamp_y < 0 ? -lim_y_neg * t.z() : (d.clamp_y > 0 ? lim_y_pos * t.z() : t.y());
+    const double txc =
+        d.clamp_x < 0 ? -lim_x_neg * t.z() : (d.clamp_x > 0 ? lim_x_pos * t.z() : t.x());
+    const double tyc =
+        d.clamp_y < 0 ? -lim_y_neg * t.z() : (d.clamp_y > 0 ? lim_y_pos * t.z() : t.y());
     Eigen::Matrix<double, 2, 3> J;
-    J << k.fx / t.z(), 0, -k.fx * txc / (t.z() * t.z()), 0, k.fy / t.z(), -k.fy * tyc / (t.z() * t.z());
+    J << k.fx / t.z(), 0, -k.fx * txc / (t.z() * t.z()), 0, k.fy / t.z(),
+        -k.fy * tyc / (t.z() * t.z());
     Eigen::Matrix2d S2 = J * Wr * cov * Wr.transpose() * J.transpose();
     S2(0, 0) += kDilation;
     S2(1, 1) += kDilation;
@@ -229,7 +232,8 @@ Result<ReferenceImage> render_reference(const ReferenceGaussians& g, const Camer
         for (std::uint32_t e = replay->pixel_start[p]; e < replay->pixel_start[p + 1]; ++e) {
           const auto& c = replay->contributions[e];
           const RefGaussian& q = gs[c.gaussian];
-          blend(c.gaussian, c.clamped ? static_cast<double>(kMaxAlpha) : q.opacity * std::exp(gauss(q)));
+          blend(c.gaussian,
+                c.clamped ? static_cast<double>(kMaxAlpha) : q.opacity * std::exp(gauss(q)));
         }
       } else {
         for (const std::uint32_t i : order) {

@@ -45,44 +45,95 @@ struct F {
 };
 using M = __mmask16;
 
-inline F set1(float x) { return {_mm512_set1_ps(x)}; }
-inline F zero() { return {_mm512_setzero_ps()}; }
-inline F load(const float* p) { return {_mm512_loadu_ps(p)}; }
-inline void store(float* p, F a) { _mm512_storeu_ps(p, a.v); }
+inline F set1(float x) {
+  return {_mm512_set1_ps(x)};
+}
+inline F zero() {
+  return {_mm512_setzero_ps()};
+}
+inline F load(const float* p) {
+  return {_mm512_loadu_ps(p)};
+}
+inline void store(float* p, F a) {
+  _mm512_storeu_ps(p, a.v);
+}
 inline F iota() {
   return {_mm512_set_ps(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0)};
 }
-inline F operator+(F a, F b) { return {_mm512_add_ps(a.v, b.v)}; }
-inline F operator-(F a, F b) { return {_mm512_sub_ps(a.v, b.v)}; }
-inline F operator*(F a, F b) { return {_mm512_mul_ps(a.v, b.v)}; }
-inline F operator/(F a, F b) { return {_mm512_div_ps(a.v, b.v)}; }
-inline F fmadd(F a, F b, F c) { return {_mm512_fmadd_ps(a.v, b.v, c.v)}; }
-inline F fnmadd(F a, F b, F c) { return {_mm512_fnmadd_ps(a.v, b.v, c.v)}; }
+inline F operator+(F a, F b) {
+  return {_mm512_add_ps(a.v, b.v)};
+}
+inline F operator-(F a, F b) {
+  return {_mm512_sub_ps(a.v, b.v)};
+}
+inline F operator*(F a, F b) {
+  return {_mm512_mul_ps(a.v, b.v)};
+}
+inline F operator/(F a, F b) {
+  return {_mm512_div_ps(a.v, b.v)};
+}
+inline F fmadd(F a, F b, F c) {
+  return {_mm512_fmadd_ps(a.v, b.v, c.v)};
+}
+inline F fnmadd(F a, F b, F c) {
+  return {_mm512_fnmadd_ps(a.v, b.v, c.v)};
+}
 // Full-mask forms with an explicit pass-through: GCC 12 warns (-Wuninitialized, PR105593) about
 // the _mm512_undefined_ps() inside the unmasked intrinsics.
-inline F min(F a, F b) { return {_mm512_mask_min_ps(a.v, 0xFFFF, a.v, b.v)}; }
-inline F max(F a, F b) { return {_mm512_mask_max_ps(a.v, 0xFFFF, a.v, b.v)}; }
-inline F abs(F a) { return {_mm512_abs_ps(a.v)}; }
+inline F min(F a, F b) {
+  return {_mm512_mask_min_ps(a.v, 0xFFFF, a.v, b.v)};
+}
+inline F max(F a, F b) {
+  return {_mm512_mask_max_ps(a.v, 0xFFFF, a.v, b.v)};
+}
+inline F abs(F a) {
+  return {_mm512_abs_ps(a.v)};
+}
 
-inline M all_lanes() { return 0xFFFF; }
-inline M first_lanes(int n) { return n >= 16 ? M(0xFFFF) : M((1u << n) - 1u); }
-inline M cmp_ge(F a, F b) { return _mm512_cmp_ps_mask(a.v, b.v, _CMP_GE_OQ); }
-inline M cmp_ge(M k, F a, F b) { return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_GE_OQ); }
-inline M cmp_gt(M k, F a, F b) { return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_GT_OQ); }
-inline M cmp_lt(M k, F a, F b) { return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_LT_OQ); }
+inline M all_lanes() {
+  return 0xFFFF;
+}
+inline M first_lanes(int n) {
+  return n >= 16 ? M(0xFFFF) : M((1u << n) - 1u);
+}
+inline M cmp_ge(F a, F b) {
+  return _mm512_cmp_ps_mask(a.v, b.v, _CMP_GE_OQ);
+}
+inline M cmp_ge(M k, F a, F b) {
+  return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_GE_OQ);
+}
+inline M cmp_gt(M k, F a, F b) {
+  return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_GT_OQ);
+}
+inline M cmp_lt(M k, F a, F b) {
+  return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_LT_OQ);
+}
 // Mask logic through the k-register intrinsics: plain integer operators make GCC move masks to
 // general registers and back (kmovw), which costs several cycles each on AMD cores.
-inline M mask_and(M a, M b) { return _kand_mask16(a, b); }
-inline M mask_andnot(M a, M b) { return _kandn_mask16(b, a); }  // a AND NOT b
-inline bool none(M k) { return _kortestz_mask16_u8(k, k) != 0; }
-inline int popcount(M k) { return __builtin_popcount(static_cast<unsigned>(k)); }
+inline M mask_and(M a, M b) {
+  return _kand_mask16(a, b);
+}
+inline M mask_andnot(M a, M b) {
+  return _kandn_mask16(b, a);
+}  // a AND NOT b
+inline bool none(M k) {
+  return _kortestz_mask16_u8(k, k) != 0;
+}
+inline int popcount(M k) {
+  return __builtin_popcount(static_cast<unsigned>(k));
+}
 
-inline F select(M k, F if_true, F if_false) { return {_mm512_mask_blend_ps(k, if_false.v, if_true.v)}; }
-inline F zero_unless(M k, F a) { return {_mm512_maskz_mov_ps(k, a.v)}; }
+inline F select(M k, F if_true, F if_false) {
+  return {_mm512_mask_blend_ps(k, if_false.v, if_true.v)};
+}
+inline F zero_unless(M k, F a) {
+  return {_mm512_maskz_mov_ps(k, a.v)};
+}
 
 /// 2^x in the lanes of k (x ≥ −126 there), 0 elsewhere.
 inline F exp2_masked(M k, F x) {
-  const __m512 n = _mm512_mask_roundscale_ps(x.v, 0xFFFF, x.v, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  const __m512 n =
+      _mm512_mask_roundscale_ps(x.v, 0xFFFF, x.v, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
   const __m512 r = _mm512_sub_ps(x.v, n);
   __m512 p = _mm512_fmadd_ps(_mm512_set1_ps(kExp2C5), r, _mm512_set1_ps(kExp2C4));
   p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(kExp2C3));
@@ -92,14 +143,19 @@ inline F exp2_masked(M k, F x) {
   return {_mm512_maskz_scalef_ps(k, p, n)};
 }
 
-inline float reduce_add(F a) { return _mm512_reduce_add_ps(a.v); }
-inline float reduce_max(F a) { return _mm512_reduce_max_ps(a.v); }
+inline float reduce_add(F a) {
+  return _mm512_reduce_add_ps(a.v);
+}
+inline float reduce_max(F a) {
+  return _mm512_reduce_max_ps(a.v);
+}
 
 /// out[j] = Σ_lanes v[j] for j in 0..15, by a fixed butterfly of lane permutations.
 inline void transpose_sum(const F (&v)[16], float* out) {
   // Level 1: for the pair (v[2j], v[2j+1]), lanes 0..7 hold v[2j] folded in half, 8..15 v[2j+1].
   const __m512i lo8 = _mm512_set_epi32(23, 22, 21, 20, 19, 18, 17, 16, 7, 6, 5, 4, 3, 2, 1, 0);
-  const __m512i hi8 = _mm512_set_epi32(31, 30, 29, 28, 27, 26, 25, 24, 15, 14, 13, 12, 11, 10, 9, 8);
+  const __m512i hi8 =
+      _mm512_set_epi32(31, 30, 29, 28, 27, 26, 25, 24, 15, 14, 13, 12, 11, 10, 9, 8);
   __m512 a[8];
   for (int j = 0; j < 8; ++j)
     a[j] = _mm512_add_ps(_mm512_permutex2var_ps(v[2 * j].v, lo8, v[2 * j + 1].v),
@@ -133,29 +189,64 @@ inline void transpose_sum(const F (&v)[16], float* out) {
   }
 }
 
-
 // --- Additions for the per-Gaussian batch code (16 Gaussians per vector). ---
-inline F operator-(F a) { return {_mm512_sub_ps(_mm512_setzero_ps(), a.v)}; }
-inline F sqrt(F a) { return {_mm512_mask_sqrt_ps(a.v, 0xFFFF, a.v)}; }
-inline F ceil(F a) { return {_mm512_mask_roundscale_ps(a.v, 0xFFFF, a.v, _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC)}; }
-inline F floor(F a) { return {_mm512_mask_roundscale_ps(a.v, 0xFFFF, a.v, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC)}; }
-inline M cmp_gt(F a, F b) { return _mm512_cmp_ps_mask(a.v, b.v, _CMP_GT_OQ); }
-inline M cmp_lt(F a, F b) { return _mm512_cmp_ps_mask(a.v, b.v, _CMP_LT_OQ); }
-inline M cmp_le(F a, F b) { return _mm512_cmp_ps_mask(a.v, b.v, _CMP_LE_OQ); }
-inline M cmp_le(M k, F a, F b) { return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_LE_OQ); }
+inline F operator-(F a) {
+  return {_mm512_sub_ps(_mm512_setzero_ps(), a.v)};
+}
+inline F sqrt(F a) {
+  return {_mm512_mask_sqrt_ps(a.v, 0xFFFF, a.v)};
+}
+inline F ceil(F a) {
+  return {_mm512_mask_roundscale_ps(a.v, 0xFFFF, a.v, _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC)};
+}
+inline F floor(F a) {
+  return {_mm512_mask_roundscale_ps(a.v, 0xFFFF, a.v, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC)};
+}
+inline M cmp_gt(F a, F b) {
+  return _mm512_cmp_ps_mask(a.v, b.v, _CMP_GT_OQ);
+}
+inline M cmp_lt(F a, F b) {
+  return _mm512_cmp_ps_mask(a.v, b.v, _CMP_LT_OQ);
+}
+inline M cmp_le(F a, F b) {
+  return _mm512_cmp_ps_mask(a.v, b.v, _CMP_LE_OQ);
+}
+inline M cmp_le(M k, F a, F b) {
+  return _mm512_mask_cmp_ps_mask(k, a.v, b.v, _CMP_LE_OQ);
+}
 /// Lanes that are finite (not NaN or ±inf).
-inline M finite(F a) { return _mm512_cmp_ps_mask(_mm512_abs_ps(a.v), _mm512_set1_ps(3.4028235e38f), _CMP_LE_OQ); }
-inline M mask_or(M a, M b) { return _kor_mask16(a, b); }
-inline M mask_not(M a) { return _knot_mask16(a); }
-inline bool lane_set(M k, int l) { return (k >> l) & 1u; }
-inline std::uint32_t mask_bits(M k) { return k; }
+inline M finite(F a) {
+  return _mm512_cmp_ps_mask(_mm512_abs_ps(a.v), _mm512_set1_ps(3.4028235e38f), _CMP_LE_OQ);
+}
+inline M mask_or(M a, M b) {
+  return _kor_mask16(a, b);
+}
+inline M mask_not(M a) {
+  return _knot_mask16(a);
+}
+inline bool lane_set(M k, int l) {
+  return (k >> l) & 1u;
+}
+inline std::uint32_t mask_bits(M k) {
+  return k;
+}
 /// Non-temporal store of a full, 64-byte aligned line (no read for ownership).
-inline void stream(float* p, F a) { _mm512_stream_ps(p, a.v); }
+inline void stream(float* p, F a) {
+  _mm512_stream_ps(p, a.v);
+}
 /// Orders earlier non-temporal stores before later stores (other threads read them next).
-inline void stream_fence() { _mm_sfence(); }
-inline M mask_from_bits(std::uint32_t bits) { return static_cast<M>(bits); }
-inline F load_first(const float* p, int n) { return {_mm512_maskz_loadu_ps(first_lanes(n), p)}; }
-inline void store_first(float* p, F a, int n) { _mm512_mask_storeu_ps(p, first_lanes(n), a.v); }
+inline void stream_fence() {
+  _mm_sfence();
+}
+inline M mask_from_bits(std::uint32_t bits) {
+  return static_cast<M>(bits);
+}
+inline F load_first(const float* p, int n) {
+  return {_mm512_maskz_loadu_ps(first_lanes(n), p)};
+}
+inline void store_first(float* p, F a, int n) {
+  _mm512_mask_storeu_ps(p, first_lanes(n), a.v);
+}
 inline float lane(F a, int l) {
   alignas(64) float t[16];
   _mm512_store_ps(t, a.v);
@@ -225,10 +316,10 @@ inline void load_stride4(const float* p, int count, F& w, F& x, F& y, F& z) {
     alignas(64) std::int32_t i1[16];
     for (int l = 0; l < 16; ++l) i1[l] = (4 * l + k) & 31;
     const __m512i idx = _mm512_load_si512(i1);
-    out[k]->v = _mm512_mask_blend_ps(0xFF00, _mm512_permutex2var_ps(a, idx, b), _mm512_permutex2var_ps(c, idx, d));
+    out[k]->v = _mm512_mask_blend_ps(0xFF00, _mm512_permutex2var_ps(a, idx, b),
+                                     _mm512_permutex2var_ps(c, idx, d));
   }
 }
-
 
 /// log2(x) for positive normal x (relative error ~1e-7): exponent and mantissa in [√½, √2), then
 /// the atanh series of ln m = 2·atanh((m − 1)/(m + 1)).
@@ -238,7 +329,8 @@ inline F log2(F x) {
   const __mmask16 big = _mm512_cmp_ps_mask(m, _mm512_set1_ps(1.41421356f), _CMP_GT_OQ);
   m = _mm512_mask_mul_ps(m, big, m, _mm512_set1_ps(0.5f));
   e = _mm512_mask_add_ps(e, big, e, _mm512_set1_ps(1.0f));
-  const __m512 f = _mm512_div_ps(_mm512_sub_ps(m, _mm512_set1_ps(1.0f)), _mm512_add_ps(m, _mm512_set1_ps(1.0f)));
+  const __m512 f =
+      _mm512_div_ps(_mm512_sub_ps(m, _mm512_set1_ps(1.0f)), _mm512_add_ps(m, _mm512_set1_ps(1.0f)));
   const __m512 f2 = _mm512_mul_ps(f, f);
   __m512 p = _mm512_fmadd_ps(f2, _mm512_set1_ps(1.0f / 9.0f), _mm512_set1_ps(1.0f / 7.0f));
   p = _mm512_fmadd_ps(p, f2, _mm512_set1_ps(1.0f / 5.0f));
@@ -248,10 +340,10 @@ inline F log2(F x) {
   return {_mm512_fmadd_ps(ln_m, _mm512_set1_ps(1.4426950408889634f), e)};
 }
 
-
 /// Writes the indices i < n with any bit of (bits << shift) set in masks[i] to out, in order,
 /// and returns their count; out must have room for n + 16 (whole vectors are stored).
-inline int compress_indices(const std::uint16_t* masks, int n, int shift, unsigned bits, std::uint32_t* out) {
+inline int compress_indices(const std::uint16_t* masks, int n, int shift, unsigned bits,
+                            std::uint32_t* out) {
   int count = 0;
   __m512i idx = _mm512_set_epi32(15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0);
   const __m512i sixteen = _mm512_set1_epi32(16);
@@ -284,23 +376,27 @@ inline F set1(float x) {
   for (int l = 0; l < 16; ++l) r.v[l] = x;
   return r;
 }
-inline F zero() { return set1(0.0f); }
+inline F zero() {
+  return set1(0.0f);
+}
 inline F load(const float* p) {
   F r;
   std::memcpy(r.v, p, sizeof(r.v));
   return r;
 }
-inline void store(float* p, F a) { std::memcpy(p, a.v, sizeof(a.v)); }
+inline void store(float* p, F a) {
+  std::memcpy(p, a.v, sizeof(a.v));
+}
 inline F iota() {
   F r;
   for (int l = 0; l < 16; ++l) r.v[l] = static_cast<float>(l);
   return r;
 }
-#define MVGSR_SIMD_BINOP(op)                        \
-  inline F operator op(F a, F b) {                  \
-    F r;                                            \
+#define MVGSR_SIMD_BINOP(op)                                \
+  inline F operator op(F a, F b) {                          \
+    F r;                                                    \
     for (int l = 0; l < 16; ++l) r.v[l] = a.v[l] op b.v[l]; \
-    return r;                                       \
+    return r;                                               \
   }
 MVGSR_SIMD_BINOP(+)
 MVGSR_SIMD_BINOP(-)
@@ -391,7 +487,9 @@ inline F select(M k, F if_true, F if_false) {
   for (int l = 0; l < 16; ++l) r.v[l] = k.m[l] ? if_true.v[l] : if_false.v[l];
   return r;
 }
-inline F zero_unless(M k, F a) { return select(k, a, zero()); }
+inline F zero_unless(M k, F a) {
+  return select(k, a, zero());
+}
 
 /// 2^x in the lanes of k (x ≥ −126 there), 0 elsewhere.
 inline F exp2_masked(M k, F x) {
@@ -431,7 +529,6 @@ inline void transpose_sum(const F (&v)[16], float* out) {
   for (int k = 0; k < 16; ++k) out[k] = reduce_add(v[k]);
 }
 
-
 // --- Additions for the per-Gaussian batch code (16 Gaussians per vector). ---
 inline F operator-(F a) {
   F r;
@@ -453,14 +550,20 @@ inline F floor(F a) {
   for (int l = 0; l < 16; ++l) r.v[l] = std::floor(a.v[l]);
   return r;
 }
-inline M cmp_gt(F a, F b) { return cmp_gt(all_lanes(), a, b); }
-inline M cmp_lt(F a, F b) { return cmp_lt(all_lanes(), a, b); }
+inline M cmp_gt(F a, F b) {
+  return cmp_gt(all_lanes(), a, b);
+}
+inline M cmp_lt(F a, F b) {
+  return cmp_lt(all_lanes(), a, b);
+}
 inline M cmp_le(M k, F a, F b) {
   M r;
   for (int l = 0; l < 16; ++l) r.m[l] = k.m[l] & (a.v[l] <= b.v[l] ? -1 : 0);
   return r;
 }
-inline M cmp_le(F a, F b) { return cmp_le(all_lanes(), a, b); }
+inline M cmp_le(F a, F b) {
+  return cmp_le(all_lanes(), a, b);
+}
 inline M finite(F a) {
   M r;
   for (int l = 0; l < 16; ++l) r.m[l] = std::isfinite(a.v[l]) ? -1 : 0;
@@ -476,7 +579,9 @@ inline M mask_not(M a) {
   for (int l = 0; l < 16; ++l) r.m[l] = ~a.m[l];
   return r;
 }
-inline bool lane_set(M k, int l) { return k.m[l] != 0; }
+inline bool lane_set(M k, int l) {
+  return k.m[l] != 0;
+}
 inline std::uint32_t mask_bits(M k) {
   std::uint32_t b = 0;
   for (int l = 0; l < 16; ++l) b |= static_cast<std::uint32_t>(k.m[l] & 1) << l;
@@ -495,15 +600,21 @@ inline F load_first(const float* p, int n) {
 inline void store_first(float* p, F a, int n) {
   for (int l = 0; l < n && l < 16; ++l) p[l] = a.v[l];
 }
-inline float lane(F a, int l) { return a.v[l]; }
+inline float lane(F a, int l) {
+  return a.v[l];
+}
 #if defined(__SSE__)
 /// Non-temporal store of a full, 64-byte aligned line (no read for ownership).
 inline void stream(float* p, F a) {
   for (int k = 0; k < 16; k += 4) _mm_stream_ps(p + k, _mm_loadu_ps(a.v + k));
 }
-inline void stream_fence() { _mm_sfence(); }
+inline void stream_fence() {
+  _mm_sfence();
+}
 #else
-inline void stream(float* p, F a) { store(p, a); }
+inline void stream(float* p, F a) {
+  store(p, a);
+}
 inline void stream_fence() {}
 #endif
 
@@ -537,7 +648,6 @@ inline void load_stride4(const float* p, int count, F& w, F& x, F& y, F& z) {
   }
 }
 
-
 /// log2(x) for positive normal x (relative error ~1e-7); same method as the AVX-512 form.
 inline F log2(F x) {
   F r;
@@ -562,8 +672,8 @@ inline F log2(F x) {
   return r;
 }
 
-
-inline int compress_indices(const std::uint16_t* masks, int n, int shift, unsigned bits, std::uint32_t* out) {
+inline int compress_indices(const std::uint16_t* masks, int n, int shift, unsigned bits,
+                            std::uint32_t* out) {
   int count = 0;
   const unsigned b = (bits << shift) & 0xFFFFu;
   for (int i = 0; i < n; ++i)

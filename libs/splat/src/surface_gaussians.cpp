@@ -1,11 +1,10 @@
 #include "mvgsr/splat/surface_gaussians.h"
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <string>
-
-#include <Eigen/Geometry>
 
 #include "mvgsr/core/random.h"
 
@@ -17,9 +16,11 @@ Result<void> SurfaceGaussianOptions::validate() const {
   if (sh_degree < 0 || sh_degree > 3) return bad("sh_degree must be 0..3");
   if (!(min_opacity > 0.0f && min_opacity <= max_opacity && max_opacity <= 0.999f))
     return bad("opacities need 0 < min_opacity <= max_opacity <= 0.999");
-  if (!(spacing_scale > 0.0f) || !std::isfinite(spacing_scale)) return bad("spacing_scale must be > 0");
+  if (!(spacing_scale > 0.0f) || !std::isfinite(spacing_scale))
+    return bad("spacing_scale must be > 0");
   if (!(flatness > 0.0f && flatness <= 1.0f)) return bad("flatness must be in (0, 1]");
-  if (!(sh_rest_sigma >= 0.0f) || !std::isfinite(sh_rest_sigma)) return bad("sh_rest_sigma must be >= 0");
+  if (!(sh_rest_sigma >= 0.0f) || !std::isfinite(sh_rest_sigma))
+    return bad("sh_rest_sigma must be >= 0");
   return ok();
 }
 
@@ -36,7 +37,8 @@ Result<GaussianSet> sample_surface_gaussians(const TriangleMesh& mesh,
     const Eigen::Vector3i& face = mesh.faces[f];
     for (int c = 0; c < 3; ++c)
       if (face[c] < 0 || static_cast<std::size_t>(face[c]) >= nv)
-        return fail(ErrorCode::kInvalidArgument, "face " + std::to_string(f) + " indexes a missing vertex");
+        return fail(ErrorCode::kInvalidArgument,
+                    "face " + std::to_string(f) + " indexes a missing vertex");
     const Eigen::Vector3d a = mesh.vertices[face[0]].cast<double>();
     const Eigen::Vector3d b = mesh.vertices[face[1]].cast<double>();
     const Eigen::Vector3d c = mesh.vertices[face[2]].cast<double>();
@@ -104,7 +106,8 @@ Result<GaussianSet> sample_surface_gaussians(const TriangleMesh& mesh,
     float* sh = &g.sh[i * static_cast<std::size_t>(K) * 3];
     for (int ch = 0; ch < 3; ++ch) sh[ch] = static_cast<float>((color[ch] - 0.5) / kShC0);
     for (int k = 1; k < K; ++k)
-      for (int ch = 0; ch < 3; ++ch) sh[k * 3 + ch] = static_cast<float>(options.sh_rest_sigma * rng.normal());
+      for (int ch = 0; ch < 3; ++ch)
+        sh[k * 3 + ch] = static_cast<float>(options.sh_rest_sigma * rng.normal());
   }
   return g;
 }

@@ -25,7 +25,8 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     const GaussianSet init = MVGSR_TRY(splat::sample_surface_gaussians(scene.mesh, go));
     for (const int threads : o.threads) {
       std::vector<train::TrainView> views;
-      for (std::size_t i = 0; i < scene.cameras.size(); ++i) views.push_back({scene.cameras[i], scene.images[i], std::nullopt});
+      for (std::size_t i = 0; i < scene.cameras.size(); ++i)
+        views.push_back({scene.cameras[i], scene.images[i], std::nullopt});
       train::TrainOptions to;
       to.iterations = o.warmup + o.iterations;
       to.densify_from = to.iterations + 1;  // fixed Gaussian count
@@ -36,7 +37,9 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
       for (int it = 0; it < to.iterations; ++it) {
         const auto t0 = std::chrono::steady_clock::now();
         const auto st = MVGSR_TRY(trainer.step());
-        const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+        const double ms =
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                .count();
         if (it < o.warmup) continue;
         total.push_back(ms);
         fwd.push_back(st.forward_ms);
@@ -46,7 +49,8 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
         std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
         return v[v.size() / 2];
       };
-      TrainBenchRow r{w, h, threads, trainer.state().size(), median(total), median(fwd), median(bwd)};
+      TrainBenchRow r{w,           h,          threads, trainer.state().size(), median(total),
+                      median(fwd), median(bwd)};
       if (w == 256) r.opensplat_ms = 167, r.target_ms = 8;
       if (w == 512) r.opensplat_ms = 543, r.target_ms = 27;
       rows.push_back(r);
@@ -57,15 +61,19 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
 
 std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
   std::string out =
-      "| size | Gaussians | threads | ms/iteration | forward ms | backward ms | OpenSplat --cpu ms | speed-up | target ms |\n"
+      "| size | Gaussians | threads | ms/iteration | forward ms | backward ms | OpenSplat --cpu ms "
+      "| speed-up | target ms |\n"
       "|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : rows) {
     char line[256];
-    std::snprintf(line, sizeof line, "| %dx%d | %zu | %d | %.2f | %.2f | %.2f | %s | %s | %s |\n", r.width, r.height, r.gaussians,
-                  r.threads, r.ms_per_iteration, r.forward_ms, r.backward_ms,
-                  r.opensplat_ms > 0 ? std::to_string(static_cast<int>(r.opensplat_ms)).c_str() : "-",
-                  r.opensplat_ms > 0 ? (std::to_string(r.opensplat_ms / r.ms_per_iteration).substr(0, 5) + "x").c_str() : "-",
-                  r.target_ms > 0 ? std::to_string(static_cast<int>(r.target_ms)).c_str() : "-");
+    std::snprintf(
+        line, sizeof line, "| %dx%d | %zu | %d | %.2f | %.2f | %.2f | %s | %s | %s |\n", r.width,
+        r.height, r.gaussians, r.threads, r.ms_per_iteration, r.forward_ms, r.backward_ms,
+        r.opensplat_ms > 0 ? std::to_string(static_cast<int>(r.opensplat_ms)).c_str() : "-",
+        r.opensplat_ms > 0
+            ? (std::to_string(r.opensplat_ms / r.ms_per_iteration).substr(0, 5) + "x").c_str()
+            : "-",
+        r.target_ms > 0 ? std::to_string(static_cast<int>(r.target_ms)).c_str() : "-");
     out += line;
   }
   return out;

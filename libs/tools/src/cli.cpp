@@ -8,24 +8,30 @@ void add_common_flags(CLI::App& app, CommonFlags& flags) {
   app.set_version_flag("--version", std::string(mvgsr_version()));
   app.add_flag("-q,--quiet", flags.quiet, "Only print errors");
   app.add_flag("-v,--verbose", flags.verbose, "Print debug messages");
-  app.add_option("--progress", flags.progress, "Progress display: auto (bar on a TTY), bar, lines, none")
+  app.add_option("--progress", flags.progress,
+                 "Progress display: auto (bar on a TTY), bar, lines, none")
       ->check(CLI::IsMember({"auto", "bar", "lines", "none"}));
   app.set_config("--config", "", "Read options from a TOML/INI file");
 }
 
-int run_cli(CLI::App& app, int argc, char** argv, CommonFlags& flags, const std::function<Result<void>(const ToolContext&)>& body) {
+int run_cli(CLI::App& app, int argc, char** argv, CommonFlags& flags,
+            const std::function<Result<void>(const ToolContext&)>& body) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
-  log::set_level(flags.quiet ? log::Level::kError : flags.verbose ? log::Level::kDebug : log::Level::kInfo);
+  log::set_level(flags.quiet     ? log::Level::kError
+                 : flags.verbose ? log::Level::kDebug
+                                 : log::Level::kInfo);
   ToolContext ctx;
   ctx.tool = app.get_name();
   ctx.argv.assign(argv, argv + argc);
   using Style = ProgressOptions::Style;
-  ctx.progress_style = flags.progress == "bar" ? Style::kBar : flags.progress == "lines" ? Style::kLines
-                       : flags.progress == "none" ? Style::kSilent : Style::kAuto;
+  ctx.progress_style = flags.progress == "bar"     ? Style::kBar
+                       : flags.progress == "lines" ? Style::kLines
+                       : flags.progress == "none"  ? Style::kSilent
+                                                   : Style::kAuto;
   Result<void> r = fail(ErrorCode::kInternal, "not run");
   try {
     r = body(ctx);

@@ -2,7 +2,6 @@
 
 #include <cmath>
 #include <numbers>
-
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -20,7 +19,8 @@ namespace mvgsr::tools {
 
 Result<void> RenderToolOptions::validate() const {
   if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
-  if (views == ViewSet::kOrbit && orbit_frames < 1) return fail(ErrorCode::kInvalidArgument, "orbit needs >= 1 frame");
+  if (views == ViewSet::kOrbit && orbit_frames < 1)
+    return fail(ErrorCode::kInvalidArgument, "orbit needs >= 1 frame");
   return ok();
 }
 
@@ -34,7 +34,9 @@ std::vector<Camera> orbit_cameras(std::span<const Camera> train, int frames) {
   const Vec3 mean_centre = centre_sum / static_cast<double>(train.size());
   const double height = mean_centre.dot(up);
   double radius = 0;
-  for (const auto& c : train) radius += (c.center_in_world() - c.center_in_world().dot(up) * up).norm() / static_cast<double>(train.size());
+  for (const auto& c : train)
+    radius += (c.center_in_world() - c.center_in_world().dot(up) * up).norm() /
+              static_cast<double>(train.size());
   const Vec3 a = up.unitOrthogonal(), b = up.cross(a);
   std::vector<Camera> out;
   for (int f = 0; f < frames; ++f) {
@@ -60,11 +62,13 @@ ImageF colour_depth(const ImageF& depth) {
   ImageF out(depth.width(), depth.height(), 3);
   if (valid.empty()) return out;
   std::sort(valid.begin(), valid.end());
-  const float lo = valid[valid.size() / 50], hi = std::max(valid[valid.size() * 49 / 50], lo + 1e-6f);
+  const float lo = valid[valid.size() / 50],
+              hi = std::max(valid[valid.size() * 49 / 50], lo + 1e-6f);
   cv::Mat grey(depth.height(), depth.width(), CV_8UC1);
   for (int y = 0; y < depth.height(); ++y)
     for (int x = 0; x < depth.width(); ++x)
-      grey.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(255.f * std::clamp((depth.at(x, y) - lo) / (hi - lo), 0.f, 1.f));
+      grey.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(
+          255.f * std::clamp((depth.at(x, y) - lo) / (hi - lo), 0.f, 1.f));
   cv::Mat bgr;
   cv::applyColorMap(grey, bgr, cv::COLORMAP_TURBO);
   for (int y = 0; y < depth.height(); ++y)
@@ -78,11 +82,13 @@ Result<void> write_float_tiff(const fs::path& path, const ImageF& img) {
   const cv::Mat m(img.height(), img.width(), CV_32FC1, const_cast<float*>(img.data().data()));
   MVGSR_TRY_VOID(ensure_dir(path.parent_path()));
   const auto tmp = temp_sibling(path);
-  if (!cv::imwrite(tmp.string(), m)) return fail(ErrorCode::kIo, path.string() + ": cannot write float TIFF");
+  if (!cv::imwrite(tmp.string(), m))
+    return fail(ErrorCode::kIo, path.string() + ": cannot write float TIFF");
   return commit_temp(tmp, path);
 }
 
-Result<void> write_frame(const fs::path& dir, const std::string& name, const splat::ForwardOutput& f) {
+Result<void> write_frame(const fs::path& dir, const std::string& name,
+                         const splat::ForwardOutput& f) {
   MVGSR_TRY_VOID(write_image(dir / (name + "_rgb.png"), f.rgb));
   MVGSR_TRY_VOID(write_image(dir / (name + "_alpha.png"), f.alpha));
   ImageF normal(f.normal.width(), f.normal.height(), 3);
@@ -120,31 +126,43 @@ Result<RenderSummary> run_render(const RenderToolOptions& o, const ToolContext& 
     set = "orbit";
   } else {
     for (const auto& v : scene.views) {
-      const bool take = o.views == ViewSet::kAll || (o.views == ViewSet::kTrain) == (v.split == Split::kTrain);
+      const bool take =
+          o.views == ViewSet::kAll || (o.views == ViewSet::kTrain) == (v.split == Split::kTrain);
       if (take) frames.emplace_back(v.name, v.camera);
     }
     set = o.views == ViewSet::kAll ? "all" : o.views == ViewSet::kTrain ? "train" : "test";
   }
   auto raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
   const fs::path dir = run.stage_dir(o.out_stage) / set;
-  Progress progress("render", frames.size(), {.jsonl_path = run.progress_jsonl(), .style = ctx.progress_style});
+  Progress progress("render", frames.size(),
+                    {.jsonl_path = run.progress_jsonl(), .style = ctx.progress_style});
   splat::ForwardOutput f;
   const Stopwatch timer;
   double render_s = 0;
   for (std::size_t i = 0; i < frames.size(); ++i) {
     const Stopwatch t;
-    MVGSR_TRY_VOID(raster->forward(model, frames[i].second, {.background = o.background, .threads = o.threads}, f));
+    MVGSR_TRY_VOID(raster->forward(model, frames[i].second,
+                                   {.background = o.background, .threads = o.threads}, f));
     render_s += t.seconds();
     MVGSR_TRY_VOID(write_frame(dir, frames[i].first, f));
     progress.update(i + 1, frames[i].first);
   }
   progress.finish();
-  Manifest m{.stage = o.out_stage, .tool = ctx.tool, .argv = ctx.argv, .inputs = {fs::absolute(o.model.empty() ? run.stage_dir(o.model_stage) / "point_cloud.ply" : o.model).string()},
-             .outputs = {o.out_stage + "/" + set + "/"}};
-  m.summary = {{"frames", frames.size()}, {"ms_per_frame", frames.empty() ? 0.0 : 1000 * render_s / static_cast<double>(frames.size())}};
+  Manifest m{
+      .stage = o.out_stage,
+      .tool = ctx.tool,
+      .argv = ctx.argv,
+      .inputs = {fs::absolute(o.model.empty() ? run.stage_dir(o.model_stage) / "point_cloud.ply"
+                                              : o.model)
+                     .string()},
+      .outputs = {o.out_stage + "/" + set + "/"}};
+  m.summary = {{"frames", frames.size()},
+               {"ms_per_frame",
+                frames.empty() ? 0.0 : 1000 * render_s / static_cast<double>(frames.size())}};
   m.elapsed_s = timer.seconds();
   MVGSR_TRY_VOID(write_manifest(run.stage_dir(o.out_stage), m));
-  return RenderSummary{frames.size(), frames.empty() ? 0.0 : 1000 * render_s / static_cast<double>(frames.size())};
+  return RenderSummary{frames.size(),
+                       frames.empty() ? 0.0 : 1000 * render_s / static_cast<double>(frames.size())};
 }
 
 Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const ToolContext& ctx) {
@@ -152,14 +170,17 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
   const Scene scene = MVGSR_TRY(load_scene(run));
   const GaussianSet model = MVGSR_TRY(load_model(run, o.model, o.model_stage));
   const auto test = scene.indices(Split::kTest);
-  if (test.empty()) return fail(ErrorCode::kInvalidArgument, run.scene().scene_json().string() + ": the scene has no test views");
+  if (test.empty())
+    return fail(ErrorCode::kInvalidArgument,
+                run.scene().scene_json().string() + ": the scene has no test views");
   auto raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
   EvalImagesSummary s;
   splat::ForwardOutput f;
   for (const auto idx : test) {
     const View& v = scene.view(idx);
     const ImageF gt = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
-    MVGSR_TRY_VOID(raster->forward(model, v.camera, {.background = o.background, .threads = o.threads, .geometry = false}, f));
+    MVGSR_TRY_VOID(raster->forward(
+        model, v.camera, {.background = o.background, .threads = o.threads, .geometry = false}, f));
     ViewScore score{v.name, psnr(f.rgb, gt, nullptr, o.threads), ssim(f.rgb, gt, o.threads)};
     s.mean_psnr += score.psnr / static_cast<double>(test.size());
     s.mean_ssim += score.ssim / static_cast<double>(test.size());
@@ -178,28 +199,44 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
   csv += mean;
   const fs::path dir = run.stage_dir("eval");
   MVGSR_TRY_VOID(write_file_atomic(dir / "images.csv", csv));
-  MVGSR_TRY_VOID(write_json(dir / "images.json", Json{{"model", fs::absolute(o.model.empty() ? run.stage_dir(o.model_stage) / "point_cloud.ply" : o.model).string()},
-                                                      {"mean_psnr", s.mean_psnr}, {"mean_ssim", s.mean_ssim}, {"views", per_view},
-                                                      {"ssim_convention", "scikit-image gaussian_weights sigma 1.5, no sample covariance"}}));
-  log::info("{}: {} test views, mean PSNR {:.2f} dB, SSIM {:.4f} -> {}", ctx.tool, s.views.size(), s.mean_psnr, s.mean_ssim, (dir / "images.csv").string());
+  MVGSR_TRY_VOID(write_json(
+      dir / "images.json",
+      Json{{"model", fs::absolute(o.model.empty() ? run.stage_dir(o.model_stage) / "point_cloud.ply"
+                                                  : o.model)
+                         .string()},
+           {"mean_psnr", s.mean_psnr},
+           {"mean_ssim", s.mean_ssim},
+           {"views", per_view},
+           {"ssim_convention", "scikit-image gaussian_weights sigma 1.5, no sample covariance"}}));
+  log::info("{}: {} test views, mean PSNR {:.2f} dB, SSIM {:.4f} -> {}", ctx.tool, s.views.size(),
+            s.mean_psnr, s.mean_ssim, (dir / "images.csv").string());
   return s;
 }
 
-Result<EvalGeometrySummary> run_eval_geometry(const EvalGeometryOptions& o, const ToolContext& ctx) {
+Result<EvalGeometrySummary> run_eval_geometry(const EvalGeometryOptions& o,
+                                              const ToolContext& ctx) {
   const RunDir run(o.run_dir);
   const fs::path gt_path = o.gt.empty() ? run.scene().gt_mesh_ply() : o.gt;
   const auto pred = MVGSR_TRY(read_mesh(o.mesh));
   const auto gt = MVGSR_TRY(read_mesh(gt_path));
-  const auto r = MVGSR_TRY(recon::evaluate_meshes(pred, gt, o.spacing,
-                                                  {.max_distance = o.max_distance, .f1_threshold = o.f1_threshold, .threads = o.threads}));
+  const auto r = MVGSR_TRY(recon::evaluate_meshes(
+      pred, gt, o.spacing,
+      {.max_distance = o.max_distance, .f1_threshold = o.f1_threshold, .threads = o.threads}));
   EvalGeometrySummary s{r.accuracy, r.completeness, r.chamfer, r.precision, r.recall, r.f1};
   MVGSR_TRY_VOID(write_json(run.stage_dir("eval") / "geometry.json",
-                            Json{{"mesh", fs::absolute(o.mesh).string()}, {"gt", fs::absolute(gt_path).string()}, {"spacing", o.spacing},
-                                 {"max_distance", o.max_distance}, {"f1_threshold", o.f1_threshold}, {"accuracy", s.accuracy},
-                                 {"completeness", s.completeness}, {"chamfer", s.chamfer}, {"precision", s.precision},
-                                 {"recall", s.recall}, {"f1", s.f1}}));
-  log::info("{}: accuracy {:.5f} completeness {:.5f} chamfer {:.5f} F1@{} {:.3f}", ctx.tool, s.accuracy, s.completeness, s.chamfer,
-            o.f1_threshold, s.f1);
+                            Json{{"mesh", fs::absolute(o.mesh).string()},
+                                 {"gt", fs::absolute(gt_path).string()},
+                                 {"spacing", o.spacing},
+                                 {"max_distance", o.max_distance},
+                                 {"f1_threshold", o.f1_threshold},
+                                 {"accuracy", s.accuracy},
+                                 {"completeness", s.completeness},
+                                 {"chamfer", s.chamfer},
+                                 {"precision", s.precision},
+                                 {"recall", s.recall},
+                                 {"f1", s.f1}}));
+  log::info("{}: accuracy {:.5f} completeness {:.5f} chamfer {:.5f} F1@{} {:.3f}", ctx.tool,
+            s.accuracy, s.completeness, s.chamfer, o.f1_threshold, s.f1);
   return s;
 }
 

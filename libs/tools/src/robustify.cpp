@@ -4,9 +4,8 @@
 #include <cmath>
 #include <numbers>
 #include <numeric>
-#include <optional>
-
 #include <opencv2/imgproc.hpp>
+#include <optional>
 
 #include "mvgsr/core/fs.h"
 #include "mvgsr/core/log.h"
@@ -18,17 +17,24 @@
 namespace mvgsr::tools {
 
 Result<void> RobustifyOptions::validate() const {
-  if (input_run.empty() || output_run.empty()) return fail(ErrorCode::kInvalidArgument, "need an input and an output run dir");
+  if (input_run.empty() || output_run.empty())
+    return fail(ErrorCode::kInvalidArgument, "need an input and an output run dir");
   if (fs::weakly_canonical(input_run) == fs::weakly_canonical(output_run))
     return fail(ErrorCode::kInvalidArgument, "the output run dir must differ from the input");
   if (!(rate > 0 && rate <= 1)) return fail(ErrorCode::kInvalidArgument, "rate must be in (0, 1]");
-  if (min_shapes < 1 || max_shapes < min_shapes) return fail(ErrorCode::kInvalidArgument, "need 1 <= shapes.min <= shapes.max");
-  if (!(min_size > 0 && max_size >= min_size && max_size < 1)) return fail(ErrorCode::kInvalidArgument, "need 0 < shapes.min-size <= shapes.max-size < 1");
+  if (min_shapes < 1 || max_shapes < min_shapes)
+    return fail(ErrorCode::kInvalidArgument, "need 1 <= shapes.min <= shapes.max");
+  if (!(min_size > 0 && max_size >= min_size && max_size < 1))
+    return fail(ErrorCode::kInvalidArgument, "need 0 < shapes.min-size <= shapes.max-size < 1");
   if (mode == DistractorMode::kSprites) {
-    if (sprites.empty()) return fail(ErrorCode::kInvalidArgument, "sprites mode needs --sprites DIR");
-    if (min_sprites < 1 || max_sprites < min_sprites) return fail(ErrorCode::kInvalidArgument, "need 1 <= sprites.min <= sprites.max");
-    if (!(min_sprite_height > 0 && max_sprite_height >= min_sprite_height && max_sprite_height <= 1))
-      return fail(ErrorCode::kInvalidArgument, "need 0 < sprites.min-height <= sprites.max-height <= 1");
+    if (sprites.empty())
+      return fail(ErrorCode::kInvalidArgument, "sprites mode needs --sprites DIR");
+    if (min_sprites < 1 || max_sprites < min_sprites)
+      return fail(ErrorCode::kInvalidArgument, "need 1 <= sprites.min <= sprites.max");
+    if (!(min_sprite_height > 0 && max_sprite_height >= min_sprite_height &&
+          max_sprite_height <= 1))
+      return fail(ErrorCode::kInvalidArgument,
+                  "need 0 < sprites.min-height <= sprites.max-height <= 1");
   }
   return ok();
 }
@@ -46,7 +52,8 @@ Result<std::vector<Sprite>> load_sprites(const fs::path& dir) {
   std::error_code ec;
   const bool pairs = fs::is_directory(dir / "image", ec) && fs::is_directory(dir / "mask", ec);
   const fs::path image_dir = pairs ? dir / "image" : dir;
-  if (!fs::is_directory(image_dir, ec)) return fail(ErrorCode::kNotFound, dir.string() + ": sprite folder does not exist");
+  if (!fs::is_directory(image_dir, ec))
+    return fail(ErrorCode::kNotFound, dir.string() + ": sprite folder does not exist");
   std::vector<fs::path> files;
   for (const auto& e : fs::directory_iterator(image_dir, ec))
     if (e.is_regular_file()) files.push_back(e.path());
@@ -68,7 +75,9 @@ Result<std::vector<Sprite>> load_sprites(const fs::path& dir) {
           if ((d2 == std::string::npos ? "0" : ms.substr(d2)) == num) m = e.path();
         }
       }
-      if (!m) return fail(ErrorCode::kNotFound, (dir / "mask").string() + ": no matte for sprite " + f.filename().string());
+      if (!m)
+        return fail(ErrorCode::kNotFound,
+                    (dir / "mask").string() + ": no matte for sprite " + f.filename().string());
       matte = MVGSR_TRY(read_mask(*m));
     } else if (img->alpha) {
       matte = *img->alpha;
@@ -76,13 +85,17 @@ Result<std::vector<Sprite>> load_sprites(const fs::path& dir) {
       continue;  // an image without a matte cannot be a sprite
     }
     if (matte.width() != img->rgb.width() || matte.height() != img->rgb.height())
-      return fail(ErrorCode::kInconsistent, f.string() + ": sprite matte has a different size than the image");
+      return fail(ErrorCode::kInconsistent,
+                  f.string() + ": sprite matte has a different size than the image");
     // Crop to the matte's bounding box.
     int x0 = matte.width(), y0 = matte.height(), x1 = -1, y1 = -1;
     for (int y = 0; y < matte.height(); ++y)
       for (int x = 0; x < matte.width(); ++x)
         if (matte.at(x, y)) {
-          x0 = std::min(x0, x); y0 = std::min(y0, y); x1 = std::max(x1, x); y1 = std::max(y1, y);
+          x0 = std::min(x0, x);
+          y0 = std::min(y0, y);
+          x1 = std::max(x1, x);
+          y1 = std::max(y1, y);
         }
     if (x1 < x0) continue;
     Sprite s{ImageF(x1 - x0 + 1, y1 - y0 + 1, 3), ImageF(x1 - x0 + 1, y1 - y0 + 1, 1)};
@@ -93,7 +106,9 @@ Result<std::vector<Sprite>> load_sprites(const fs::path& dir) {
       }
     out.push_back(std::move(s));
   }
-  if (out.empty()) return fail(ErrorCode::kNotFound, dir.string() + ": no sprites (RGBA images, or image/ + mask/ pairs)");
+  if (out.empty())
+    return fail(ErrorCode::kNotFound,
+                dir.string() + ": no sprites (RGBA images, or image/ + mask/ pairs)");
   return out;
 }
 
@@ -110,18 +125,22 @@ ImageU8 draw_shapes(ImageF& img, Rng& rng, const RobustifyOptions& o) {
     const double size = rng.uniform(o.min_size, o.max_size) * base;
     const cv::Point2d c(rng.uniform(0, w), rng.uniform(0, h));
     const double rot = rng.uniform(0, 2 * std::numbers::pi);
-    colours.emplace_back(static_cast<float>(rng.uniform()), static_cast<float>(rng.uniform()), static_cast<float>(rng.uniform()));
+    colours.emplace_back(static_cast<float>(rng.uniform()), static_cast<float>(rng.uniform()),
+                         static_cast<float>(rng.uniform()));
     const auto id = static_cast<std::uint8_t>(s + 1);
     cv::Mat layer(h, w, CV_8UC1, cv::Scalar(0));
     if (kind == 1) {
-      cv::circle(layer, cv::Point(static_cast<int>(c.x), static_cast<int>(c.y)), static_cast<int>(size), cv::Scalar(255), cv::FILLED);
+      cv::circle(layer, cv::Point(static_cast<int>(c.x), static_cast<int>(c.y)),
+                 static_cast<int>(size), cv::Scalar(255), cv::FILLED);
     } else {
       const int corners = kind == 0 ? 4 : 3;
-      const double r = kind == 0 ? size * std::sqrt(2.0) : size;  // square: half side → circumradius
+      const double r =
+          kind == 0 ? size * std::sqrt(2.0) : size;  // square: half side → circumradius
       std::vector<cv::Point> pts;
       for (int k = 0; k < corners; ++k) {
         const double a = rot + 2 * std::numbers::pi * k / corners;
-        pts.emplace_back(static_cast<int>(std::lround(c.x + r * std::cos(a))), static_cast<int>(std::lround(c.y + r * std::sin(a))));
+        pts.emplace_back(static_cast<int>(std::lround(c.x + r * std::cos(a))),
+                         static_cast<int>(std::lround(c.y + r * std::sin(a))));
       }
       cv::fillConvexPoly(layer, pts, cv::Scalar(255));
     }
@@ -134,21 +153,25 @@ ImageU8 draw_shapes(ImageF& img, Rng& rng, const RobustifyOptions& o) {
       const int id = colour_idx.at<std::uint8_t>(y, x);
       if (id == 0) continue;
       out.at(x, y) = 255;
-      for (int ch = 0; ch < 3; ++ch) img.at(x, y, ch) = colours[static_cast<std::size_t>(id - 1)][ch];
+      for (int ch = 0; ch < 3; ++ch)
+        img.at(x, y, ch) = colours[static_cast<std::size_t>(id - 1)][ch];
     }
   return out;
 }
 
 /// Pastes 1..n sprites scaled to a random height at random positions (alpha compositing).
-ImageU8 paste_sprites(ImageF& img, Rng& rng, const RobustifyOptions& o, const std::vector<Sprite>& sprites) {
+ImageU8 paste_sprites(ImageF& img, Rng& rng, const RobustifyOptions& o,
+                      const std::vector<Sprite>& sprites) {
   const int w = img.width(), h = img.height();
   ImageU8 mask(w, h, 1);
   const int count = static_cast<int>(rng.uniform_int(o.min_sprites, o.max_sprites));
   for (int s = 0; s < count; ++s) {
-    const auto& sp = sprites[static_cast<std::size_t>(rng.uniform_int(0, static_cast<std::int64_t>(sprites.size()) - 1))];
+    const auto& sp = sprites[static_cast<std::size_t>(
+        rng.uniform_int(0, static_cast<std::int64_t>(sprites.size()) - 1))];
     const double target_h = rng.uniform(o.min_sprite_height, o.max_sprite_height) * h;
     const double scale = target_h / sp.rgb.height();
-    const int sw = std::max(1, static_cast<int>(sp.rgb.width() * scale)), sh = std::max(1, static_cast<int>(sp.rgb.height() * scale));
+    const int sw = std::max(1, static_cast<int>(sp.rgb.width() * scale)),
+              sh = std::max(1, static_cast<int>(sp.rgb.height() * scale));
     const ImageF rgb = resize_area(sp.rgb, sw, sh);
     const ImageF alpha = resize_area(sp.alpha, sw, sh);
     const bool flip = rng.uniform() < 0.5;
@@ -161,7 +184,8 @@ ImageU8 paste_sprites(ImageF& img, Rng& rng, const RobustifyOptions& o, const st
         const int sx = flip ? sw - 1 - x : x;
         const float a = alpha.at(sx, y);
         if (a <= 0) continue;
-        for (int c = 0; c < 3; ++c) img.at(tx, ty, c) = a * rgb.at(sx, y, c) + (1 - a) * img.at(tx, ty, c);
+        for (int c = 0; c < 3; ++c)
+          img.at(tx, ty, c) = a * rgb.at(sx, y, c) + (1 - a) * img.at(tx, ty, c);
         if (a >= 0.5f) mask.at(tx, ty) = 255;
       }
   }
@@ -179,7 +203,8 @@ Result<RobustifySummary> robustify_impl(const RobustifyOptions& o, const ToolCon
   auto staging = MVGSR_TRY(StagingDir::create(out.scene().dir()));
   const SceneLayout layout(staging.path());
   std::error_code ec;
-  fs::copy(in.scene().dir(), layout.dir(), fs::copy_options::recursive | fs::copy_options::overwrite_existing, ec);
+  fs::copy(in.scene().dir(), layout.dir(),
+           fs::copy_options::recursive | fs::copy_options::overwrite_existing, ec);
   if (ec) return fail(ErrorCode::kIo, "copying " + in.scene().dir().string() + ": " + ec.message());
   fs::remove(manifest_in(layout.dir()), ec);
 
@@ -188,8 +213,12 @@ Result<RobustifySummary> robustify_impl(const RobustifyOptions& o, const ToolCon
   std::vector<std::size_t> order(train.size());
   std::iota(order.begin(), order.end(), 0);
   Rng pick(Rng::mix(o.seed));
-  for (std::size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[static_cast<std::size_t>(pick.uniform_int(0, static_cast<std::int64_t>(i) - 1))]);
-  const auto n_affected = static_cast<std::size_t>(std::lround(o.rate * static_cast<double>(train.size())));
+  for (std::size_t i = order.size(); i > 1; --i)
+    std::swap(
+        order[i - 1],
+        order[static_cast<std::size_t>(pick.uniform_int(0, static_cast<std::int64_t>(i) - 1))]);
+  const auto n_affected =
+      static_cast<std::size_t>(std::lround(o.rate * static_cast<double>(train.size())));
   std::vector<bool> affected(scene.views.size(), false);
   for (std::size_t k = 0; k < n_affected; ++k) affected[train[order[k]].value()] = true;
 
@@ -198,7 +227,8 @@ Result<RobustifySummary> robustify_impl(const RobustifyOptions& o, const ToolCon
     bool has_object = false;
   };
   std::vector<Counts> counts(train.size());
-  Progress progress("robustify", train.size(), {.jsonl_path = out.progress_jsonl(), .style = ctx.progress_style});
+  Progress progress("robustify", train.size(),
+                    {.jsonl_path = out.progress_jsonl(), .style = ctx.progress_style});
   const auto run_one = [&](std::int64_t t) -> Result<void> {
     const auto ti = static_cast<std::size_t>(t);
     const View& v = scene.views[train[ti].value()];
@@ -206,7 +236,8 @@ Result<RobustifySummary> robustify_impl(const RobustifyOptions& o, const ToolCon
     ImageU8 mask(img.width(), img.height(), 1);
     if (affected[train[ti].value()]) {
       Rng rng = Rng::for_item(o.seed, train[ti].value());
-      mask = o.mode == DistractorMode::kShapes ? draw_shapes(img, rng, o) : paste_sprites(img, rng, o, sprites);
+      mask = o.mode == DistractorMode::kShapes ? draw_shapes(img, rng, o)
+                                               : paste_sprites(img, rng, o, sprites);
       MVGSR_TRY_VOID(write_image(layout.image(v.name), img));
     }
     MVGSR_TRY_VOID(write_mask(layout.mask(MaskKind::kDistractorGt, v.name), mask));
@@ -214,7 +245,8 @@ Result<RobustifySummary> robustify_impl(const RobustifyOptions& o, const ToolCon
     c.pixels = mask.pixel_count();
     for (auto m : mask.data()) c.covered += m != 0;
     if (v.has_object_mask) {
-      const ImageU8 obj = MVGSR_TRY_CTX(read_mask(in.scene().mask(MaskKind::kObject, v.name)), "view " + v.name);
+      const ImageU8 obj =
+          MVGSR_TRY_CTX(read_mask(in.scene().mask(MaskKind::kObject, v.name)), "view " + v.name);
       c.has_object = true;
       for (std::size_t p = 0; p < obj.pixel_count(); ++p) {
         c.object += obj.data()[p] != 0;
@@ -223,9 +255,11 @@ Result<RobustifySummary> robustify_impl(const RobustifyOptions& o, const ToolCon
     }
     return ok();
   };
-  MVGSR_TRY_VOID(parallel_try_for(static_cast<std::int64_t>(train.size()), o.threads, run_one, [&](std::size_t d, std::int64_t t) {
-    progress.update(d, scene.views[train[static_cast<std::size_t>(t)].value()].name);
-  }));
+  MVGSR_TRY_VOID(parallel_try_for(
+      static_cast<std::int64_t>(train.size()), o.threads, run_one,
+      [&](std::size_t d, std::int64_t t) {
+        progress.update(d, scene.views[train[static_cast<std::size_t>(t)].value()].name);
+      }));
   progress.finish();
 
   for (const auto idx : train) scene.views[idx.value()].has_distractor_gt = true;
@@ -237,11 +271,17 @@ Result<RobustifySummary> robustify_impl(const RobustifyOptions& o, const ToolCon
   Counts total;
   bool all_object = !counts.empty();
   for (const auto& c : counts) {
-    total.pixels += c.pixels; total.covered += c.covered; total.object += c.object; total.object_covered += c.object_covered;
+    total.pixels += c.pixels;
+    total.covered += c.covered;
+    total.object += c.object;
+    total.object_covered += c.object_covered;
     all_object = all_object && c.has_object;
   }
-  s.image_coverage = total.pixels ? static_cast<double>(total.covered) / static_cast<double>(total.pixels) : 0;
-  if (all_object && total.object > 0) s.object_coverage = static_cast<double>(total.object_covered) / static_cast<double>(total.object);
+  s.image_coverage =
+      total.pixels ? static_cast<double>(total.covered) / static_cast<double>(total.pixels) : 0;
+  if (all_object && total.object > 0)
+    s.object_coverage =
+        static_cast<double>(total.object_covered) / static_cast<double>(total.object);
 
   Manifest m;
   m.stage = "scene";
@@ -249,9 +289,16 @@ Result<RobustifySummary> robustify_impl(const RobustifyOptions& o, const ToolCon
   m.argv = ctx.argv;
   m.inputs = {fs::absolute(in.scene().dir()).string()};
   m.outputs = {"scene/scene.json", "scene/images/", "scene/masks/distractor_gt/"};
-  m.options = {{"rate", o.rate}, {"seed", o.seed}, {"mode", o.mode == DistractorMode::kShapes ? "shapes" : "sprites"},
-               {"shapes.min", o.min_shapes}, {"shapes.max", o.max_shapes}, {"shapes.min_size", o.min_size}, {"shapes.max_size", o.max_size}};
-  m.summary = {{"train_views", s.train_views}, {"affected_views", s.affected_views}, {"image_coverage", s.image_coverage},
+  m.options = {{"rate", o.rate},
+               {"seed", o.seed},
+               {"mode", o.mode == DistractorMode::kShapes ? "shapes" : "sprites"},
+               {"shapes.min", o.min_shapes},
+               {"shapes.max", o.max_shapes},
+               {"shapes.min_size", o.min_size},
+               {"shapes.max_size", o.max_size}};
+  m.summary = {{"train_views", s.train_views},
+               {"affected_views", s.affected_views},
+               {"image_coverage", s.image_coverage},
                {"object_coverage", s.object_coverage}};
   m.elapsed_s = timer.seconds();
   MVGSR_TRY_VOID(write_manifest(layout.dir(), m));

@@ -22,7 +22,8 @@ namespace {
 ColmapModel to_colmap(const SynthScene& s) {
   ColmapModel m;
   const auto& k = s.cameras.front().intrinsics;
-  m.cameras.push_back({CameraId(1), ColmapCameraModel::kPinhole, k.width, k.height, {k.fx, k.fy, k.cx, k.cy}});
+  m.cameras.push_back(
+      {CameraId(1), ColmapCameraModel::kPinhole, k.width, k.height, {k.fx, k.fy, k.cx, k.cy}});
   for (std::size_t i = 0; i < s.cameras.size(); ++i) {
     ColmapImage im;
     im.id = ImageId(static_cast<std::uint32_t>(i + 1));
@@ -37,7 +38,9 @@ ColmapModel to_colmap(const SynthScene& s) {
     ColmapPoint3D pt;
     pt.id = Point3DId(p + 1);
     pt.xyz = sp.xyz;
-    for (int c = 0; c < 3; ++c) pt.rgb[static_cast<std::size_t>(c)] = static_cast<std::uint8_t>(std::lround(std::clamp(sp.color[c], 0.f, 1.f) * 255));
+    for (int c = 0; c < 3; ++c)
+      pt.rgb[static_cast<std::size_t>(c)] =
+          static_cast<std::uint8_t>(std::lround(std::clamp(sp.color[c], 0.f, 1.f) * 255));
     for (const auto& [view, px] : sp.observations) {
       auto& im = m.images[static_cast<std::size_t>(view)];
       pt.track.push_back({im.id, static_cast<std::uint32_t>(im.points2d.size())});
@@ -51,7 +54,8 @@ ColmapModel to_colmap(const SynthScene& s) {
 
 Result<SynthSummary> synth_impl(const SynthToolOptions& o, const ToolContext& ctx) {
   const Stopwatch timer;
-  log::info("{}: generating {} views at {}x{} (seed {})", ctx.tool, o.synth.num_views, o.synth.width, o.synth.height, o.synth.seed);
+  log::info("{}: generating {} views at {}x{} (seed {})", ctx.tool, o.synth.num_views,
+            o.synth.width, o.synth.height, o.synth.seed);
   const SynthScene s = MVGSR_TRY(generate_synth(o.synth));
   log::info("{}: rendered in {:.1f} s, writing {}", ctx.tool, timer.seconds(), o.output.string());
   auto staging = MVGSR_TRY(StagingDir::create(o.output));
@@ -65,14 +69,18 @@ Result<SynthSummary> synth_impl(const SynthToolOptions& o, const ToolContext& ct
         MVGSR_TRY_VOID(write_image(dir / "images" / (s.names[vi] + ".png"), s.images[vi]));
         MVGSR_TRY_VOID(write_mask(dir / "masks" / (s.names[vi] + ".png"), s.object_masks[vi]));
         if (!o.gt_maps) return ok();
-        const std::vector<NpzEntry> entries = {{"depth", encode_npy_image(s.depth[vi])}, {"normal", encode_npy_image(s.normals[vi])}};
+        const std::vector<NpzEntry> entries = {{"depth", encode_npy_image(s.depth[vi])},
+                                               {"normal", encode_npy_image(s.normals[vi])}};
         return write_npz(dir / "gt" / (s.names[vi] + ".npz"), entries, true);
       },
-      [&](std::size_t d, std::int64_t i) { progress.update(d, s.names[static_cast<std::size_t>(i)]); }));
+      [&](std::size_t d, std::int64_t i) {
+        progress.update(d, s.names[static_cast<std::size_t>(i)]);
+      }));
   progress.finish();
 
   const ColmapModel model = to_colmap(s);
-  MVGSR_TRY_VOID(o.colmap_binary ? write_colmap_model_bin(dir / "sparse" / "0", model) : write_colmap_model_txt(dir / "sparse" / "0", model));
+  MVGSR_TRY_VOID(o.colmap_binary ? write_colmap_model_bin(dir / "sparse" / "0", model)
+                                 : write_colmap_model_txt(dir / "sparse" / "0", model));
   std::vector<View> views;
   for (std::size_t i = 0; i < n; ++i) views.push_back({.name = s.names[i], .camera = s.cameras[i]});
   MVGSR_TRY_VOID(write_transforms_json(dir / "transforms.json", views, "images"));
@@ -89,25 +97,43 @@ Result<SynthSummary> synth_impl(const SynthToolOptions& o, const ToolContext& ct
   for (const auto& m : s.object_masks) {
     std::size_t c = 0;
     for (auto v : m.data()) c += v != 0;
-    sum.mean_object_coverage += static_cast<double>(c) / static_cast<double>(m.pixel_count()) / static_cast<double>(n);
+    sum.mean_object_coverage +=
+        static_cast<double>(c) / static_cast<double>(m.pixel_count()) / static_cast<double>(n);
   }
   Json objects = Json::array();
   for (const auto& ob : s.objects)
-    objects.push_back({{"name", ob.name}, {"faces", ob.face_count}, {"base", {ob.base_in_world.x(), ob.base_in_world.y(), ob.base_in_world.z()}},
-                       {"radius", ob.radius}, {"height", ob.height}});
+    objects.push_back({{"name", ob.name},
+                       {"faces", ob.face_count},
+                       {"base", {ob.base_in_world.x(), ob.base_in_world.y(), ob.base_in_world.z()}},
+                       {"radius", ob.radius},
+                       {"height", ob.height}});
   const auto& so = o.synth;
-  MVGSR_TRY_VOID(write_json(dir / "synth.json",
-                            Json{{"tool", ctx.tool}, {"argv", ctx.argv},
-                                 {"options", {{"seed", so.seed}, {"num_views", so.num_views}, {"width", so.width}, {"height", so.height},
-                                              {"focal_scale", so.focal_scale}, {"camera_distance", so.camera_distance},
-                                              {"min_elevation_deg", so.min_elevation_deg}, {"max_elevation_deg", so.max_elevation_deg},
-                                              {"supersample", so.supersample}, {"sparse_points", so.sparse_points}}},
-                                 {"objects", objects},
-                                 {"ground_z", s.ground_z}, {"ground_half_size", s.ground_half_size},
-                                 {"light_dir", {s.light_dir_in_world.x(), s.light_dir_in_world.y(), s.light_dir_in_world.z()}},
-                                 {"summary", {{"views", sum.views}, {"points", sum.points}, {"triangles", sum.triangles},
-                                              {"mean_object_coverage", sum.mean_object_coverage}}},
-                                 {"elapsed_s", timer.seconds()}}));
+  MVGSR_TRY_VOID(write_json(
+      dir / "synth.json",
+      Json{{"tool", ctx.tool},
+           {"argv", ctx.argv},
+           {"options",
+            {{"seed", so.seed},
+             {"num_views", so.num_views},
+             {"width", so.width},
+             {"height", so.height},
+             {"focal_scale", so.focal_scale},
+             {"camera_distance", so.camera_distance},
+             {"min_elevation_deg", so.min_elevation_deg},
+             {"max_elevation_deg", so.max_elevation_deg},
+             {"supersample", so.supersample},
+             {"sparse_points", so.sparse_points}}},
+           {"objects", objects},
+           {"ground_z", s.ground_z},
+           {"ground_half_size", s.ground_half_size},
+           {"light_dir",
+            {s.light_dir_in_world.x(), s.light_dir_in_world.y(), s.light_dir_in_world.z()}},
+           {"summary",
+            {{"views", sum.views},
+             {"points", sum.points},
+             {"triangles", sum.triangles},
+             {"mean_object_coverage", sum.mean_object_coverage}}},
+           {"elapsed_s", timer.seconds()}}));
   MVGSR_TRY_VOID(staging.commit());
   return sum;
 }

@@ -14,8 +14,10 @@ namespace mvgsr::tools {
 
 Result<void> TrainToolOptions::validate() const {
   if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
-  if (stage.empty() || stage == "scene") return fail(ErrorCode::kInvalidArgument, "stage name must not be empty or 'scene'");
-  if (snapshot_every < 0 || checkpoint_every < 0 || log_every < 1) return fail(ErrorCode::kInvalidArgument, "bad snapshot/checkpoint/log interval");
+  if (stage.empty() || stage == "scene")
+    return fail(ErrorCode::kInvalidArgument, "stage name must not be empty or 'scene'");
+  if (snapshot_every < 0 || checkpoint_every < 0 || log_every < 1)
+    return fail(ErrorCode::kInvalidArgument, "bad snapshot/checkpoint/log interval");
   MVGSR_TRY_VOID(train.validate());
   return init.validate();
 }
@@ -39,7 +41,8 @@ std::vector<fs::path> list_checkpoints(const fs::path& dir) {
   return out;
 }
 
-Result<std::vector<train::TrainView>> load_views(const RunDir& run, const Scene& scene, TrainMasks masks) {
+Result<std::vector<train::TrainView>> load_views(const RunDir& run, const Scene& scene,
+                                                 TrainMasks masks) {
   std::vector<train::TrainView> views;
   for (const auto idx : scene.indices(Split::kTrain)) {
     const View& v = scene.view(idx);
@@ -47,17 +50,21 @@ Result<std::vector<train::TrainView>> load_views(const RunDir& run, const Scene&
     tv.camera = v.camera;
     tv.image = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
     std::optional<MaskKind> kind;
-    if (masks == TrainMasks::kIgnore || (masks == TrainMasks::kAuto && v.has_ignore_mask)) kind = MaskKind::kIgnoreUser;
+    if (masks == TrainMasks::kIgnore || (masks == TrainMasks::kAuto && v.has_ignore_mask))
+      kind = MaskKind::kIgnoreUser;
     if (masks == TrainMasks::kDistractorGt) kind = MaskKind::kDistractorGt;
     if (kind) {
       const bool present = *kind == MaskKind::kIgnoreUser ? v.has_ignore_mask : v.has_distractor_gt;
       if (!present)
-        return fail(ErrorCode::kNotFound, run.scene().mask(*kind, v.name).string() + ": the scene has no such mask for view " + v.name);
+        return fail(ErrorCode::kNotFound, run.scene().mask(*kind, v.name).string() +
+                                              ": the scene has no such mask for view " + v.name);
       tv.ignore_mask = MVGSR_TRY(read_mask(run.scene().mask(*kind, v.name)));
     }
     views.push_back(std::move(tv));
   }
-  if (views.empty()) return fail(ErrorCode::kInvalidArgument, run.scene().scene_json().string() + ": no training views");
+  if (views.empty())
+    return fail(ErrorCode::kInvalidArgument,
+                run.scene().scene_json().string() + ": no training views");
   return views;
 }
 
@@ -80,25 +87,30 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
     train::InitOptions io = o.init;
     io.random_radius = o.init.random_radius;
     init_points = train::random_init_points(io);
-    log::info("{}: no sparse points; {} random points in a sphere of radius {}", ctx.tool, init_points.size(), io.random_radius);
+    log::info("{}: no sparse points; {} random points in a sphere of radius {}", ctx.tool,
+              init_points.size(), io.random_radius);
   }
   GaussianSet initial = MVGSR_TRY(train::init_from_points(init_points, o.init));
   const double extent = scene.normalization.camera_radius;
-  auto trainer = MVGSR_TRY(train::Trainer::create(std::move(views), std::move(initial), extent, o.train));
+  auto trainer =
+      MVGSR_TRY(train::Trainer::create(std::move(views), std::move(initial), extent, o.train));
   TrainSummary sum;
   if (o.resume) {
     const auto ckpts = list_checkpoints(ckpt_dir);
     if (!ckpts.empty()) {
       MVGSR_TRY_VOID(trainer.load_checkpoint(ckpts.back()));
       sum.resumed_from = trainer.iteration();
-      log::info("{}: resumed from {} (iteration {})", ctx.tool, ckpts.back().string(), trainer.iteration());
+      log::info("{}: resumed from {} (iteration {})", ctx.tool, ckpts.back().string(),
+                trainer.iteration());
     }
   }
-  log::info("{}: {} training views, {} Gaussians, {} iterations, extent {:.3f}", ctx.tool, scene.indices(Split::kTrain).size(),
-            trainer.state().size(), o.train.iterations, extent);
+  log::info("{}: {} training views, {} Gaussians, {} iterations, extent {:.3f}", ctx.tool,
+            scene.indices(Split::kTrain).size(), trainer.state().size(), o.train.iterations,
+            extent);
 
-  Progress progress(o.stage, static_cast<std::size_t>(o.train.iterations),
-                    {.jsonl_path = run.progress_jsonl(), .min_interval_s = 0.5, .style = ctx.progress_style});
+  Progress progress(
+      o.stage, static_cast<std::size_t>(o.train.iterations),
+      {.jsonl_path = run.progress_jsonl(), .min_interval_s = 0.5, .style = ctx.progress_style});
   std::deque<double> recent_psnr;
   Stopwatch rate_timer;
   int rate_start = trainer.iteration();
@@ -110,13 +122,23 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
     if (it % o.log_every == 0 || it == o.train.iterations) {
       const double its = (it - rate_start) / std::max(1e-9, rate_timer.seconds());
       char note[160];
-      std::snprintf(note, sizeof note, "loss %.4f psnr %.2f gaussians %zu %.1f it/s", st.loss, st.psnr, st.gaussians, its);
+      std::snprintf(note, sizeof note, "loss %.4f psnr %.2f gaussians %zu %.1f it/s", st.loss,
+                    st.psnr, st.gaussians, its);
       progress.update(static_cast<std::size_t>(it), note,
-                      Json{{"iteration", it}, {"loss", st.loss}, {"l1", st.l1}, {"ssim", st.ssim}, {"flatten", st.flatten},
-                           {"normal", st.normal}, {"psnr", st.psnr}, {"gaussians", st.gaussians}, {"it_per_s", its},
-                           {"forward_ms", st.forward_ms}, {"backward_ms", st.backward_ms}});
+                      Json{{"iteration", it},
+                           {"loss", st.loss},
+                           {"l1", st.l1},
+                           {"ssim", st.ssim},
+                           {"flatten", st.flatten},
+                           {"normal", st.normal},
+                           {"psnr", st.psnr},
+                           {"gaussians", st.gaussians},
+                           {"it_per_s", its},
+                           {"forward_ms", st.forward_ms},
+                           {"backward_ms", st.backward_ms}});
     }
-    if (o.snapshot_every > 0 && it % o.snapshot_every == 0) MVGSR_TRY_VOID(write_gaussian_ply(out_dir / "latest.ply", trainer.model()));
+    if (o.snapshot_every > 0 && it % o.snapshot_every == 0)
+      MVGSR_TRY_VOID(write_gaussian_ply(out_dir / "latest.ply", trainer.model()));
     if (o.checkpoint_every > 0 && it % o.checkpoint_every == 0 && it < o.train.iterations) {
       MVGSR_TRY_VOID(trainer.save_checkpoint(checkpoint_path(ckpt_dir, it)));
       auto ckpts = list_checkpoints(ckpt_dir);
@@ -138,15 +160,28 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   m.inputs = {"scene/scene.json"};
   m.outputs = {o.stage + "/point_cloud.ply"};
   const auto& t = o.train;
-  m.options = {{"iterations", t.iterations}, {"seed", t.seed}, {"lambda_dssim", t.lambda_dssim}, {"flatten_weight", t.flatten_weight},
-               {"normal_weight", t.normal_weight}, {"normal_from", t.normal_from_iteration}, {"densify_from", t.densify_from},
-               {"densify_until", t.densify_until}, {"densify_every", t.densify_every}, {"opacity_reset_every", t.opacity_reset_every},
-               {"grad_threshold", t.densify.grad_threshold}, {"abs_grad_threshold", t.densify.abs_grad_threshold},
+  m.options = {{"iterations", t.iterations},
+               {"seed", t.seed},
+               {"lambda_dssim", t.lambda_dssim},
+               {"flatten_weight", t.flatten_weight},
+               {"normal_weight", t.normal_weight},
+               {"normal_from", t.normal_from_iteration},
+               {"densify_from", t.densify_from},
+               {"densify_until", t.densify_until},
+               {"densify_every", t.densify_every},
+               {"opacity_reset_every", t.opacity_reset_every},
+               {"grad_threshold", t.densify.grad_threshold},
+               {"abs_grad_threshold", t.densify.abs_grad_threshold},
                {"max_gaussians", t.densify.max_gaussians},
-               {"masks", o.masks == TrainMasks::kNone ? "none" : o.masks == TrainMasks::kIgnore ? "ignore"
-                         : o.masks == TrainMasks::kDistractorGt ? "distractor_gt" : "auto"}};
-  m.summary = {{"iterations", sum.iterations}, {"gaussians", sum.gaussians}, {"seconds", sum.seconds},
-               {"mean_train_psnr_last100", sum.mean_psnr_last}, {"resumed_from", sum.resumed_from}};
+               {"masks", o.masks == TrainMasks::kNone           ? "none"
+                         : o.masks == TrainMasks::kIgnore       ? "ignore"
+                         : o.masks == TrainMasks::kDistractorGt ? "distractor_gt"
+                                                                : "auto"}};
+  m.summary = {{"iterations", sum.iterations},
+               {"gaussians", sum.gaussians},
+               {"seconds", sum.seconds},
+               {"mean_train_psnr_last100", sum.mean_psnr_last},
+               {"resumed_from", sum.resumed_from}};
   m.elapsed_s = sum.seconds;
   MVGSR_TRY_VOID(write_manifest(out_dir, m));
   // The final model supersedes the checkpoints.

@@ -8,11 +8,15 @@
 
 namespace mvgsr::train {
 
-void adam_step(std::span<float> params, std::span<const float> grads, AdamState& state, float lr, const AdamOptions& o,
-               std::span<const std::uint8_t> touched, int stride, std::span<const float> column_lr_scale, int threads) {
-  MVGSR_CHECK(column_lr_scale.empty() || column_lr_scale.size() == static_cast<std::size_t>(stride), "adam: lr scale size");
-  MVGSR_CHECK(params.size() == grads.size() && params.size() == state.size(), "adam: size mismatch");
-  MVGSR_CHECK(touched.empty() || touched.size() * static_cast<std::size_t>(stride) == params.size(), "adam: touched size");
+void adam_step(std::span<float> params, std::span<const float> grads, AdamState& state, float lr,
+               const AdamOptions& o, std::span<const std::uint8_t> touched, int stride,
+               std::span<const float> column_lr_scale, int threads) {
+  MVGSR_CHECK(column_lr_scale.empty() || column_lr_scale.size() == static_cast<std::size_t>(stride),
+              "adam: lr scale size");
+  MVGSR_CHECK(params.size() == grads.size() && params.size() == state.size(),
+              "adam: size mismatch");
+  MVGSR_CHECK(touched.empty() || touched.size() * static_cast<std::size_t>(stride) == params.size(),
+              "adam: touched size");
   const std::size_t n = params.size();
   constexpr std::size_t kChunk = 16384;
   const auto chunks = static_cast<std::int64_t>((n + kChunk - 1) / kChunk);
@@ -22,7 +26,8 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
     // share it (Gaussians created together), so the two pow() calls are memoised.
     std::uint32_t memo_t = 0;
     float corr1 = 1, corr2 = 1;
-    const std::size_t begin = static_cast<std::size_t>(c) * kChunk, end = std::min(n, begin + kChunk);
+    const std::size_t begin = static_cast<std::size_t>(c) * kChunk,
+                      end = std::min(n, begin + kChunk);
     for (std::size_t i = begin; i < end; ++i) {
       if (!touched.empty() && !touched[i / static_cast<std::size_t>(stride)]) continue;
       const float g = grads[i];
@@ -36,7 +41,8 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
       state.v[i] = o.beta2 * state.v[i] + (1 - o.beta2) * g * g;
       const float mhat = state.m[i] / corr1;
       const float vhat = state.v[i] / corr2;
-      const float rate = column_lr_scale.empty() ? lr : lr * column_lr_scale[i % static_cast<std::size_t>(stride)];
+      const float rate =
+          column_lr_scale.empty() ? lr : lr * column_lr_scale[i % static_cast<std::size_t>(stride)];
       params[i] -= rate * mhat / (std::sqrt(vhat) + o.eps);
     }
   });

@@ -9,9 +9,12 @@
 namespace mvgsr::train {
 
 Result<void> InitOptions::validate() const {
-  if (sh_degree < 0 || sh_degree > 3) return fail(ErrorCode::kInvalidArgument, "sh degree must be 0..3");
-  if (!(initial_opacity > 0 && initial_opacity < 1)) return fail(ErrorCode::kInvalidArgument, "initial opacity must be in (0, 1)");
-  if (!(random_radius > 0)) return fail(ErrorCode::kInvalidArgument, "random init radius must be > 0");
+  if (sh_degree < 0 || sh_degree > 3)
+    return fail(ErrorCode::kInvalidArgument, "sh degree must be 0..3");
+  if (!(initial_opacity > 0 && initial_opacity < 1))
+    return fail(ErrorCode::kInvalidArgument, "initial opacity must be in (0, 1)");
+  if (!(random_radius > 0))
+    return fail(ErrorCode::kInvalidArgument, "random init radius must be > 0");
   return ok();
 }
 
@@ -30,7 +33,8 @@ std::vector<ScenePoint> random_init_points(const InitOptions& o) {
 
 Result<GaussianSet> init_from_points(std::span<const ScenePoint> points, const InitOptions& o) {
   MVGSR_TRY_VOID(o.validate());
-  if (points.size() < 2) return fail(ErrorCode::kInvalidArgument, "initialisation needs at least 2 points");
+  if (points.size() < 2)
+    return fail(ErrorCode::kInvalidArgument, "initialisation needs at least 2 points");
   std::vector<Eigen::Vector3f> xyz(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) xyz[i] = points[i].position.cast<float>();
   // k = 4: the first neighbour of a point is itself (distance 0).
@@ -44,13 +48,17 @@ Result<GaussianSet> init_from_points(std::span<const ScenePoint> points, const I
   const float logit = std::log(o.initial_opacity / (1 - o.initial_opacity));
   for (std::size_t i = 0; i < points.size(); ++i) {
     double mean_sq = 0;
-    for (int j = 1; j < k; ++j) mean_sq += d[i * static_cast<std::size_t>(k) + static_cast<std::size_t>(j)] * d[i * static_cast<std::size_t>(k) + static_cast<std::size_t>(j)];
+    for (int j = 1; j < k; ++j)
+      mean_sq += d[i * static_cast<std::size_t>(k) + static_cast<std::size_t>(j)] *
+                 d[i * static_cast<std::size_t>(k) + static_cast<std::size_t>(j)];
     mean_sq /= std::max(1, k - 1);
-    const float log_scale = static_cast<float>(0.5 * std::log(std::max(mean_sq, 1e-14)));  // log(sqrt(mean d²))
+    const float log_scale =
+        static_cast<float>(0.5 * std::log(std::max(mean_sq, 1e-14)));  // log(sqrt(mean d²))
     for (int a = 0; a < 3; ++a) {
       g.means[3 * i + static_cast<std::size_t>(a)] = xyz[i][a];
       g.log_scales[3 * i + static_cast<std::size_t>(a)] = log_scale;
-      g.sh[i * static_cast<std::size_t>(K) * 3 + static_cast<std::size_t>(a)] = (points[i].color[a] - 0.5f) / kShC0;
+      g.sh[i * static_cast<std::size_t>(K) * 3 + static_cast<std::size_t>(a)] =
+          (points[i].color[a] - 0.5f) / kShC0;
     }
     g.quats[4 * i] = 1.f;
     g.opacity_logits[i] = logit;

@@ -1,9 +1,8 @@
 #include "mvgsr/train/model.h"
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
-
-#include <Eigen/Geometry>
 
 #include "mvgsr/core/check.h"
 
@@ -16,7 +15,9 @@ void keep_rows(std::vector<T>& v, std::span<const std::uint8_t> keep, std::size_
   std::size_t w = 0;
   for (std::size_t i = 0; i < keep.size(); ++i) {
     if (!keep[i]) continue;
-    if (w != i) std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(i * stride), stride, v.begin() + static_cast<std::ptrdiff_t>(w * stride));
+    if (w != i)
+      std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(i * stride), stride,
+                  v.begin() + static_cast<std::ptrdiff_t>(w * stride));
     ++w;
   }
   v.resize(w * stride);
@@ -27,7 +28,8 @@ void append_rows(std::vector<T>& v, std::span<const std::uint32_t> idx, std::siz
   const std::size_t old = v.size();
   v.resize(old + idx.size() * stride);
   for (std::size_t k = 0; k < idx.size(); ++k)
-    std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(idx[k] * stride), stride, v.begin() + static_cast<std::ptrdiff_t>(old + k * stride));
+    std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(idx[k] * stride), stride,
+                v.begin() + static_cast<std::ptrdiff_t>(old + k * stride));
 }
 
 void keep_adam(AdamState& a, std::span<const std::uint8_t> keep, std::size_t stride) {
@@ -36,7 +38,9 @@ void keep_adam(AdamState& a, std::span<const std::uint8_t> keep, std::size_t str
   keep_rows(a.steps, keep, stride);
 }
 
-std::size_t sh_stride(const GaussianSet& g) { return static_cast<std::size_t>(g.coeffs()) * 3; }
+std::size_t sh_stride(const GaussianSet& g) {
+  return static_cast<std::size_t>(g.coeffs()) * 3;
+}
 
 }  // namespace
 
@@ -107,14 +111,18 @@ void split_gaussians(TrainState& s, std::span<const std::uint32_t> idx, int n, R
   clone_gaussians(s, rep);
   for (std::size_t k = 0; k < rep.size(); ++k) {
     const std::size_t j = first_new + k;
-    const Eigen::Quaternionf q(g.quats[4 * j], g.quats[4 * j + 1], g.quats[4 * j + 2], g.quats[4 * j + 3]);
+    const Eigen::Quaternionf q(g.quats[4 * j], g.quats[4 * j + 1], g.quats[4 * j + 2],
+                               g.quats[4 * j + 3]);
     const Eigen::Matrix3f R = q.normalized().toRotationMatrix();
     Eigen::Vector3f offset;
-    for (int a = 0; a < 3; ++a) offset[a] = static_cast<float>(rng.normal()) * std::exp(g.log_scales[3 * j + static_cast<std::size_t>(a)]);
+    for (int a = 0; a < 3; ++a)
+      offset[a] = static_cast<float>(rng.normal()) *
+                  std::exp(g.log_scales[3 * j + static_cast<std::size_t>(a)]);
     const Eigen::Vector3f delta = R * offset;
     for (int a = 0; a < 3; ++a) {
       g.means[3 * j + static_cast<std::size_t>(a)] += delta[a];
-      g.log_scales[3 * j + static_cast<std::size_t>(a)] -= std::log(1.6f);  // scale / (0.8 · n) with n = 2
+      g.log_scales[3 * j + static_cast<std::size_t>(a)] -=
+          std::log(1.6f);  // scale / (0.8 · n) with n = 2
     }
   }
   std::vector<std::uint8_t> keep(s.size(), 1);
@@ -122,12 +130,14 @@ void split_gaussians(TrainState& s, std::span<const std::uint32_t> idx, int n, R
   keep_only(s, keep);
 }
 
-DensifyReport densify_and_prune(TrainState& s, const DensifyOptions& o, double extent, bool prune_large, Rng& rng) {
+DensifyReport densify_and_prune(TrainState& s, const DensifyOptions& o, double extent,
+                                bool prune_large, Rng& rng) {
   DensifyReport rep;
   const std::size_t n = s.size();
   std::vector<std::uint32_t> clone_idx, split_idx;
   const auto max_scale = [&](std::size_t i) {
-    return std::exp(std::max({s.params.log_scales[3 * i], s.params.log_scales[3 * i + 1], s.params.log_scales[3 * i + 2]}));
+    return std::exp(std::max({s.params.log_scales[3 * i], s.params.log_scales[3 * i + 1],
+                              s.params.log_scales[3 * i + 2]}));
   };
   if (n < o.max_gaussians) {
     for (std::size_t i = 0; i < n; ++i) {
@@ -135,8 +145,10 @@ DensifyReport densify_and_prune(TrainState& s, const DensifyOptions& o, double e
       const double grad = s.grad_accum[i] / s.denom[i];
       const double abs_grad = s.abs_grad_accum[i] / s.denom[i];
       const bool big = max_scale(i) > o.percent_dense * extent;
-      if (grad >= o.grad_threshold && !big) clone_idx.push_back(static_cast<std::uint32_t>(i));
-      else if (big && (grad >= o.grad_threshold || abs_grad >= o.abs_grad_threshold)) split_idx.push_back(static_cast<std::uint32_t>(i));
+      if (grad >= o.grad_threshold && !big)
+        clone_idx.push_back(static_cast<std::uint32_t>(i));
+      else if (big && (grad >= o.grad_threshold || abs_grad >= o.abs_grad_threshold))
+        split_idx.push_back(static_cast<std::uint32_t>(i));
     }
     const std::size_t room = o.max_gaussians - n;
     if (clone_idx.size() > room) clone_idx.resize(room);
@@ -145,13 +157,15 @@ DensifyReport densify_and_prune(TrainState& s, const DensifyOptions& o, double e
   rep.cloned = clone_idx.size();
   rep.split = split_idx.size();
   clone_gaussians(s, clone_idx);
-  split_gaussians(s, split_idx, 2, rng);  // indices refer to originals, which come before the clones
+  split_gaussians(s, split_idx, 2,
+                  rng);  // indices refer to originals, which come before the clones
   std::vector<std::uint8_t> keep(s.size(), 1);
   for (std::size_t i = 0; i < s.size(); ++i) {
     const float o_i = 1.f / (1.f + std::exp(-s.params.opacity_logits[i]));
     bool prune = o_i < o.min_opacity;
     if (prune_large && o.max_screen_radius > 0)
-      prune = prune || s.max_radius[i] > o.max_screen_radius || max_scale(i) > o.max_world_scale * extent;
+      prune = prune || s.max_radius[i] > o.max_screen_radius ||
+              max_scale(i) > o.max_world_scale * extent;
     keep[i] = !prune;
     rep.pruned += prune;
   }

@@ -15,10 +15,14 @@ namespace mvgsr::train {
 
 Result<void> TrainOptions::validate() const {
   if (iterations < 1) return fail(ErrorCode::kInvalidArgument, "iterations must be >= 1");
-  if (max_sh_degree < 0 || max_sh_degree > 3) return fail(ErrorCode::kInvalidArgument, "max SH degree must be 0..3");
-  if (!(lambda_dssim >= 0 && lambda_dssim <= 1)) return fail(ErrorCode::kInvalidArgument, "lambda-dssim must be in [0, 1]");
-  if (densify_every < 1 || sh_increase_every < 1) return fail(ErrorCode::kInvalidArgument, "intervals must be >= 1");
-  for (double lr : {lr_position_init, lr_position_final, lr_sh_dc, lr_sh_rest, lr_opacity, lr_scaling, lr_rotation})
+  if (max_sh_degree < 0 || max_sh_degree > 3)
+    return fail(ErrorCode::kInvalidArgument, "max SH degree must be 0..3");
+  if (!(lambda_dssim >= 0 && lambda_dssim <= 1))
+    return fail(ErrorCode::kInvalidArgument, "lambda-dssim must be in [0, 1]");
+  if (densify_every < 1 || sh_increase_every < 1)
+    return fail(ErrorCode::kInvalidArgument, "intervals must be >= 1");
+  for (double lr : {lr_position_init, lr_position_final, lr_sh_dc, lr_sh_rest, lr_opacity,
+                    lr_scaling, lr_rotation})
     if (!(lr >= 0)) return fail(ErrorCode::kInvalidArgument, "learning rates must be >= 0");
   return ok();
 }
@@ -27,17 +31,21 @@ Trainer::Trainer(Trainer&&) noexcept = default;
 Trainer& Trainer::operator=(Trainer&&) noexcept = default;
 Trainer::~Trainer() = default;
 
-Result<Trainer> Trainer::create(std::vector<TrainView> views, GaussianSet initial, double extent, const TrainOptions& options) {
+Result<Trainer> Trainer::create(std::vector<TrainView> views, GaussianSet initial, double extent,
+                                const TrainOptions& options) {
   MVGSR_TRY_VOID(options.validate());
   if (views.empty()) return fail(ErrorCode::kInvalidArgument, "no training views");
   if (initial.size() == 0) return fail(ErrorCode::kInvalidArgument, "no initial Gaussians");
   if (initial.sh_degree < options.max_sh_degree)
-    return fail(ErrorCode::kInvalidArgument, "the model stores SH degree " + std::to_string(initial.sh_degree) + " < max " +
+    return fail(ErrorCode::kInvalidArgument, "the model stores SH degree " +
+                                                 std::to_string(initial.sh_degree) + " < max " +
                                                  std::to_string(options.max_sh_degree));
   for (const auto& v : views) {
-    if (v.image.width() != v.camera.intrinsics.width || v.image.height() != v.camera.intrinsics.height || v.image.channels() != 3)
+    if (v.image.width() != v.camera.intrinsics.width ||
+        v.image.height() != v.camera.intrinsics.height || v.image.channels() != 3)
       return fail(ErrorCode::kInconsistent, "a training image does not match its camera size");
-    if (v.ignore_mask && (v.ignore_mask->width() != v.image.width() || v.ignore_mask->height() != v.image.height()))
+    if (v.ignore_mask &&
+        (v.ignore_mask->width() != v.image.width() || v.ignore_mask->height() != v.image.height()))
       return fail(ErrorCode::kInconsistent, "a training mask does not match its image size");
   }
   Trainer t;
@@ -52,10 +60,12 @@ Result<Trainer> Trainer::create(std::vector<TrainView> views, GaussianSet initia
     const auto& m = t.views_[i].ignore_mask;
     if (!m) continue;
     t.valid_masks_[i] = ImageU8(m->width(), m->height(), 1);
-    for (std::size_t p = 0; p < m->pixel_count(); ++p) t.valid_masks_[i].data()[p] = m->data()[p] ? 0 : 255;
+    for (std::size_t p = 0; p < m->pixel_count(); ++p)
+      t.valid_masks_[i].data()[p] = m->data()[p] ? 0 : 255;
   }
   const int K = t.state_.params.coeffs();
-  t.sh_lr_columns_.assign(static_cast<std::size_t>(K) * 3, static_cast<float>(options.lr_sh_rest / options.lr_sh_dc));
+  t.sh_lr_columns_.assign(static_cast<std::size_t>(K) * 3,
+                          static_cast<float>(options.lr_sh_rest / options.lr_sh_dc));
   t.sh_lr_columns_[0] = t.sh_lr_columns_[1] = t.sh_lr_columns_[2] = 1.f;
   return t;
 }
@@ -68,12 +78,15 @@ std::size_t view_for_iteration(std::uint64_t seed, int iteration, std::size_t n)
   std::vector<std::size_t> perm(n);
   std::iota(perm.begin(), perm.end(), 0);
   Rng rng = Rng::for_item(seed ^ 0x5EEDull, epoch);
-  for (std::size_t i = n; i > 1; --i) std::swap(perm[i - 1], perm[static_cast<std::size_t>(rng.uniform_int(0, static_cast<std::int64_t>(i) - 1))]);
+  for (std::size_t i = n; i > 1; --i)
+    std::swap(perm[i - 1],
+              perm[static_cast<std::size_t>(rng.uniform_int(0, static_cast<std::int64_t>(i) - 1))]);
   return perm[static_cast<std::size_t>(iteration) % n];
 }
 
 /// PGSR-style single-view normal consistency: value and ∂/∂(rendered normal map).
-double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, double weight, ImageF& grad_normal) {
+double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, double weight,
+                          ImageF& grad_normal) {
   const int w = f.depth.width(), h = f.depth.height();
   const auto& K = v.camera.intrinsics;
   grad_normal = ImageF(w, h, 3);
@@ -91,8 +104,8 @@ double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, dou
   for (int y = 1; y + 1 < h; ++y)
     for (int x = 1; x + 1 < w; ++x) {
       if (v.ignore_mask && v.ignore_mask->at(x, y)) continue;
-      if (f.depth.at(x - 1, y) <= 0 || f.depth.at(x + 1, y) <= 0 || f.depth.at(x, y - 1) <= 0 || f.depth.at(x, y + 1) <= 0 ||
-          f.depth.at(x, y) <= 0)
+      if (f.depth.at(x - 1, y) <= 0 || f.depth.at(x + 1, y) <= 0 || f.depth.at(x, y - 1) <= 0 ||
+          f.depth.at(x, y + 1) <= 0 || f.depth.at(x, y) <= 0)
         continue;
       Vec3 nd = (point(x + 1, y) - point(x - 1, y)).cross(point(x, y + 1) - point(x, y - 1));
       if (nd.norm() < 1e-12) continue;
@@ -101,7 +114,8 @@ double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, dou
       const Vec3 N(f.normal.at(x, y, 0), f.normal.at(x, y, 1), f.normal.at(x, y, 2));
       const double len = N.norm();
       if (len < 1e-8) continue;
-      const double g = 0.5 * (std::abs(grey(x + 1, y) - grey(x - 1, y)) + std::abs(grey(x, y + 1) - grey(x, y - 1)));
+      const double g = 0.5 * (std::abs(grey(x + 1, y) - grey(x - 1, y)) +
+                              std::abs(grey(x, y + 1) - grey(x, y - 1)));
       const double edge = std::pow(std::clamp(1.0 - g, 0.0, 1.0), 2.0);
       const Vec3 n_hat = N / len;
       const double c = n_hat.dot(nd);
@@ -117,7 +131,9 @@ double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, dou
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x)
       if (per_pixel[static_cast<std::size_t>(y) * w + x] != 0)
-        for (int c = 0; c < 3; ++c) grad_normal.at(x, y, c) = static_cast<float>(scale * dir[static_cast<std::size_t>(y) * w + x][c]);
+        for (int c = 0; c < 3; ++c)
+          grad_normal.at(x, y, c) =
+              static_cast<float>(scale * dir[static_cast<std::size_t>(y) * w + x][c]);
   return weight * sum / static_cast<double>(count);
 }
 
@@ -156,7 +172,8 @@ Result<IterationStats> Trainer::step() {
     auto g = map_grads_.rgb.data();
     const auto a = l1_grad_.data();
     const auto b = ss.grad.data();
-    const float wl1 = static_cast<float>(1 - o.lambda_dssim), wss = static_cast<float>(o.lambda_dssim);
+    const float wl1 = static_cast<float>(1 - o.lambda_dssim),
+                wss = static_cast<float>(o.lambda_dssim);
     for (std::size_t i = 0; i < g.size(); ++i) g[i] = wl1 * a[i] - wss * b[i];
   }
   st.loss = (1 - o.lambda_dssim) * st.l1 + o.lambda_dssim * (1 - st.ssim);
@@ -194,19 +211,26 @@ Result<IterationStats> Trainer::step() {
   const double half_w = 0.5 * fwd_.rgb.width(), half_h = 0.5 * fwd_.rgb.height();
   for (std::size_t i = 0; i < n; ++i) {
     if (!fwd_.visible[i]) continue;
-    state_.grad_accum[i] += static_cast<float>(std::hypot(grads_.mean2d[2 * i] * half_w, grads_.mean2d[2 * i + 1] * half_h));
-    state_.abs_grad_accum[i] += static_cast<float>(std::hypot(grads_.mean2d_abs[2 * i] * half_w, grads_.mean2d_abs[2 * i + 1] * half_h));
+    state_.grad_accum[i] += static_cast<float>(
+        std::hypot(grads_.mean2d[2 * i] * half_w, grads_.mean2d[2 * i + 1] * half_h));
+    state_.abs_grad_accum[i] += static_cast<float>(
+        std::hypot(grads_.mean2d_abs[2 * i] * half_w, grads_.mean2d_abs[2 * i + 1] * half_h));
     state_.denom[i] += 1;
     state_.max_radius[i] = std::max(state_.max_radius[i], fwd_.radius[i]);
   }
 
   // Adam steps with the per-group learning rates.
-  const float lr_pos = static_cast<float>(exponential_lr(iteration_, o.lr_position_init * extent_, o.lr_position_final * extent_, o.iterations));
+  const float lr_pos = static_cast<float>(exponential_lr(
+      iteration_, o.lr_position_init * extent_, o.lr_position_final * extent_, o.iterations));
   adam_step(g.means, grads_.means, state_.means, lr_pos, {}, {}, 1, {}, o.threads);
-  adam_step(g.log_scales, grads_.log_scales, state_.log_scales, static_cast<float>(o.lr_scaling), {}, {}, 1, {}, o.threads);
-  adam_step(g.quats, grads_.quats, state_.quats, static_cast<float>(o.lr_rotation), {}, {}, 1, {}, o.threads);
-  adam_step(g.opacity_logits, grads_.opacity_logits, state_.opacity, static_cast<float>(o.lr_opacity), {}, {}, 1, {}, o.threads);
-  adam_step(g.sh, grads_.sh, state_.sh, static_cast<float>(o.lr_sh_dc), {}, {}, g.coeffs() * 3, sh_lr_columns_, o.threads);
+  adam_step(g.log_scales, grads_.log_scales, state_.log_scales, static_cast<float>(o.lr_scaling),
+            {}, {}, 1, {}, o.threads);
+  adam_step(g.quats, grads_.quats, state_.quats, static_cast<float>(o.lr_rotation), {}, {}, 1, {},
+            o.threads);
+  adam_step(g.opacity_logits, grads_.opacity_logits, state_.opacity,
+            static_cast<float>(o.lr_opacity), {}, {}, 1, {}, o.threads);
+  adam_step(g.sh, grads_.sh, state_.sh, static_cast<float>(o.lr_sh_dc), {}, {}, g.coeffs() * 3,
+            sh_lr_columns_, o.threads);
 
   // Adaptive density control.
   if (it < o.densify_until) {
@@ -252,8 +276,10 @@ bool get_vec(std::span<const std::uint8_t>& in, std::vector<T>& v) {
 
 template <typename F>
 void for_each_array(TrainState& s, F&& f) {
-  f(s.params.means), f(s.params.log_scales), f(s.params.quats), f(s.params.opacity_logits), f(s.params.sh);
-  for (AdamState* a : {&s.means, &s.log_scales, &s.quats, &s.opacity, &s.sh}) f(a->m), f(a->v), f(a->steps);
+  f(s.params.means), f(s.params.log_scales), f(s.params.quats), f(s.params.opacity_logits),
+      f(s.params.sh);
+  for (AdamState* a : {&s.means, &s.log_scales, &s.quats, &s.opacity, &s.sh})
+    f(a->m), f(a->v), f(a->steps);
   f(s.grad_accum), f(s.abs_grad_accum), f(s.max_radius), f(s.denom);
 }
 }  // namespace
@@ -271,7 +297,8 @@ Result<void> Trainer::save_checkpoint(const std::filesystem::path& path) const {
 Result<void> Trainer::load_checkpoint(const std::filesystem::path& path) {
   const auto bytes = MVGSR_TRY(read_file_bytes(path));
   std::span<const std::uint8_t> in(bytes);
-  if (in.size() < 20 || std::memcmp(in.data(), kMagic, 8) != 0) return fail(ErrorCode::kParse, path.string() + ": not an mvgsr checkpoint");
+  if (in.size() < 20 || std::memcmp(in.data(), kMagic, 8) != 0)
+    return fail(ErrorCode::kParse, path.string() + ": not an mvgsr checkpoint");
   std::int32_t header[3];
   std::memcpy(header, in.data() + 8, sizeof header);
   in = in.subspan(20);
@@ -279,7 +306,8 @@ Result<void> Trainer::load_checkpoint(const std::filesystem::path& path) {
   s.params.sh_degree = header[2];
   bool good = true;
   for_each_array(s, [&](auto& v) { good = good && get_vec(in, v); });
-  if (!good || !in.empty()) return fail(ErrorCode::kParse, path.string() + ": truncated or corrupt checkpoint");
+  if (!good || !in.empty())
+    return fail(ErrorCode::kParse, path.string() + ": truncated or corrupt checkpoint");
   const std::size_t n = s.params.opacity_logits.size();
   if (s.params.means.size() != 3 * n || s.means.size() != 3 * n || s.denom.size() != n)
     return fail(ErrorCode::kParse, path.string() + ": inconsistent array sizes");

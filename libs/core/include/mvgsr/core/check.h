@@ -5,7 +5,8 @@
 #include <cstdlib>
 
 namespace mvgsr::detail {
-[[noreturn]] inline void check_failed(const char* expr, const char* file, int line, const char* msg) {
+[[noreturn]] inline void check_failed(const char* expr, const char* file, int line,
+                                      const char* msg) {
   std::fprintf(stderr, "mvgsr: internal check failed: %s (%s) at %s:%d\n", expr, msg, file, line);
   std::abort();
 }

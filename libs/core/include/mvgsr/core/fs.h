@@ -23,7 +23,8 @@ namespace fs = std::filesystem;
 [[nodiscard]] Result<std::string> read_file_text(const fs::path& path);
 
 /// Writes `bytes` to `path` atomically (temp + fsync + rename), creating parent folders.
-[[nodiscard]] Result<void> write_file_atomic(const fs::path& path, std::span<const std::uint8_t> bytes);
+[[nodiscard]] Result<void> write_file_atomic(const fs::path& path,
+                                             std::span<const std::uint8_t> bytes);
 [[nodiscard]] Result<void> write_file_atomic(const fs::path& path, std::string_view text);
 
 /// Creates `dir` and parents. Errors: kIo naming the folder.
@@ -47,7 +48,8 @@ class AtomicFile {
   [[nodiscard]] const fs::path& temp_path() const { return temp_; }
 
  private:
-  AtomicFile(fs::path target, fs::path temp, int fd) : target_(std::move(target)), temp_(std::move(temp)), fd_(fd) {}
+  AtomicFile(fs::path target, fs::path temp, int fd)
+      : target_(std::move(target)), temp_(std::move(temp)), fd_(fd) {}
   fs::path target_;
   fs::path temp_;
   int fd_ = -1;
@@ -85,7 +87,8 @@ class StagingDir {
   [[nodiscard]] Result<void> commit();
 
  private:
-  StagingDir(fs::path target, fs::path staging) : target_(std::move(target)), staging_(std::move(staging)) {}
+  StagingDir(fs::path target, fs::path staging)
+      : target_(std::move(target)), staging_(std::move(staging)) {}
   fs::path target_;
   fs::path staging_;
 };

@@ -15,7 +15,9 @@ class ImageBuffer {
  public:
   ImageBuffer() = default;
   ImageBuffer(int width, int height, int channels, T fill = T{})
-      : width_(width), height_(height), channels_(channels),
+      : width_(width),
+        height_(height),
+        channels_(channels),
         data_(static_cast<std::size_t>(width) * height * channels, fill) {
     MVGSR_CHECK(width >= 0 && height >= 0 && channels > 0, "bad image size");
   }
@@ -24,7 +26,9 @@ class ImageBuffer {
   [[nodiscard]] int height() const { return height_; }
   [[nodiscard]] int channels() const { return channels_; }
   [[nodiscard]] bool empty() const { return data_.empty(); }
-  [[nodiscard]] std::size_t pixel_count() const { return static_cast<std::size_t>(width_) * height_; }
+  [[nodiscard]] std::size_t pixel_count() const {
+    return static_cast<std::size_t>(width_) * height_;
+  }
 
   [[nodiscard]] std::span<T> data() { return data_; }
   [[nodiscard]] std::span<const T> data() const { return data_; }

@@ -2,9 +2,8 @@
 /// nlohmann-json adapters: parse with errors as Result (never exceptions), Eigen conversions.
 
 #include <filesystem>
-#include <string_view>
-
 #include <nlohmann/json.hpp>
+#include <string_view>
 
 #include "mvgsr/core/result.h"
 
@@ -24,12 +23,13 @@ template <typename T>
 Result<T> json_get(const Json& j, std::string_view key, std::string_view source) {
   const auto it = j.find(key);
   if (it == j.end())
-    return fail(ErrorCode::kParse, std::string(source) + ": missing key \"" + std::string(key) + "\"");
+    return fail(ErrorCode::kParse,
+                std::string(source) + ": missing key \"" + std::string(key) + "\"");
   try {
     return it->template get<T>();
   } catch (const std::exception& e) {
-    return fail(ErrorCode::kParse,
-                std::string(source) + ": key \"" + std::string(key) + "\" has the wrong type: " + e.what());
+    return fail(ErrorCode::kParse, std::string(source) + ": key \"" + std::string(key) +
+                                       "\" has the wrong type: " + e.what());
   }
 }
 

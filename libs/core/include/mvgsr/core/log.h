@@ -2,9 +2,9 @@
 /// Logging with fmt formatting. The sink (level, stream) is configured once in each tool's main;
 /// that process-wide sink is the single sanctioned global of mvgsr (STYLE.md §8).
 
-#include <string_view>
-
 #include <fmt/core.h>
+
+#include <string_view>
 
 namespace mvgsr::log {
 

@@ -19,7 +19,9 @@ namespace mvgsr {
 int hardware_threads();
 
 /// Resolves a user thread option: 0 = all hardware threads.
-inline int resolve_threads(int requested) { return requested > 0 ? requested : hardware_threads(); }
+inline int resolve_threads(int requested) {
+  return requested > 0 ? requested : hardware_threads();
+}
 
 /// Calls fn(i) for i in [0, n) on `threads` threads with dynamic scheduling in chunks of `chunk`.
 /// fn must only write state owned by index i.

@@ -12,7 +12,9 @@ class Rng {
  public:
   explicit Rng(std::uint64_t seed) : engine_(seed) {}
   /// A stream for item `index` of a seeded job, independent of the order items are processed in.
-  static Rng for_item(std::uint64_t seed, std::uint64_t index) { return Rng(mix(seed ^ mix(index + 0x9E3779B97F4A7C15ull))); }
+  static Rng for_item(std::uint64_t seed, std::uint64_t index) {
+    return Rng(mix(seed ^ mix(index + 0x9E3779B97F4A7C15ull)));
+  }
 
   std::uint64_t next_u64() { return engine_(); }
   /// Uniform in [0, 1) with 53 random bits.

@@ -7,10 +7,9 @@
 
 #include <string>
 #include <string_view>
+#include <tl/expected.hpp>
 #include <utility>
 #include <vector>
-
-#include <tl/expected.hpp>
 
 namespace mvgsr {
 
@@ -63,10 +62,14 @@ using Result = tl::expected<T, Error>;
 inline tl::unexpected<Error> fail(ErrorCode code, std::string message) {
   return tl::unexpected<Error>(Error(code, std::move(message)));
 }
-inline tl::unexpected<Error> fail(Error error) { return tl::unexpected<Error>(std::move(error)); }
+inline tl::unexpected<Error> fail(Error error) {
+  return tl::unexpected<Error>(std::move(error));
+}
 
 /// Success value for Result<void>.
-inline Result<void> ok() { return {}; }
+inline Result<void> ok() {
+  return {};
+}
 
 }  // namespace mvgsr
 
@@ -79,34 +82,36 @@ inline Result<void> ok() { return {}; }
 
 /// Evaluates a Result<void> expression; on error returns it from the enclosing function.
 #define MVGSR_TRY_VOID(expr) MVGSR_TRY_VOID_IMPL(expr, MVGSR_CONCAT(mvgsr_try_r_, __COUNTER__))
-#define MVGSR_TRY_VOID_IMPL(expr, tmp)                                             \
-  do {                                                                             \
-    auto&& tmp = (expr);                                                           \
-    if (!tmp) return ::tl::unexpected<::mvgsr::Error>(std::move(tmp).error());     \
+#define MVGSR_TRY_VOID_IMPL(expr, tmp)                                         \
+  do {                                                                         \
+    auto&& tmp = (expr);                                                       \
+    if (!tmp) return ::tl::unexpected<::mvgsr::Error>(std::move(tmp).error()); \
   } while (false)
 
 /// Same, adding a context line to the error.
-#define MVGSR_TRY_VOID_CTX(expr, ctx) MVGSR_TRY_VOID_CTX_IMPL(expr, ctx, MVGSR_CONCAT(mvgsr_try_r_, __COUNTER__))
-#define MVGSR_TRY_VOID_CTX_IMPL(expr, ctx, tmp)                                                         \
-  do {                                                                                                  \
-    auto&& tmp = (expr);                                                                                \
-    if (!tmp) return ::tl::unexpected<::mvgsr::Error>(std::move(tmp).error().with_context(ctx));       \
+#define MVGSR_TRY_VOID_CTX(expr, ctx) \
+  MVGSR_TRY_VOID_CTX_IMPL(expr, ctx, MVGSR_CONCAT(mvgsr_try_r_, __COUNTER__))
+#define MVGSR_TRY_VOID_CTX_IMPL(expr, ctx, tmp)                                                  \
+  do {                                                                                           \
+    auto&& tmp = (expr);                                                                         \
+    if (!tmp) return ::tl::unexpected<::mvgsr::Error>(std::move(tmp).error().with_context(ctx)); \
   } while (false)
 
 /// `auto x = MVGSR_TRY(read_thing());` — unwraps a Result<T> or returns its error.
 #define MVGSR_TRY(expr) MVGSR_TRY_IMPL(expr, MVGSR_CONCAT(mvgsr_try_r_, __COUNTER__))
-#define MVGSR_TRY_IMPL(expr, tmp)                                                  \
-  __extension__({                                                                  \
-    auto tmp = (expr);                                                             \
-    if (!tmp) return ::tl::unexpected<::mvgsr::Error>(std::move(tmp).error());     \
-    std::move(*tmp);                                                               \
+#define MVGSR_TRY_IMPL(expr, tmp)                                              \
+  __extension__({                                                              \
+    auto tmp = (expr);                                                         \
+    if (!tmp) return ::tl::unexpected<::mvgsr::Error>(std::move(tmp).error()); \
+    std::move(*tmp);                                                           \
   })
 
 /// Same, adding a context line to the error.
-#define MVGSR_TRY_CTX(expr, ctx) MVGSR_TRY_CTX_IMPL(expr, ctx, MVGSR_CONCAT(mvgsr_try_r_, __COUNTER__))
-#define MVGSR_TRY_CTX_IMPL(expr, ctx, tmp)                                                              \
-  __extension__({                                                                                       \
-    auto tmp = (expr);                                                                                  \
-    if (!tmp) return ::tl::unexpected<::mvgsr::Error>(std::move(tmp).error().with_context(ctx));       \
-    std::move(*tmp);                                                                                    \
+#define MVGSR_TRY_CTX(expr, ctx) \
+  MVGSR_TRY_CTX_IMPL(expr, ctx, MVGSR_CONCAT(mvgsr_try_r_, __COUNTER__))
+#define MVGSR_TRY_CTX_IMPL(expr, ctx, tmp)                                                       \
+  __extension__({                                                                                \
+    auto tmp = (expr);                                                                           \
+    if (!tmp) return ::tl::unexpected<::mvgsr::Error>(std::move(tmp).error().with_context(ctx)); \
+    std::move(*tmp);                                                                             \
   })

@@ -24,9 +24,9 @@ std::string_view mvgsr_version();
 /// the view's image; object masks are 255 on the object, ignore masks are 255 where pixels must be
 /// ignored (distractors).
 enum class MaskKind {
-  kObject,         ///< scene/masks/object: foreground object (DTU masks), used for evaluation/crops
-  kIgnoreUser,     ///< scene/masks/ignore: user-given pixels to ignore in training
-  kDistractorGt,   ///< scene/masks/distractor_gt: injected distractors (mvgsr-robustify)
+  kObject,        ///< scene/masks/object: foreground object (DTU masks), used for evaluation/crops
+  kIgnoreUser,    ///< scene/masks/ignore: user-given pixels to ignore in training
+  kDistractorGt,  ///< scene/masks/distractor_gt: injected distractors (mvgsr-robustify)
 };
 
 /// Paths inside a scene folder (`<run>/scene`, or its staging folder while it is being written).
@@ -66,7 +66,9 @@ class RunDir {
   [[nodiscard]] std::filesystem::path progress_jsonl() const { return root_ / "progress.jsonl"; }
 
   /// A stage's own folder (`scene`, `coarse`, `masks`, `train`, `mesh`, `eval`, `report`).
-  [[nodiscard]] std::filesystem::path stage_dir(std::string_view stage) const { return root_ / stage; }
+  [[nodiscard]] std::filesystem::path stage_dir(std::string_view stage) const {
+    return root_ / stage;
+  }
   [[nodiscard]] std::filesystem::path manifest(std::string_view stage) const {
     return stage_dir(stage) / "manifest.json";
   }
@@ -82,7 +84,8 @@ class RunDir {
 }
 
 /// What a stage did, written last (atomically) into `<stage>/manifest.json`. A stage without a
-/// manifest did not finish; `mvgsr run` skips a stage whose manifest matches its inputs and options.
+/// manifest did not finish; `mvgsr run` skips a stage whose manifest matches its inputs and
+/// options.
 struct Manifest {
   std::string stage;
   std::string tool;
@@ -98,7 +101,8 @@ struct Manifest {
 };
 
 /// Writes `manifest.json` into `stage_dir` (the stage folder or its staging folder).
-[[nodiscard]] Result<void> write_manifest(const std::filesystem::path& stage_dir, const Manifest& manifest);
+[[nodiscard]] Result<void> write_manifest(const std::filesystem::path& stage_dir,
+                                          const Manifest& manifest);
 [[nodiscard]] Result<Manifest> read_manifest(const RunDir& run, std::string_view stage);
 
 /// Wall-clock timer for manifests and logs.

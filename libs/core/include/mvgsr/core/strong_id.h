@@ -23,11 +23,11 @@ class StrongId {
   Rep value_{};
 };
 
-using ViewIdx = StrongId<struct ViewIdxTag>;            ///< index into Scene::views
-using CameraId = StrongId<struct CameraIdTag>;          ///< COLMAP camera_id
-using ImageId = StrongId<struct ImageIdTag>;            ///< COLMAP image_id
+using ViewIdx = StrongId<struct ViewIdxTag>;                     ///< index into Scene::views
+using CameraId = StrongId<struct CameraIdTag>;                   ///< COLMAP camera_id
+using ImageId = StrongId<struct ImageIdTag>;                     ///< COLMAP image_id
 using Point3DId = StrongId<struct Point3DIdTag, std::uint64_t>;  ///< COLMAP point3D_id
-using GaussianIdx = StrongId<struct GaussianIdxTag>;    ///< index into a Gaussian model
+using GaussianIdx = StrongId<struct GaussianIdxTag>;             ///< index into a Gaussian model
 
 }  // namespace mvgsr
 

@@ -48,8 +48,12 @@ struct Rigid3 {
     m << R, t;
     return m;
   }
-  [[nodiscard]] Eigen::Quaterniond rotation_quat() const { return Eigen::Quaterniond(R).normalized(); }
-  static Rigid3 from_quat(const Eigen::Quaterniond& q, const Vec3& t) { return {q.normalized().toRotationMatrix(), t}; }
+  [[nodiscard]] Eigen::Quaterniond rotation_quat() const {
+    return Eigen::Quaterniond(R).normalized();
+  }
+  static Rigid3 from_quat(const Eigen::Quaterniond& q, const Vec3& t) {
+    return {q.normalized().toRotationMatrix(), t};
+  }
 };
 
 /// A similarity b_from_a: p_in_b = scale * R * p_in_a + t.
@@ -69,7 +73,9 @@ struct Camera {
   Intrinsics intrinsics;
   Rigid3 cam_from_world;
 
-  [[nodiscard]] Vec3 center_in_world() const { return -cam_from_world.R.transpose() * cam_from_world.t; }
+  [[nodiscard]] Vec3 center_in_world() const {
+    return -cam_from_world.R.transpose() * cam_from_world.t;
+  }
   /// Unit viewing direction (camera +z) in world.
   [[nodiscard]] Vec3 view_dir_in_world() const { return cam_from_world.R.row(2).transpose(); }
   /// Projects a world point; returns pixel coordinates and depth (z in camera).

@@ -1,10 +1,9 @@
 #pragma once
 /// Plain geometry containers shared by the synthetic generator, mesh extraction, evaluation and IO.
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <vector>
-
-#include <Eigen/Core>
 
 namespace mvgsr {
 
@@ -25,7 +24,9 @@ struct PointCloud {
 };
 
 /// Number of SH coefficients per colour channel for a degree (0..3): (d+1)².
-constexpr int sh_coeff_count(int degree) { return (degree + 1) * (degree + 1); }
+constexpr int sh_coeff_count(int degree) {
+  return (degree + 1) * (degree + 1);
+}
 
 /// A set of 3D Gaussians as structure-of-arrays, in the parameterisation the trainer optimises and
 /// the standard 3DGS `.ply` stores: log-scales, unnormalised quaternions (w, x, y, z), opacity

@@ -10,6 +10,8 @@
 /// Pixel convention: COLMAP and mvgsr (geometry/camera.h) both put the centre of pixel (0,0) at
 /// (0.5, 0.5), so COLMAP's principal point is used unchanged in `Intrinsics`.
 
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <array>
 #include <cstdint>
 #include <filesystem>
@@ -18,9 +20,6 @@
 #include <string_view>
 #include <utility>
 #include <vector>
-
-#include <Eigen/Core>
-#include <Eigen/Geometry>
 
 #include "mvgsr/core/image.h"
 #include "mvgsr/core/result.h"
@@ -46,8 +45,8 @@ inline constexpr Point3DId kInvalidPoint3DId{std::numeric_limits<std::uint64_t>:
 struct ColmapCamera {
   CameraId id;
   ColmapCameraModel model = ColmapCameraModel::kPinhole;
-  int width = 0;   ///< pixels, > 0
-  int height = 0;  ///< pixels, > 0
+  int width = 0;               ///< pixels, > 0
+  int height = 0;              ///< pixels, > 0
   std::vector<double> params;  ///< exactly colmap_param_count(model) values, in COLMAP's order
 
   bool operator==(const ColmapCamera&) const = default;
@@ -61,7 +60,7 @@ struct ColmapImage {
   Vec3 cam_from_world_translation = Vec3::Zero();
   ImageId id;
   CameraId camera_id;
-  std::string name;  ///< relative image path, may contain '/'
+  std::string name;            ///< relative image path, may contain '/'
   std::vector<Vec2> points2d;  ///< keypoints in pixels (pixel (0,0) centre at (0.5, 0.5))
   /// Same length as points2d; kInvalidPoint3DId where the keypoint has no 3D point.
   std::vector<Point3DId> point3d_ids;
@@ -143,10 +142,12 @@ struct ColmapModel {
 /// round-trip exactly), in model order, each file atomically; creates `dir`.
 /// Errors: kInvalidArgument for a model that fails validate_colmap_model or whose image names
 /// cannot be stored in a text line (empty, newline, leading/trailing whitespace); kIo.
-[[nodiscard]] Result<void> write_colmap_model_txt(const std::filesystem::path& dir, const ColmapModel& model);
+[[nodiscard]] Result<void> write_colmap_model_txt(const std::filesystem::path& dir,
+                                                  const ColmapModel& model);
 /// Writes the binary model (little-endian, COLMAP 3.8 layout), in model order, atomically.
 /// Errors: kInvalidArgument (invalid model, image name containing '\0'), kIo.
-[[nodiscard]] Result<void> write_colmap_model_bin(const std::filesystem::path& dir, const ColmapModel& model);
+[[nodiscard]] Result<void> write_colmap_model_bin(const std::filesystem::path& dir,
+                                                  const ColmapModel& model);
 
 // --- undistortion ---------------------------------------------------------------------------
 
@@ -156,8 +157,8 @@ struct ColmapModel {
 /// camera matrix is not re-fitted, so a strongly distorted border may be cropped or left black.
 /// The image may have 1 to 4 channels. Errors: kInvalidArgument (image size differs from the
 /// camera's, bad channel count, invalid camera), kInternal (OpenCV failure).
-[[nodiscard]] Result<std::pair<ImageF, Intrinsics>> undistort_to_pinhole(const ImageF& image,
-                                                                         const ColmapCamera& camera);
+[[nodiscard]] Result<std::pair<ImageF, Intrinsics>> undistort_to_pinhole(
+    const ImageF& image, const ColmapCamera& camera);
 /// The same mapping for a 1-channel mask with nearest-neighbour sampling (values stay 0/255;
 /// outside the source image: 0). Errors as undistort_to_pinhole.
 [[nodiscard]] Result<ImageU8> undistort_mask(const ImageU8& mask, const ColmapCamera& camera);

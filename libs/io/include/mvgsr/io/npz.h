@@ -23,7 +23,8 @@ struct NpyArray {
 };
 
 /// Parses the bytes of one `.npy` file. `source` names it in errors.
-[[nodiscard]] Result<NpyArray> parse_npy(std::span<const std::uint8_t> bytes, std::string_view source);
+[[nodiscard]] Result<NpyArray> parse_npy(std::span<const std::uint8_t> bytes,
+                                         std::string_view source);
 [[nodiscard]] Result<NpyArray> read_npy(const std::filesystem::path& path);
 
 /// All arrays of an `.npz`, keyed by entry name without ".npy".
@@ -32,18 +33,21 @@ struct NpyArray {
 enum class NpyDtype { kFloat32, kFloat64, kUint8 };
 
 /// Serialises one array (C order) as `.npy` (version 1.0) bytes.
-[[nodiscard]] std::vector<std::uint8_t> encode_npy(std::span<const double> data, std::span<const std::size_t> shape,
+[[nodiscard]] std::vector<std::uint8_t> encode_npy(std::span<const double> data,
+                                                   std::span<const std::size_t> shape,
                                                    NpyDtype dtype);
-[[nodiscard]] std::vector<std::uint8_t> encode_npy_f32(std::span<const float> data, std::span<const std::size_t> shape);
+[[nodiscard]] std::vector<std::uint8_t> encode_npy_f32(std::span<const float> data,
+                                                       std::span<const std::size_t> shape);
 
 /// An image as float32 `.npy`: shape (H, W) for one channel, (H, W, C) otherwise.
 [[nodiscard]] std::vector<std::uint8_t> encode_npy_image(const ImageF& image);
 
 struct NpzEntry {
-  std::string name;                ///< without ".npy"
-  std::vector<std::uint8_t> npy;   ///< from encode_npy
+  std::string name;               ///< without ".npy"
+  std::vector<std::uint8_t> npy;  ///< from encode_npy
 };
 /// Writes an `.npz` atomically; `compress` = deflate (np.savez_compressed) else stored (np.savez).
-[[nodiscard]] Result<void> write_npz(const std::filesystem::path& path, std::span<const NpzEntry> entries, bool compress);
+[[nodiscard]] Result<void> write_npz(const std::filesystem::path& path,
+                                     std::span<const NpzEntry> entries, bool compress);
 
 }  // namespace mvgsr

@@ -163,14 +163,22 @@ T load_scalar(const std::uint8_t* p, Type type) {
     return static_cast<T>(v);
   };
   switch (type) {
-    case Type::kInt8: return load(std::int8_t{});
-    case Type::kUInt8: return load(std::uint8_t{});
-    case Type::kInt16: return load(std::int16_t{});
-    case Type::kUInt16: return load(std::uint16_t{});
-    case Type::kInt32: return load(std::int32_t{});
-    case Type::kUInt32: return load(std::uint32_t{});
-    case Type::kFloat32: return load(float{});
-    case Type::kFloat64: return load(double{});
+    case Type::kInt8:
+      return load(std::int8_t{});
+    case Type::kUInt8:
+      return load(std::uint8_t{});
+    case Type::kInt16:
+      return load(std::int16_t{});
+    case Type::kUInt16:
+      return load(std::uint16_t{});
+    case Type::kInt32:
+      return load(std::int32_t{});
+    case Type::kUInt32:
+      return load(std::uint32_t{});
+    case Type::kFloat32:
+      return load(float{});
+    case Type::kFloat64:
+      return load(double{});
   }
   return T{};
 }
@@ -180,7 +188,8 @@ T PlyFile::get(std::size_t elem, std::size_t row, std::size_t prop) const {
   MVGSR_CHECK(elem < data_.size() && row < header_.elements[elem].count, "PLY row out of range");
   const ElementData& d = data_[elem];
   MVGSR_CHECK(prop < d.offsets.size() && d.offsets[prop] != kNone, "not a scalar PLY property");
-  return load_scalar<T>(row_ptr(elem, row) + d.offsets[prop], header_.elements[elem].properties[prop].type);
+  return load_scalar<T>(row_ptr(elem, row) + d.offsets[prop],
+                        header_.elements[elem].properties[prop].type);
 }
 
 /// Appends `value` little-endian to `out` (for writers of binary_little_endian files).

@@ -22,9 +22,9 @@ struct Distortion {
 };
 
 struct SourceView {
-  std::string name;                  ///< unique stem used in the run dir
+  std::string name;  ///< unique stem used in the run dir
   std::filesystem::path image_path;
-  Camera camera;                     ///< intrinsics for `camera.intrinsics.width/height`
+  Camera camera;  ///< intrinsics for `camera.intrinsics.width/height`
   Distortion distortion;
   std::optional<std::filesystem::path> object_mask_path;
 };
@@ -53,7 +53,8 @@ struct NeusReadOptions {
   int calib_width = 0;   ///< 0 = infer
   int calib_height = 0;  ///< 0 = infer
 };
-[[nodiscard]] Result<SourceScene> read_neus_source(const std::filesystem::path& dir, const NeusReadOptions& options = {});
+[[nodiscard]] Result<SourceScene> read_neus_source(const std::filesystem::path& dir,
+                                                   const NeusReadOptions& options = {});
 
 /// nerfstudio / Blender `transforms.json` (file or folder containing `transforms.json`, or
 /// `transforms_train.json` + `transforms_test.json`): camera_to_world in OpenGL convention,
@@ -63,7 +64,8 @@ struct NeusReadOptions {
 
 /// Writes a transforms.json (nerfstudio layout, OpenGL camera_to_world, per-frame intrinsics)
 /// for `views` whose images are at `<images_rel>/<name>.png` relative to the file.
-[[nodiscard]] Result<void> write_transforms_json(const std::filesystem::path& path, std::span<const View> views,
+[[nodiscard]] Result<void> write_transforms_json(const std::filesystem::path& path,
+                                                 std::span<const View> views,
                                                  const std::string& images_rel);
 
 }  // namespace mvgsr

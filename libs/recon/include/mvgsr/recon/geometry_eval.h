@@ -6,15 +6,14 @@
 /// Nearest neighbours come from nanoflann's k-d tree (Debian libnanoflann-dev): exact, fast, and
 /// maintained, where a hand-written search would be neither.
 
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <cstdint>
 #include <limits>
 #include <memory>
 #include <optional>
 #include <span>
 #include <vector>
-
-#include <Eigen/Core>
-#include <Eigen/Geometry>
 
 #include "mvgsr/core/result.h"
 #include "mvgsr/geometry/mesh.h"
@@ -32,9 +31,11 @@ class NearestNeighbors {
   NearestNeighbors& operator=(const NearestNeighbors&) = delete;
 
   /// Euclidean distance from each query to its nearest point (parallel, deterministic).
-  [[nodiscard]] std::vector<double> distances(std::span<const Eigen::Vector3f> queries, int threads = 0) const;
+  [[nodiscard]] std::vector<double> distances(std::span<const Eigen::Vector3f> queries,
+                                              int threads = 0) const;
   /// Distances to the k nearest points of each query, row-major (queries × k), ascending.
-  [[nodiscard]] std::vector<double> knn_distances(std::span<const Eigen::Vector3f> queries, int k, int threads = 0) const;
+  [[nodiscard]] std::vector<double> knn_distances(std::span<const Eigen::Vector3f> queries, int k,
+                                                  int threads = 0) const;
   [[nodiscard]] std::size_t size() const;
 
  private:
@@ -46,7 +47,8 @@ class NearestNeighbors {
 /// `spacing`² of area on average (deterministic for a seed). DTU's evaluation samples on a
 /// barycentric grid and thins it to `spacing`; uniform random sampling at the same density gives
 /// the same mean distances up to sampling noise of order spacing/10 without the thinning pass.
-[[nodiscard]] std::vector<Eigen::Vector3f> sample_surface(const TriangleMesh& mesh, double spacing, std::uint64_t seed = 0);
+[[nodiscard]] std::vector<Eigen::Vector3f> sample_surface(const TriangleMesh& mesh, double spacing,
+                                                          std::uint64_t seed = 0);
 
 enum class FarPoints {
   kClamp,    ///< distances above max_distance count as max_distance (REFERENCE.md)
@@ -77,12 +79,14 @@ struct GeometryEvalResult {
 
 /// Compares two point clouds. Errors: kInvalidArgument for bad options or an empty cloud (after
 /// cropping).
-[[nodiscard]] Result<GeometryEvalResult> evaluate_point_clouds(std::span<const Eigen::Vector3f> prediction,
-                                                               std::span<const Eigen::Vector3f> ground_truth,
-                                                               const GeometryEvalOptions& options);
+[[nodiscard]] Result<GeometryEvalResult> evaluate_point_clouds(
+    std::span<const Eigen::Vector3f> prediction, std::span<const Eigen::Vector3f> ground_truth,
+    const GeometryEvalOptions& options);
 
 /// Samples both meshes at `spacing` and compares them.
-[[nodiscard]] Result<GeometryEvalResult> evaluate_meshes(const TriangleMesh& prediction, const TriangleMesh& ground_truth,
-                                                         double spacing, const GeometryEvalOptions& options);
+[[nodiscard]] Result<GeometryEvalResult> evaluate_meshes(const TriangleMesh& prediction,
+                                                         const TriangleMesh& ground_truth,
+                                                         double spacing,
+                                                         const GeometryEvalOptions& options);
 
 }  // namespace mvgsr::recon

@@ -68,25 +68,29 @@ void assign_split(Scene& scene, const SplitOptions& options);
 /// Normalisation from the camera centres: centre = centroid, radius = 1.1 × max distance, and the
 /// normalised frame scales by 1/radius so all cameras lie inside the unit sphere.
 [[nodiscard]] Normalization normalization_from_cameras(std::span<const Camera> cameras);
-/// Moves cameras and points into the frame given by `normalized_from_world` (from the source frame).
+/// Moves cameras and points into the frame given by `normalized_from_world` (from the source
+/// frame).
 void apply_normalization(Scene& scene, const Normalization& normalization);
 
 /// Neighbour selection per view (REFERENCE.md, PGSR/MVGSR).
 struct NeighborOptions {
-  int max_neighbors = 8;          ///< at most this many per view
-  double max_angle_deg = 60.0;    ///< angle between viewing directions (MVGSR: 60, PGSR: 30)
-  double min_distance = 0.01;     ///< camera-centre distance, normalised units
-  double max_distance = 1.5;      ///< camera-centre distance, normalised units
+  int max_neighbors = 8;        ///< at most this many per view
+  double max_angle_deg = 60.0;  ///< angle between viewing directions (MVGSR: 60, PGSR: 30)
+  double min_distance = 0.01;   ///< camera-centre distance, normalised units
+  double max_distance = 1.5;    ///< camera-centre distance, normalised units
   [[nodiscard]] Result<void> validate() const;
 };
 /// Neighbours of every view among the training views, sorted by centre distance then angle.
-[[nodiscard]] std::vector<std::vector<ViewIdx>> select_neighbors(const Scene& scene, const NeighborOptions& options);
+[[nodiscard]] std::vector<std::vector<ViewIdx>> select_neighbors(const Scene& scene,
+                                                                 const NeighborOptions& options);
 
 // --- serialisation (scene/scene.json, scene/neighbors.json) ---
 [[nodiscard]] Json scene_to_json(const Scene& scene);
 [[nodiscard]] Result<Scene> scene_from_json(const Json& j, std::string_view source);
-[[nodiscard]] Json neighbors_to_json(const Scene& scene, const std::vector<std::vector<ViewIdx>>& nbrs,
+[[nodiscard]] Json neighbors_to_json(const Scene& scene,
+                                     const std::vector<std::vector<ViewIdx>>& nbrs,
                                      const NeighborOptions& options);
-[[nodiscard]] Result<std::vector<std::vector<ViewIdx>>> load_neighbors(const RunDir& run, const Scene& scene);
+[[nodiscard]] Result<std::vector<std::vector<ViewIdx>>> load_neighbors(const RunDir& run,
+                                                                       const Scene& scene);
 
 }  // namespace mvgsr

@@ -21,12 +21,14 @@ namespace mvgsr::splat {
 
 struct RasterBenchOptions {
   std::vector<std::size_t> gaussian_counts = {100000, 300000};  ///< each ≥ 1
-  std::vector<int> widths = {400, 800};   ///< image widths; heights keep the camera's aspect
-  std::vector<int> threads = {1, 2};      ///< each ≥ 1
-  int repeats = 5;                        ///< timed forward+backward runs per row (median), ≥ 1
-  int warmup = 1;                         ///< untimed runs first, ≥ 0
-  int sh_degree = 3;                      ///< 0..3
-  bool geometry = true;                   ///< render (and differentiate) the PGSR geometry maps
+  std::vector<int> widths = {400, 800};  ///< image widths; heights keep the camera's aspect
+  std::vector<int> threads = {1, 2};     ///< each ≥ 1
+  int repeats = 5;                       ///< timed forward+backward runs per row (median), ≥ 1
+  int warmup = 1;                        ///< untimed runs first, ≥ 0
+  int sh_degree = 3;                     ///< 0..3
+  /// Map sets to run: true = all maps (RGB, alpha and the PGSR geometry maps, all differentiated),
+  /// false = RGB and alpha only. Each entry gives its own rows.
+  std::vector<bool> geometry = {true};
   std::uint64_t seed = 1;
   /// Reference figures, G evaluations/s (AVX-512 micro-kernel, 2 threads, this project's bench
   /// machine): forward and forward+backward.
@@ -38,6 +40,7 @@ struct RasterBenchOptions {
 };
 
 struct RasterBenchRow {
+  bool geometry = true;  ///< all maps (true) or RGB + alpha only
   std::size_t gaussians = 0;
   int width = 0, height = 0, threads = 0;
   std::uint32_t visible = 0;
@@ -50,11 +53,10 @@ struct RasterBenchRow {
   [[nodiscard]] double forward_backward_rate() const;  ///< G evaluations/s
 };
 
-/// Runs every (count, width, threads) combination with `camera` resized to each width.
+/// Runs every (count, width, map set, threads) combination with `camera` resized to each width.
 /// Errors: kInvalidArgument (options, camera), those of sample_surface_gaussians.
-[[nodiscard]] Result<std::vector<RasterBenchRow>> run_raster_bench(const TriangleMesh& mesh,
-                                                                   const Camera& camera,
-                                                                   const RasterBenchOptions& options);
+[[nodiscard]] Result<std::vector<RasterBenchRow>> run_raster_bench(
+    const TriangleMesh& mesh, const Camera& camera, const RasterBenchOptions& options);
 
 /// Markdown tables (throughput with ratios, stage breakdown).
 [[nodiscard]] std::string format_raster_bench(const std::vector<RasterBenchRow>& rows,

@@ -5,15 +5,17 @@
 /// Model (3DGS with PGSR's planar extras). For Gaussian i with normalised quaternion R_i, scales
 /// s_i = exp(log_scales), opacity o_i = sigmoid(logit) and camera cam_from_world = (W, t_cw):
 ///   t_i = W μ_i + t_cw (camera-space mean), Σ_i = R_i S_i² R_iᵀ,
-///   J_i = [[fx/tz, 0, −fx·tx'/tz²], [0, fy/tz, −fy·ty'/tz²]] with tx' = clamp(tx/tz, ±1.3·frustum)·tz
-///   (the clamp is differentiated as what it is), Σ2d_i = J W Σ Wᵀ Jᵀ + 0.3·I (low-pass dilation),
-///   mean (u, v) = (fx·tx/tz + cx, fy·ty/tz + cy) in continuous pixel coordinates (pixel (x, y) has
-///   its centre at (x + 0.5, y + 0.5), docs/conventions.md).
+///   J_i = [[fx/tz, 0, −fx·tx'/tz²], [0, fy/tz, −fy·ty'/tz²]] with tx' = clamp(tx/tz,
+///   ±1.3·frustum)·tz (the clamp is differentiated as what it is), Σ2d_i = J W Σ Wᵀ Jᵀ + 0.3·I
+///   (low-pass dilation), mean (u, v) = (fx·tx/tz + cx, fy·ty/tz + cy) in continuous pixel
+///   coordinates (pixel (x, y) has its centre at (x + 0.5, y + 0.5), docs/conventions.md).
 /// Per pixel, Gaussians are blended front to back in order of camera z: α = min(0.99, o·G) with
 /// G = exp(−½ dᵀ Σ2d⁻¹ d); a pair contributes only inside the 3σ ellipse (dᵀ Σ2d⁻¹ d ≤ 9) and when
 /// α ≥ 1/255; a pixel stops before the Gaussian that would bring its transmittance T below 1e-4.
 /// Weights w_i = T_i α_i. The 3σ ellipse is the only spatial cut-off, so the result does not depend
-/// on the 16×16 tiling (tiles only bin work). Normal: the axis of the smallest scale, in camera
+/// on the 16×16 tiling (tiles only bin work). Colour c = max(SH(view direction) + 0.5, 0) with the
+/// direction μ − camera centre. The CPU backend evaluates o·G as 2^(exponent + log2 o) with a
+/// degree-5 polynomial (relative error 1.6e-7). Normal: the axis of the smallest scale, in camera
 /// space, flipped so that n·t < 0 (faces the camera); plane distance d_i = −n_i·t_i > 0.
 ///
 /// Outputs per pixel (all blends are *unnormalised*, as PGSR renders them; divide by alpha for a
@@ -23,11 +25,10 @@
 ///
 /// A GPU backend implements the same interface; callers hold a `Rasterizer` from make_rasterizer.
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <memory>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "mvgsr/core/image.h"
 #include "mvgsr/core/result.h"
@@ -73,7 +74,10 @@ struct RenderOptions {
 
 /// Work counters and stage times of one forward().
 struct ForwardCounters {
-  std::uint64_t evaluations = 0;  ///< (pixel, Gaussian) pairs whose Gaussian exponent was computed
+  /// (pixel, Gaussian) pairs for which the blend kernel computed the Gaussian (its exponent and
+  /// G), before the α/1/255/3σ tests: pixels still blending × the tile-list Gaussians whose 3σ
+  /// y-extent covers the pixel's row.
+  std::uint64_t evaluations = 0;
   /// (pixel, Gaussian) pairs traversed front to back before the pixel stopped, including those the
   /// kernel skipped because the pixel row lies outside the Gaussian's 3σ y-extent (what a plain
   /// 3DGS tile traversal evaluates).
@@ -132,7 +136,8 @@ struct GaussianGradients {
   /// 2 per Gaussian: ∂L/∂(u, v) of the projected mean, in pixels⁻¹ (3DGS's mean-2D gradient is in
   /// NDC: multiply by (W/2, H/2)).
   std::vector<float> mean2d;
-  /// 2 per Gaussian: Σ over pixels p of |∂L_p/∂u|, |∂L_p/∂v| (AbsGS/PGSR absolute gradient), pixels⁻¹.
+  /// 2 per Gaussian: Σ over pixels p of |∂L_p/∂u|, |∂L_p/∂v| (AbsGS/PGSR absolute gradient),
+  /// pixels⁻¹.
   std::vector<float> mean2d_abs;
   BackwardCounters counters;
 

@@ -40,13 +40,13 @@ struct ReferenceTrace {
     bool clamped = false;  ///< α was min(0.99, o·G) = 0.99
   };
   struct GaussianDecisions {
-    bool in_front = false;  ///< camera z > near plane and Σ2d positive definite
-    int axis = 0;           ///< index of the smallest scale
-    double flip = 1;        ///< ±1 that turns the normal towards the camera
+    bool in_front = false;         ///< camera z > near plane and Σ2d positive definite
+    int axis = 0;                  ///< index of the smallest scale
+    double flip = 1;               ///< ±1 that turns the normal towards the camera
     int clamp_x = 0, clamp_y = 0;  ///< −1 / 0 / +1: tx/tz (ty/tz) clamped low / not / high
     bool color_clamped[3] = {false, false, false};
   };
-  std::vector<std::uint32_t> pixel_start;  ///< width·height + 1 offsets into contributions
+  std::vector<std::uint32_t> pixel_start;   ///< width·height + 1 offsets into contributions
   std::vector<Contribution> contributions;  ///< per pixel, front to back
   std::vector<std::uint8_t> depth_valid;    ///< per pixel: −(N·r) > kMinDepthDenominator
   std::vector<GaussianDecisions> gaussians;

@@ -3,10 +3,9 @@
 /// setup, and the mapping of a Result to the exit code (0 ok, 1 runtime error; CLI11's own code
 /// for usage errors).
 
+#include <CLI/CLI.hpp>
 #include <functional>
 #include <string>
-
-#include <CLI/CLI.hpp>
 
 #include "mvgsr/core/log.h"
 #include "mvgsr/core/result.h"
@@ -25,6 +24,7 @@ void add_common_flags(CLI::App& app, CommonFlags& flags);
 
 /// Parses argv, configures logging, then calls `body(ctx)`; prints "<tool>: error: <what>" and
 /// returns 1 on failure.
-int run_cli(CLI::App& app, int argc, char** argv, CommonFlags& flags, const std::function<Result<void>(const ToolContext&)>& body);
+int run_cli(CLI::App& app, int argc, char** argv, CommonFlags& flags,
+            const std::function<Result<void>(const ToolContext&)>& body);
 
 }  // namespace mvgsr::tools

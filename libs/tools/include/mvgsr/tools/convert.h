@@ -14,8 +14,9 @@ enum class ConvertKind { kAuto, kGaussians, kMesh };
 struct ConvertOptions {
   std::filesystem::path input;
   std::filesystem::path output;
-  ConvertKind kind = ConvertKind::kAuto;  ///< auto: .splat output → Gaussians, .glb → mesh, else by content
-  bool strict_order = false;              ///< Gaussian PLY: require the standard property order
+  ConvertKind kind =
+      ConvertKind::kAuto;     ///< auto: .splat output → Gaussians, .glb → mesh, else by content
+  bool strict_order = false;  ///< Gaussian PLY: require the standard property order
   [[nodiscard]] Result<void> validate() const;
 };
 

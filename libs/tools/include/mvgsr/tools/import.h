@@ -15,8 +15,9 @@ namespace mvgsr::tools {
 enum class InputFormat { kAuto, kColmap, kNeus, kTransforms };
 
 struct ImportOptions {
-  std::filesystem::path input;     ///< dataset folder (or a transforms.json file)
-  std::filesystem::path run_dir;   ///< output run directory (created; an existing scene/ is replaced)
+  std::filesystem::path input;  ///< dataset folder (or a transforms.json file)
+  std::filesystem::path
+      run_dir;  ///< output run directory (created; an existing scene/ is replaced)
   InputFormat format = InputFormat::kAuto;
   /// COLMAP only: the images folder (default: `<input>/images`) and the sparse model folder
   /// (default: first of `<input>/sparse/0`, `<input>/sparse`, `<input>`).
@@ -47,14 +48,16 @@ struct ImportSummary {
 };
 
 /// Runs the import; on error nothing of the new scene is left in `run_dir` (an older scene/ stays).
-[[nodiscard]] Result<ImportSummary> run_import(const ImportOptions& options, const ToolContext& ctx);
+[[nodiscard]] Result<ImportSummary> run_import(const ImportOptions& options,
+                                               const ToolContext& ctx);
 
 /// Reads any supported input into a SourceScene (format detection for kAuto).
 [[nodiscard]] Result<SourceScene> read_source(const ImportOptions& options);
 
 /// Writes a scene folder (scene.json, neighbors.json, points3D.ply) into `layout`; images and
 /// masks are written by the caller. Shared by import, synth and robustify.
-[[nodiscard]] Result<void> write_scene_files(const SceneLayout& layout, const Scene& scene, const NeighborOptions& nbr);
+[[nodiscard]] Result<void> write_scene_files(const SceneLayout& layout, const Scene& scene,
+                                             const NeighborOptions& nbr);
 
 /// Reads `<run>/scene/scene.json` and the sparse points.
 [[nodiscard]] Result<Scene> load_scene(const RunDir& run);

@@ -20,11 +20,11 @@ enum class ViewSet { kTrain, kTest, kAll, kOrbit };
 
 struct RenderToolOptions {
   std::filesystem::path run_dir;
-  std::filesystem::path model;        ///< .ply; empty = <run>/<model_stage>/point_cloud.ply
+  std::filesystem::path model;  ///< .ply; empty = <run>/<model_stage>/point_cloud.ply
   std::string model_stage = "train";
   std::string out_stage = "render";
   ViewSet views = ViewSet::kTest;
-  int orbit_frames = 60;              ///< orbit: frames around the scene's up axis
+  int orbit_frames = 60;  ///< orbit: frames around the scene's up axis
   int threads = 0;
   Eigen::Vector3f background = Eigen::Vector3f::Zero();
   [[nodiscard]] Result<void> validate() const;
@@ -35,7 +35,8 @@ struct RenderSummary {
   double ms_per_frame = 0;
 };
 
-[[nodiscard]] Result<RenderSummary> run_render(const RenderToolOptions& options, const ToolContext& ctx);
+[[nodiscard]] Result<RenderSummary> run_render(const RenderToolOptions& options,
+                                               const ToolContext& ctx);
 
 /// Cameras on a circle through the training cameras' mean height, looking at the origin, with the
 /// first training view's intrinsics; the up axis is the mean of the training cameras' −y axes.
@@ -59,7 +60,8 @@ struct EvalImagesSummary {
   double mean_psnr = 0, mean_ssim = 0;
 };
 
-[[nodiscard]] Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& options, const ToolContext& ctx);
+[[nodiscard]] Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& options,
+                                                        const ToolContext& ctx);
 
 struct EvalGeometryOptions {
   std::filesystem::path run_dir;
@@ -75,6 +77,7 @@ struct EvalGeometrySummary {
   double accuracy = 0, completeness = 0, chamfer = 0, precision = 0, recall = 0, f1 = 0;
 };
 
-[[nodiscard]] Result<EvalGeometrySummary> run_eval_geometry(const EvalGeometryOptions& options, const ToolContext& ctx);
+[[nodiscard]] Result<EvalGeometrySummary> run_eval_geometry(const EvalGeometryOptions& options,
+                                                            const ToolContext& ctx);
 
 }  // namespace mvgsr::tools

@@ -1,8 +1,8 @@
 #pragma once
 /// `mvgsr-robustify`: the DTU-Robust protocol on any imported scene — random squares, circles and
 /// triangles of random colour, size and position drawn on a fraction `rate` of the training images
-/// (test views untouched) — or TnT-Robust-style textured sprites with alpha pasted instead. Writes a
-/// new run dir whose scene has the distractor images and GT distractor masks.
+/// (test views untouched) — or TnT-Robust-style textured sprites with alpha pasted instead. Writes
+/// a new run dir whose scene has the distractor images and GT distractor masks.
 
 #include <cstdint>
 #include <filesystem>
@@ -39,10 +39,11 @@ struct RobustifyOptions {
 
 struct RobustifySummary {
   std::size_t train_views = 0, affected_views = 0;
-  double image_coverage = 0;   ///< share of all training-image pixels covered by distractors
-  double object_coverage = -1; ///< share of object pixels covered (−1 without object masks)
+  double image_coverage = 0;    ///< share of all training-image pixels covered by distractors
+  double object_coverage = -1;  ///< share of object pixels covered (−1 without object masks)
 };
 
-[[nodiscard]] Result<RobustifySummary> run_robustify(const RobustifyOptions& options, const ToolContext& ctx);
+[[nodiscard]] Result<RobustifySummary> run_robustify(const RobustifyOptions& options,
+                                                     const ToolContext& ctx);
 
 }  // namespace mvgsr::tools

@@ -21,8 +21,8 @@ namespace mvgsr::tools {
 struct SynthToolOptions {
   std::filesystem::path output;  ///< dataset folder (replaced atomically)
   SynthOptions synth;
-  bool gt_maps = true;           ///< write gt/NNNN.npz (import re-renders them from the mesh anyway)
-  bool colmap_binary = false;    ///< COLMAP .bin instead of .txt
+  bool gt_maps = true;         ///< write gt/NNNN.npz (import re-renders them from the mesh anyway)
+  bool colmap_binary = false;  ///< COLMAP .bin instead of .txt
   [[nodiscard]] Result<void> validate() const;
 };
 
@@ -31,6 +31,7 @@ struct SynthSummary {
   double mean_object_coverage = 0;  ///< mean share of object-mask pixels per view
 };
 
-[[nodiscard]] Result<SynthSummary> run_synth(const SynthToolOptions& options, const ToolContext& ctx);
+[[nodiscard]] Result<SynthSummary> run_synth(const SynthToolOptions& options,
+                                             const ToolContext& ctx);
 
 }  // namespace mvgsr::tools

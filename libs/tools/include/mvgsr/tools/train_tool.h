@@ -43,6 +43,7 @@ struct TrainSummary {
   int resumed_from = 0;
 };
 
-[[nodiscard]] Result<TrainSummary> run_train(const TrainToolOptions& options, const ToolContext& ctx);
+[[nodiscard]] Result<TrainSummary> run_train(const TrainToolOptions& options,
+                                             const ToolContext& ctx);
 
 }  // namespace mvgsr::tools

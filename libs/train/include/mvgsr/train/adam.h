@@ -37,8 +37,8 @@ struct AdamState {
 /// `column_lr_scale` (optional, `stride` factors) multiplies the learning rate of entry i by
 /// column_lr_scale[i % stride] — e.g. SH rest coefficients at 1/20 of the DC rate.
 void adam_step(std::span<float> params, std::span<const float> grads, AdamState& state, float lr,
-               const AdamOptions& options = {}, std::span<const std::uint8_t> touched = {}, int stride = 1,
-               std::span<const float> column_lr_scale = {}, int threads = 1);
+               const AdamOptions& options = {}, std::span<const std::uint8_t> touched = {},
+               int stride = 1, std::span<const float> column_lr_scale = {}, int threads = 1);
 
 /// 3DGS's exponential (log-linear) learning-rate decay from lr_init to lr_final over max_steps.
 [[nodiscard]] double exponential_lr(int step, double lr_init, double lr_final, int max_steps);

@@ -14,8 +14,8 @@
 namespace mvgsr::train {
 
 struct InitOptions {
-  int sh_degree = 3;               ///< storage degree of the model (the active degree grows in training)
-  float initial_opacity = 0.1f;    ///< 0 < o < 1
+  int sh_degree = 3;  ///< storage degree of the model (the active degree grows in training)
+  float initial_opacity = 0.1f;  ///< 0 < o < 1
   /// Scene without sparse points: this many random points, uniformly in a sphere of this radius
   /// (normalised units) with random grey-ish colours.
   std::size_t random_points = 100000;
@@ -26,7 +26,8 @@ struct InitOptions {
 };
 
 /// Gaussians at `points` (positions, 0..1 colours).
-[[nodiscard]] Result<GaussianSet> init_from_points(std::span<const ScenePoint> points, const InitOptions& options);
+[[nodiscard]] Result<GaussianSet> init_from_points(std::span<const ScenePoint> points,
+                                                   const InitOptions& options);
 /// Points for scenes without any: uniform in the ball of `random_radius`.
 [[nodiscard]] std::vector<ScenePoint> random_init_points(const InitOptions& options);
 

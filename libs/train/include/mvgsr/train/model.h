@@ -40,7 +40,7 @@ void clone_gaussians(TrainState& s, std::span<const std::uint32_t> idx);
 void split_gaussians(TrainState& s, std::span<const std::uint32_t> idx, int n, Rng& rng);
 
 struct DensifyOptions {
-  float grad_threshold = 0.0002f;      ///< mean ‖∂L/∂μ2d‖ (NDC units as 3DGS) to clone/split
+  float grad_threshold = 0.0002f;  ///< mean ‖∂L/∂μ2d‖ (NDC units as 3DGS) to clone/split
   float abs_grad_threshold = 0.0008f;  ///< PGSR's absolute-gradient split threshold
   float percent_dense = 0.001f;        ///< clone if max scale ≤ this × scene extent, else split
   float min_opacity = 0.005f;          ///< prune below
@@ -56,7 +56,8 @@ struct DensifyReport {
 /// One densification + pruning step from the accumulated statistics (thresholds in NDC units as
 /// 3DGS/PGSR state them). `prune_large` adds the screen-size / world-size pruning 3DGS enables
 /// after the first opacity reset. Resets the statistics.
-DensifyReport densify_and_prune(TrainState& s, const DensifyOptions& o, double scene_extent, bool prune_large, Rng& rng);
+DensifyReport densify_and_prune(TrainState& s, const DensifyOptions& o, double scene_extent,
+                                bool prune_large, Rng& rng);
 
 /// Sets every opacity to min(current, reset_to) (3DGS opacity reset) and zeroes its moments.
 void reset_opacity(TrainState& s, float reset_to = 0.01f);

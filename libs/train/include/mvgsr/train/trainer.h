@@ -43,8 +43,8 @@ struct TrainOptions {
   int sh_increase_every = 1000;  ///< active SH degree +1 every this many iterations
   int max_sh_degree = 3;
   double lambda_dssim = 0.2;
-  double flatten_weight = 100.0;       ///< PGSR's smallest-scale loss weight
-  double normal_weight = 0.015;        ///< single-view normal consistency weight
+  double flatten_weight = 100.0;  ///< PGSR's smallest-scale loss weight
+  double normal_weight = 0.015;   ///< single-view normal consistency weight
   int normal_from_iteration = 7000;
   // Densification (iterations inclusive ranges as 3DGS).
   int densify_from = 500;
@@ -79,7 +79,8 @@ class Trainer {
  public:
   /// `extent`: 3DGS's cameras_extent (normalised camera radius); scales position LRs and the
   /// densification size tests.
-  static Result<Trainer> create(std::vector<TrainView> views, GaussianSet initial, double extent, const TrainOptions& options);
+  static Result<Trainer> create(std::vector<TrainView> views, GaussianSet initial, double extent,
+                                const TrainOptions& options);
   Trainer(Trainer&&) noexcept;
   Trainer& operator=(Trainer&&) noexcept;
   ~Trainer();
