@@ -63,7 +63,8 @@ int main(int argc, char** argv) {
       ->default_val(o.snapshot_every);
   app.add_option("--checkpoint-every", o.checkpoint_every, "Checkpoint every N iterations (0: off)")
       ->default_val(o.checkpoint_every);
-  app.add_option("--log-every", o.log_every, "progress.jsonl line every N iterations")->default_val(o.log_every);
+  app.add_option("--log-every", o.log_every, "progress.jsonl line every N iterations")
+      ->default_val(o.log_every);
   app.add_flag("--resume", o.resume, "Continue from the newest checkpoint");
   app.add_option("-j,--threads", t.threads, "Threads (0: all cores)");
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
