@@ -22,6 +22,15 @@ namespace mvgsr::splat {
 
 namespace {
 
+/// Splits `w` interleaved triples (RGB, normal xyz) of an image row into three planes.
+inline void deinterleave3(const float* src, int w, float* a, float* b, float* c) {
+  for (int l = 0; l < w; ++l) {
+    a[l] = src[3 * l];
+    b[l] = src[3 * l + 1];
+    c[l] = src[3 * l + 2];
+  }
+}
+
 using detail::Batch;
 using detail::CameraF;
 using Clock = std::chrono::steady_clock;
@@ -399,23 +408,13 @@ void backward_tile(const TileGeom& tg, BackwardTileIo& io, const TileScratch& sc
       const int w = tg.w;
       for (int l = 0; l < w; ++l) L[base + l] = io.last[base + l];
       if (!mg.rgb.empty()) {
-        const float* src = mg.rgb.row(y).data() + 3 * tg.x0;
-        for (int l = 0; l < w; ++l) {
-          Gr[base + l] = src[3 * l];
-          Gg[base + l] = src[3 * l + 1];
-          Gb[base + l] = src[3 * l + 2];
-        }
+        deinterleave3(mg.rgb.row(y).data() + 3 * tg.x0, w, Gr + base, Gg + base, Gb + base);
       }
       if (!mg.alpha.empty())
         std::memcpy(Ga + base, mg.alpha.row(y).data() + tg.x0, sizeof(float) * w);
       if constexpr (kGeom) {
         if (!mg.normal.empty()) {
-          const float* src = mg.normal.row(y).data() + 3 * tg.x0;
-          for (int l = 0; l < w; ++l) {
-            Gnx[base + l] = src[3 * l];
-            Gny[base + l] = src[3 * l + 1];
-            Gnz[base + l] = src[3 * l + 2];
-          }
+          deinterleave3(mg.normal.row(y).data() + 3 * tg.x0, w, Gnx + base, Gny + base, Gnz + base);
         }
         if (!mg.distance.empty())
           std::memcpy(Gd + base, mg.distance.row(y).data() + tg.x0, sizeof(float) * w);
