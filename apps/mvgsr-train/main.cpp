@@ -35,6 +35,20 @@ int main(int argc, char** argv) {
       ->default_val(t.normal_weight);
   app.add_option("--loss.normal-from", t.normal_from_iteration, "Normal consistency from iteration")
       ->default_val(t.normal_from_iteration);
+  app.add_option("--loss.mv", t.mv_weight, "Multi-view photometric (NCC) loss weight (0: off)")
+      ->default_val(t.mv_weight);
+  app.add_option("--loss.mv-geometric", t.mv_geometric_weight,
+                 "PGSR multi-view geometric loss weight (0: off; PGSR 0.03)")
+      ->default_val(t.mv_geometric_weight);
+  app.add_option("--loss.mv-from", t.mv_from_iteration, "Multi-view terms from iteration")
+      ->default_val(t.mv_from_iteration);
+  app.add_option("--mv.patch", t.mv.patch_size, "NCC patch size (odd)")
+      ->default_val(t.mv.patch_size);
+  app.add_option("--mv.samples", t.mv.max_samples, "Reference pixels sampled per iteration")
+      ->default_val(t.mv.max_samples);
+  app.add_option("--mv.max-reprojection-error", t.mv.max_reprojection_error_px,
+                 "Occlusion threshold of the forward-backward check (pixels)")
+      ->default_val(t.mv.max_reprojection_error_px);
   app.add_option("--densify.from", t.densify_from, "First densification iteration")
       ->default_val(t.densify_from);
   app.add_option("--densify.until", t.densify_until, "Last densification iteration")
@@ -59,6 +73,18 @@ int main(int argc, char** argv) {
   app.add_option("--init.random-points", o.init.random_points,
                  "Random init points when the scene has none")
       ->default_val(o.init.random_points);
+  app.add_option("--init.random-radius", o.init.random_radius, "Radius of the random-init ball")
+      ->default_val(o.init.random_radius);
+  app.add_option("--init.background-points", o.init.background_points,
+                 "Random init: extra points along camera rays beyond the ball (0: none)")
+      ->default_val(o.init.background_points);
+  app.add_option("--init.background-far", o.init.background_far,
+                 "Random init: farthest background point (distance from the camera)")
+      ->default_val(o.init.background_far);
+  app.add_flag("--exposure", t.exposure,
+               "Optimise a per-image exposure exp(a)·I + b (PGSR); test views render without it");
+  app.add_option("--lr.exposure", t.lr_exposure, "Exposure learning rate")
+      ->default_val(t.lr_exposure);
   app.add_option("--snapshot-every", o.snapshot_every, "latest.ply every N iterations (0: off)")
       ->default_val(o.snapshot_every);
   app.add_option("--checkpoint-every", o.checkpoint_every, "Checkpoint every N iterations (0: off)")

@@ -3,7 +3,9 @@
 #include <doctest/doctest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <thread>
 
 #include "mvgsr/core/fs.h"
@@ -50,9 +52,17 @@ Setup make_setup() {
   const RunDir run(small_run());
   const auto scene = tools::load_scene(run).value();
   Setup s;
-  for (const auto idx : scene.indices(Split::kTrain)) {
+  const auto train_idx = scene.indices(Split::kTrain);
+  const auto neighbors = load_neighbors(run, scene).value();
+  for (const auto idx : train_idx) {
     const auto& v = scene.view(idx);
-    s.views.push_back({v.camera, read_image(run.scene().image(v.name)).value().rgb, std::nullopt});
+    s.views.push_back(
+        {v.camera, read_image(run.scene().image(v.name)).value().rgb, std::nullopt, {}});
+    for (const ViewIdx nb : neighbors[idx.value()]) {
+      const auto pos = std::find(train_idx.begin(), train_idx.end(), nb);
+      if (pos != train_idx.end())
+        s.views.back().neighbors.push_back(static_cast<std::size_t>(pos - train_idx.begin()));
+    }
   }
   s.init = train::init_from_points(scene.points, {}).value();
   s.extent = scene.normalization.camera_radius;
@@ -67,6 +77,9 @@ train::TrainOptions quick_options(int iterations) {
   o.densify_until = iterations;
   o.opacity_reset_every = 1000000;
   o.normal_from_iteration = iterations / 2;
+  o.mv_from_iteration = iterations / 2;  // the multi-view terms take part in every test below
+  o.mv_geometric_weight = 0.03;
+  o.mv.patch_size = 5;  // 11×11 patches barely fit 64×48 images
   o.sh_increase_every = 25;
   o.threads = 2;
   return o;
@@ -142,6 +155,82 @@ TEST_CASE("train/trainer: pixels under an ignore mask give no gradient") {
         for (int c = 0; c < 3; ++c) v.image.at(x, y, c) = 1.0f - v.image.at(x, y, c);
   const auto o = quick_options(60);
   CHECK(train_for(base, o) == train_for(changed, o));
+}
+
+TEST_CASE("train/trainer: the multi-view terms run on the view's neighbours and reach the model") {
+  auto setup = make_setup();
+  std::size_t with_neighbours = 0;
+  for (const auto& v : setup.views) with_neighbours += !v.neighbors.empty();
+  REQUIRE(with_neighbours == setup.views.size());
+  auto o = quick_options(240);
+  o.mv_from_iteration = 40;
+  auto t = train::Trainer::create(setup.views, setup.init, setup.extent, o).value();
+  double early = 0, late = 0;
+  int n_early = 0, n_late = 0;
+  std::size_t samples = 0;
+  for (int i = 0; i < o.iterations; ++i) {
+    const auto st = t.step().value();
+    if (st.iteration <= o.mv_from_iteration) {
+      CHECK(st.mv == 0);
+      CHECK_FALSE(st.neighbor);
+      continue;
+    }
+    REQUIRE(st.neighbor);
+    CHECK(*st.neighbor != st.view);
+    CHECK(std::find(setup.views[st.view].neighbors.begin(), setup.views[st.view].neighbors.end(),
+                    *st.neighbor) != setup.views[st.view].neighbors.end());
+    samples += st.mv_samples;
+    if (st.iteration <= o.mv_from_iteration + 40) early += st.mv / o.mv_weight, ++n_early;
+    if (st.iteration > o.iterations - 40) late += st.mv / o.mv_weight, ++n_late;
+  }
+  early /= n_early;
+  late /= n_late;
+  MESSAGE("L_mv (unweighted) first 40 its " << early << ", last 40 its " << late << "; "
+                                            << samples / (o.iterations - o.mv_from_iteration)
+                                            << " samples per iteration");
+  CHECK(samples > 0);
+  // The terms reach the model: the same run without them ends elsewhere.
+  auto off = o;
+  off.mv_weight = 0;
+  off.mv_geometric_weight = 0;
+  CHECK_FALSE(train_for(setup, off) == t.model());
+}
+
+TEST_CASE("train/trainer: per-image exposure absorbs a brightness change of some photos") {
+  // Every other training photo is brightened: exp(0.3)·I + 0.02. With exposure on, those views'
+  // (a, b) must move towards it relative to the others, and the renders of the shared model fit
+  // the photos better than without it.
+  auto setup = make_setup();
+  for (std::size_t i = 0; i < setup.views.size(); i += 2)
+    for (float& x : setup.views[i].image.data()) x = std::exp(0.3f) * x + 0.02f;
+  auto o = quick_options(300);
+  o.lr_exposure = 0.02;
+  double last_without = 0, last_with = 0;
+  train_for(setup, o, nullptr, &last_without);
+  o.exposure = true;
+  auto t = train::Trainer::create(setup.views, setup.init, setup.extent, o).value();
+  for (int i = 0; i < o.iterations; ++i) {
+    const auto st = t.step().value();
+    if (i >= o.iterations - 20) last_with += st.psnr / 20;
+  }
+  const auto e = t.exposure();
+  double a_bright = 0, a_plain = 0;
+  std::size_t n_bright = 0, n_plain = 0;
+  for (std::size_t i = 0; i < setup.views.size(); ++i)
+    (i % 2 == 0 ? (a_bright += e[2 * i], ++n_bright) : (a_plain += e[2 * i], ++n_plain));
+  a_bright /= static_cast<double>(n_bright);
+  a_plain /= static_cast<double>(n_plain);
+  MESSAGE("mean exposure a: brightened " << a_bright << ", plain " << a_plain
+                                         << "; train PSNR last 20: without " << last_without
+                                         << " dB, with " << last_with << " dB");
+  CHECK(a_bright - a_plain > 0.1);
+  CHECK(last_with > last_without + 0.5);
+  // Exposure state is part of a checkpoint.
+  test::ScratchDir dir("exposure_ckpt");
+  REQUIRE(t.save_checkpoint(dir / "c.bin"));
+  auto t2 = train::Trainer::create(setup.views, setup.init, setup.extent, o).value();
+  REQUIRE(t2.load_checkpoint(dir / "c.bin"));
+  CHECK(std::equal(e.begin(), e.end(), t2.exposure().begin(), t2.exposure().end()));
 }
 
 TEST_CASE(

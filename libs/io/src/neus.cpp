@@ -108,10 +108,11 @@ Result<SourceScene> read_neus_source(const std::filesystem::path& dir,
                 npz_path.string() + ": scale_mat_0 is not a uniform scale + translation");
   const Sim3 world_from_norm{s, Mat3::Identity(), scale0.topRightCorner<3, 1>()};
   n.normalized_from_world = world_from_norm.inverse();
-  double max_dist = 0;
-  for (const auto& v : scene.views)
-    max_dist = std::max(max_dist, v.camera.center_in_world().norm());
-  n.camera_radius = 1.1 * max_dist;
+  {
+    std::vector<Camera> centres;
+    for (const auto& v : scene.views) centres.push_back(v.camera);
+    n.camera_radius = camera_extent(centres);
+  }
   scene.normalization = n;
   // Cameras are already in the normalised frame; express them in the source ("world") frame so
   // that import applies one normalisation path for every source kind.

@@ -33,17 +33,30 @@ void assign_split(Scene& scene, const SplitOptions& options) {
             : Split::kTrain;
 }
 
-Normalization normalization_from_cameras(std::span<const Camera> cameras) {
+namespace {
+Vec3 camera_centroid(std::span<const Camera> cameras) {
   Vec3 centroid = Vec3::Zero();
   for (const auto& c : cameras) centroid += c.center_in_world();
   if (!cameras.empty()) centroid /= static_cast<double>(cameras.size());
+  return centroid;
+}
+}  // namespace
+
+double camera_extent(std::span<const Camera> cameras) {
+  const Vec3 centroid = camera_centroid(cameras);
   double max_dist = 0;
   for (const auto& c : cameras)
     max_dist = std::max(max_dist, (c.center_in_world() - centroid).norm());
-  const double radius = max_dist > 0 ? 1.1 * max_dist : 1.0;
+  return 1.1 * max_dist;
+}
+
+Normalization normalization_from_cameras(std::span<const Camera> cameras) {
+  const Vec3 centroid = camera_centroid(cameras);
+  const double extent = camera_extent(cameras);
+  const double radius = extent > 0 ? extent : 1.0;
   Normalization n;
   n.normalized_from_world = {1.0 / radius, Mat3::Identity(), -centroid / radius};
-  n.camera_radius = max_dist / radius * 1.1;  // = 1.0 by construction
+  n.camera_radius = extent / radius;  // = 1.0 by construction
   n.method = "cameras";
   return n;
 }

@@ -278,10 +278,9 @@ Result<ImportSummary> run_import_impl(const ImportOptions& o, const ToolContext&
       src.normalization ? *src.normalization : normalization_from_cameras(cams);
   apply_normalization(scene, norm);
   if (src.normalization) {
-    double max_dist = 0;
-    for (const auto& v : scene.views)
-      max_dist = std::max(max_dist, v.camera.center_in_world().norm());
-    scene.normalization.camera_radius = 1.1 * max_dist;
+    std::vector<Camera> normalised;
+    for (const auto& v : scene.views) normalised.push_back(v.camera);
+    scene.normalization.camera_radius = camera_extent(normalised);
   }
   assign_split(scene, o.split);
   MVGSR_TRY_VOID(write_scene_files(layout, scene, o.neighbors));

@@ -65,6 +65,15 @@ Result<std::vector<train::TrainView>> load_views(const RunDir& run, const Scene&
   if (views.empty())
     return fail(ErrorCode::kInvalidArgument,
                 run.scene().scene_json().string() + ": no training views");
+  // Neighbours for the multi-view terms, as positions in the training list (test views never
+  // take part in training).
+  const auto neighbors = MVGSR_TRY(load_neighbors(run, scene));
+  const auto train_idx = scene.indices(Split::kTrain);
+  std::vector<std::optional<std::size_t>> position(scene.views.size());
+  for (std::size_t k = 0; k < train_idx.size(); ++k) position[train_idx[k].value()] = k;
+  for (std::size_t k = 0; k < train_idx.size(); ++k)
+    for (const ViewIdx nb : neighbors[train_idx[k].value()])
+      if (position[nb.value()]) views[k].neighbors.push_back(*position[nb.value()]);
   return views;
 }
 
@@ -84,11 +93,14 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
 
   std::vector<ScenePoint> init_points = scene.points;
   if (init_points.empty()) {
-    train::InitOptions io = o.init;
-    io.random_radius = o.init.random_radius;
-    init_points = train::random_init_points(io);
-    log::info("{}: no sparse points; {} random points in a sphere of radius {}", ctx.tool,
-              init_points.size(), io.random_radius);
+    std::vector<Camera> cams;
+    for (const auto idx : scene.indices(Split::kTrain)) cams.push_back(scene.view(idx).camera);
+    init_points = train::random_init_points(o.init, cams);
+    log::info(
+        "{}: no sparse points; {} random points in a sphere of radius {} and {} along camera "
+        "rays beyond it (to distance {})",
+        ctx.tool, o.init.random_points, o.init.random_radius,
+        init_points.size() - o.init.random_points, o.init.background_far);
   }
   GaussianSet initial = MVGSR_TRY(train::init_from_points(init_points, o.init));
   const double extent = scene.normalization.camera_radius;
@@ -131,6 +143,10 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                            {"ssim", st.ssim},
                            {"flatten", st.flatten},
                            {"normal", st.normal},
+                           {"mv", st.mv},
+                           {"mv_geometric", st.mv_geometric},
+                           {"mv_samples", st.mv_samples},
+                           {"mv_ms", st.mv_ms},
                            {"psnr", st.psnr},
                            {"gaussians", st.gaussians},
                            {"it_per_s", its},
@@ -148,6 +164,14 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   progress.finish();
   MVGSR_TRY_VOID(write_gaussian_ply(out_dir / "point_cloud.ply", trainer.model()));
   MVGSR_TRY_VOID(write_gaussian_ply(out_dir / "latest.ply", trainer.model()));
+  if (o.train.exposure) {
+    Json exp = Json::object();
+    const auto train_idx = scene.indices(Split::kTrain);
+    const auto e = trainer.exposure();
+    for (std::size_t k = 0; k < train_idx.size(); ++k)
+      exp[scene.view(train_idx[k]).name] = {{"a", e[2 * k]}, {"b", e[2 * k + 1]}};
+    MVGSR_TRY_VOID(write_file_atomic(out_dir / "exposure.json", exp.dump(2) + "\n"));
+  }
   sum.iterations = trainer.iteration();
   sum.gaussians = trainer.state().size();
   sum.seconds = timer.seconds();
@@ -159,6 +183,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   m.argv = ctx.argv;
   m.inputs = {"scene/scene.json"};
   m.outputs = {o.stage + "/point_cloud.ply"};
+  if (o.train.exposure) m.outputs.push_back(o.stage + "/exposure.json");
   const auto& t = o.train;
   m.options = {{"iterations", t.iterations},
                {"seed", t.seed},
@@ -166,6 +191,11 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                {"flatten_weight", t.flatten_weight},
                {"normal_weight", t.normal_weight},
                {"normal_from", t.normal_from_iteration},
+               {"mv_weight", t.mv_weight},
+               {"mv_geometric_weight", t.mv_geometric_weight},
+               {"mv_from", t.mv_from_iteration},
+               {"mv_patch", t.mv.patch_size},
+               {"mv_samples", t.mv.max_samples},
                {"densify_from", t.densify_from},
                {"densify_until", t.densify_until},
                {"densify_every", t.densify_every},
@@ -173,6 +203,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                {"grad_threshold", t.densify.grad_threshold},
                {"abs_grad_threshold", t.densify.abs_grad_threshold},
                {"max_gaussians", t.densify.max_gaussians},
+               {"exposure", t.exposure},
                {"masks", o.masks == TrainMasks::kNone           ? "none"
                          : o.masks == TrainMasks::kIgnore       ? "ignore"
                          : o.masks == TrainMasks::kDistractorGt ? "distractor_gt"

@@ -15,10 +15,12 @@ Result<void> InitOptions::validate() const {
     return fail(ErrorCode::kInvalidArgument, "initial opacity must be in (0, 1)");
   if (!(random_radius > 0))
     return fail(ErrorCode::kInvalidArgument, "random init radius must be > 0");
+  if (!(background_far > random_radius))
+    return fail(ErrorCode::kInvalidArgument, "background far distance must exceed the radius");
   return ok();
 }
 
-std::vector<ScenePoint> random_init_points(const InitOptions& o) {
+std::vector<ScenePoint> random_init_points(const InitOptions& o, std::span<const Camera> cameras) {
   Rng rng(Rng::mix(o.seed ^ 0x1A17ull));
   std::vector<ScenePoint> pts(o.random_points);
   for (auto& p : pts) {
@@ -27,6 +29,26 @@ std::vector<ScenePoint> random_init_points(const InitOptions& o) {
     while (x.squaredNorm() > 1.0);
     p.position = o.random_radius * x;
     p.color = Eigen::Vector3f::Constant(static_cast<float>(rng.uniform(0.3, 0.7)));
+  }
+  if (cameras.empty()) return pts;
+  const double r2 = o.random_radius * o.random_radius;
+  for (std::size_t i = 0; i < o.background_points; ++i) {
+    const Camera& cam = cameras[static_cast<std::size_t>(
+        rng.uniform_int(0, static_cast<std::int64_t>(cameras.size()) - 1))];
+    const Vec3 c = cam.center_in_world();
+    const Vec3 d = cam.ray_in_world(rng.uniform(0, cam.intrinsics.width),
+                                    rng.uniform(0, cam.intrinsics.height))
+                       .normalized();
+    // Start beyond the ball: where the ray leaves it, or at the camera's own distance from it.
+    const double b = c.dot(d), disc = b * b - (c.squaredNorm() - r2);
+    double t_near = disc > 0 ? std::max(0.0, -b + std::sqrt(disc)) : 0.0;
+    t_near = std::max(t_near, 0.05 * o.background_far);
+    if (t_near >= o.background_far) continue;
+    const double inv = rng.uniform(1.0 / o.background_far, 1.0 / t_near);
+    ScenePoint p;
+    p.position = c + d / inv;
+    p.color = Eigen::Vector3f::Constant(static_cast<float>(rng.uniform(0.3, 0.7)));
+    pts.push_back(p);
   }
   return pts;
 }

@@ -22,7 +22,7 @@ Result<void> TrainOptions::validate() const {
   if (densify_every < 1 || sh_increase_every < 1)
     return fail(ErrorCode::kInvalidArgument, "intervals must be >= 1");
   for (double lr : {lr_position_init, lr_position_final, lr_sh_dc, lr_sh_rest, lr_opacity,
-                    lr_scaling, lr_rotation})
+                    lr_scaling, lr_rotation, lr_exposure})
     if (!(lr >= 0)) return fail(ErrorCode::kInvalidArgument, "learning rates must be >= 0");
   return ok();
 }
@@ -47,13 +47,18 @@ Result<Trainer> Trainer::create(std::vector<TrainView> views, GaussianSet initia
     if (v.ignore_mask &&
         (v.ignore_mask->width() != v.image.width() || v.ignore_mask->height() != v.image.height()))
       return fail(ErrorCode::kInconsistent, "a training mask does not match its image size");
+    for (std::size_t nb : v.neighbors)
+      if (nb >= views.size() || &views[nb] == &v)
+        return fail(ErrorCode::kInconsistent, "a training view's neighbour index is out of range");
   }
+  MVGSR_TRY_VOID(options.mv.validate());
   Trainer t;
   t.views_ = std::move(views);
   t.state_ = make_train_state(std::move(initial));
   t.options_ = options;
   t.extent_ = extent;
   t.raster_ = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
+  t.raster_nb_ = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
   t.ssim_ = SsimLoss(options.threads);
   t.valid_masks_.resize(t.views_.size());
   for (std::size_t i = 0; i < t.views_.size(); ++i) {
@@ -67,6 +72,9 @@ Result<Trainer> Trainer::create(std::vector<TrainView> views, GaussianSet initia
   t.sh_lr_columns_.assign(static_cast<std::size_t>(K) * 3,
                           static_cast<float>(options.lr_sh_rest / options.lr_sh_dc));
   t.sh_lr_columns_[0] = t.sh_lr_columns_[1] = t.sh_lr_columns_[2] = 1.f;
+  t.exposure_.assign(2 * t.views_.size(), 0.f);
+  t.exposure_adam_.resize(t.exposure_.size());
+  t.exposure_grad_.assign(t.exposure_.size(), 0.f);
   return t;
 }
 
@@ -149,7 +157,10 @@ Result<IterationStats> Trainer::step() {
   const std::size_t vi = view_for_iteration(o.seed, iteration_, views_.size());
   st.view = vi;
   const TrainView& view = views_[vi];
-  const bool geometry = o.normal_weight > 0 && it > o.normal_from_iteration;
+  const bool normal_term = o.normal_weight > 0 && it > o.normal_from_iteration;
+  const bool mv_term = (o.mv_weight > 0 || o.mv_geometric_weight > 0) && it > o.mv_from_iteration &&
+                       !view.neighbors.empty();
+  const bool geometry = normal_term || mv_term;
 
   const auto t0 = Clock::now();
   splat::RenderOptions ro;
@@ -160,10 +171,20 @@ Result<IterationStats> Trainer::step() {
   MVGSR_TRY_VOID(raster_->forward(state_.params, view.camera, ro, fwd_));
   const auto t1 = Clock::now();
 
-  // Photometric loss and its gradient with respect to the rendered RGB.
+  // Photometric loss and its gradient with respect to the rendered RGB (after the exposure).
   const ImageU8* ignore = view.ignore_mask ? &*view.ignore_mask : nullptr;
-  st.l1 = l1_with_grad(fwd_.rgb, view.image, ignore, &l1_grad_, o.threads);
-  const SsimLossResult& ss = ssim_.compute(fwd_.rgb, view.image, ignore);
+  const float ea = o.exposure ? std::exp(exposure_[2 * vi]) : 1.f;
+  const float eb = o.exposure ? exposure_[2 * vi + 1] : 0.f;
+  if (o.exposure) {
+    if (exposed_.width() != fwd_.rgb.width() || exposed_.height() != fwd_.rgb.height())
+      exposed_ = ImageF(fwd_.rgb.width(), fwd_.rgb.height(), 3);
+    const auto src = fwd_.rgb.data();
+    auto dst = exposed_.data();
+    for (std::size_t i = 0; i < src.size(); ++i) dst[i] = ea * src[i] + eb;
+  }
+  const ImageF& pred = o.exposure ? exposed_ : fwd_.rgb;
+  st.l1 = l1_with_grad(pred, view.image, ignore, &l1_grad_, o.threads);
+  const SsimLossResult& ss = ssim_.compute(pred, view.image, ignore);
   st.ssim = ss.value;
   if (map_grads_.rgb.width() != fwd_.rgb.width() || map_grads_.rgb.height() != fwd_.rgb.height())
     map_grads_.rgb = ImageF(fwd_.rgb.width(), fwd_.rgb.height(), 3);
@@ -175,15 +196,46 @@ Result<IterationStats> Trainer::step() {
     const float wl1 = static_cast<float>(1 - o.lambda_dssim),
                 wss = static_cast<float>(o.lambda_dssim);
     for (std::size_t i = 0; i < g.size(); ++i) g[i] = wl1 * a[i] - wss * b[i];
+    if (o.exposure) {
+      // ∂L/∂a = Σ g·e^a·I, ∂L/∂b = Σ g; the render receives g·e^a.
+      const auto rgb = fwd_.rgb.data();
+      double ga = 0, gb = 0;
+      for (std::size_t i = 0; i < g.size(); ++i) {
+        ga += static_cast<double>(g[i]) * ea * rgb[i];
+        gb += g[i];
+        g[i] *= ea;
+      }
+      std::fill(exposure_grad_.begin(), exposure_grad_.end(), 0.f);
+      exposure_grad_[2 * vi] = static_cast<float>(ga);
+      exposure_grad_[2 * vi + 1] = static_cast<float>(gb);
+    }
   }
   st.loss = (1 - o.lambda_dssim) * st.l1 + o.lambda_dssim * (1 - st.ssim);
-  if (geometry) {
+  map_grads_.distance = ImageF();
+  map_grads_.depth = ImageF();
+  if (normal_term) {
     st.normal = normal_consistency(fwd_, view, o.normal_weight, map_grads_.normal);
     st.loss += st.normal;
   }
-  st.psnr = psnr(fwd_.rgb, view.image, ignore ? &valid_masks_[vi] : nullptr, o.threads);
+  bool nb_backward = false;
+  if (mv_term) {
+    const auto tm = Clock::now();
+    MVGSR_TRY_VOID(multiview_terms(view, ro, st, nb_backward));
+    st.mv_ms = std::chrono::duration<double, std::milli>(Clock::now() - tm).count();
+  }
+  st.psnr = psnr(pred, view.image, ignore ? &valid_masks_[vi] : nullptr, o.threads);
 
   MVGSR_TRY_VOID(raster_->backward(map_grads_, grads_));
+  if (nb_backward) {
+    // L_geo's gradient through the neighbour's depth: parameters only (the densification
+    // statistics stay those of the view being trained, as in PGSR).
+    MVGSR_TRY_VOID(raster_nb_->backward(map_grads_nb_, grads_nb_));
+    const auto add = [](std::vector<float>& a, const std::vector<float>& b) {
+      for (std::size_t i = 0; i < a.size(); ++i) a[i] += b[i];
+    };
+    add(grads_.means, grads_nb_.means), add(grads_.log_scales, grads_nb_.log_scales),
+        add(grads_.quats, grads_nb_.quats), add(grads_.opacity_logits, grads_nb_.opacity_logits);
+  }
   const auto t2 = Clock::now();
 
   auto& g = state_.params;
@@ -231,6 +283,13 @@ Result<IterationStats> Trainer::step() {
             static_cast<float>(o.lr_opacity), {}, {}, 1, {}, o.threads);
   adam_step(g.sh, grads_.sh, state_.sh, static_cast<float>(o.lr_sh_dc), {}, {}, g.coeffs() * 3,
             sh_lr_columns_, o.threads);
+  if (o.exposure) {
+    // Only this view's pair has a gradient; the others must not move (Adam's momentum would).
+    std::vector<std::uint8_t> touched(views_.size(), 0);
+    touched[vi] = 1;
+    adam_step(exposure_, exposure_grad_, exposure_adam_, static_cast<float>(o.lr_exposure), {},
+              touched, 2);
+  }
 
   // Adaptive density control.
   if (it < o.densify_until) {
@@ -249,8 +308,60 @@ Result<IterationStats> Trainer::step() {
   return st;
 }
 
+Result<void> Trainer::multiview_terms(const TrainView& view, const splat::RenderOptions& ro,
+                                      IterationStats& st, bool& nb_backward) {
+  const auto& o = options_;
+  Rng pick = Rng::for_item(o.seed ^ 0x4E16ull, static_cast<std::uint64_t>(st.iteration));
+  const std::size_t ni = view.neighbors[static_cast<std::size_t>(
+      pick.uniform_int(0, static_cast<std::int64_t>(view.neighbors.size()) - 1))];
+  st.neighbor = ni;
+  const TrainView& nb = views_[ni];
+  MVGSR_TRY_VOID(raster_nb_->forward(state_.params, nb.camera, ro, fwd_nb_));
+  MultiViewOptions mo = o.mv;
+  mo.threads = o.threads;
+  const ImageU8* ref_mask = view.ignore_mask ? &*view.ignore_mask : nullptr;
+  const ImageU8* nb_mask = nb.ignore_mask ? &*nb.ignore_mask : nullptr;
+  const auto ensure = [&](ImageF& img, int channels) {
+    if (img.empty()) img = ImageF(fwd_.rgb.width(), fwd_.rgb.height(), channels);
+  };
+  if (o.mv_weight > 0) {
+    Rng rng = Rng::for_item(o.seed ^ 0x3B5Full, static_cast<std::uint64_t>(st.iteration));
+    const MultiViewLoss mv = MVGSR_TRY(
+        multiview_photometric_loss({view.camera, view.image, ref_mask}, fwd_,
+                                   {nb.camera, nb.image, nb_mask}, fwd_nb_.depth, rng, mo));
+    st.mv = o.mv_weight * mv.value;
+    st.mv_samples = mv.counts.used;
+    st.loss += st.mv;
+    ensure(map_grads_.normal, 3);
+    ensure(map_grads_.distance, 1);
+    const float w = static_cast<float>(o.mv_weight);
+    auto gn = map_grads_.normal.data();
+    const auto mn = mv.grad_normal.data();
+    for (std::size_t i = 0; i < gn.size(); ++i) gn[i] += w * mn[i];
+    auto gd = map_grads_.distance.data();
+    const auto md = mv.grad_distance.data();
+    for (std::size_t i = 0; i < gd.size(); ++i) gd[i] += w * md[i];
+  }
+  if (o.mv_geometric_weight > 0) {
+    const GeometricLoss geo = MVGSR_TRY(
+        multiview_geometric_loss(view.camera, fwd_, ref_mask, nb.camera, fwd_nb_.depth, mo));
+    st.mv_geometric = o.mv_geometric_weight * geo.value;
+    st.loss += st.mv_geometric;
+    ensure(map_grads_.depth, 1);
+    const float w = static_cast<float>(o.mv_geometric_weight);
+    auto gz = map_grads_.depth.data();
+    const auto rz = geo.grad_reference_depth.data();
+    for (std::size_t i = 0; i < gz.size(); ++i) gz[i] += w * rz[i];
+    map_grads_nb_ = splat::MapGradients();
+    map_grads_nb_.depth = geo.grad_neighbour_depth;
+    for (float& x : map_grads_nb_.depth.data()) x *= w;
+    nb_backward = geo.used > 0;
+  }
+  return ok();
+}
+
 namespace {
-constexpr char kMagic[8] = {'M', 'V', 'G', 'S', 'R', 'C', 'K', '1'};
+constexpr char kMagic[8] = {'M', 'V', 'G', 'S', 'R', 'C', 'K', '2'};
 
 template <typename T>
 void put_vec(std::vector<std::uint8_t>& out, const std::vector<T>& v) {
@@ -291,6 +402,8 @@ Result<void> Trainer::save_checkpoint(const std::filesystem::path& path) const {
   out.insert(out.end(), h, h + sizeof header);
   auto& s = const_cast<TrainState&>(state_);  // for_each_array only reads here
   for_each_array(s, [&](auto& v) { put_vec(out, v); });
+  put_vec(out, exposure_), put_vec(out, exposure_adam_.m), put_vec(out, exposure_adam_.v),
+      put_vec(out, exposure_adam_.steps);
   return write_file_atomic(path, out);
 }
 
@@ -306,12 +419,21 @@ Result<void> Trainer::load_checkpoint(const std::filesystem::path& path) {
   s.params.sh_degree = header[2];
   bool good = true;
   for_each_array(s, [&](auto& v) { good = good && get_vec(in, v); });
+  std::vector<float> exposure;
+  AdamState exposure_adam;
+  good = good && get_vec(in, exposure) && get_vec(in, exposure_adam.m) &&
+         get_vec(in, exposure_adam.v) && get_vec(in, exposure_adam.steps);
   if (!good || !in.empty())
     return fail(ErrorCode::kParse, path.string() + ": truncated or corrupt checkpoint");
   const std::size_t n = s.params.opacity_logits.size();
   if (s.params.means.size() != 3 * n || s.means.size() != 3 * n || s.denom.size() != n)
     return fail(ErrorCode::kParse, path.string() + ": inconsistent array sizes");
+  if (exposure.size() != exposure_.size() || exposure_adam.size() != exposure.size())
+    return fail(ErrorCode::kInconsistent,
+                path.string() + ": checkpoint was written for a different number of views");
   state_ = std::move(s);
+  exposure_ = std::move(exposure);
+  exposure_adam_ = std::move(exposure_adam);
   iteration_ = header[0];
   active_sh_ = header[1];
   return ok();

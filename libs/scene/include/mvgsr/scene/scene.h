@@ -36,8 +36,9 @@ struct ScenePoint {
 /// How the source frame maps to the normalised frame: p_norm = normalized_from_world * p_world.
 struct Normalization {
   Sim3 normalized_from_world;
-  /// Radius of the camera centres around the origin in normalised units (3DGS: 1.1 × max distance);
-  /// learning rates of positions scale with it.
+  /// 3DGS's cameras_extent in normalised units: 1.1 × the largest distance of a camera centre from
+  /// the centroid of the centres (getNerfppNorm); position learning rates and densification size
+  /// tests scale with it.
   double camera_radius = 1.0;
   /// How it was chosen: "cameras" (centroid + max distance) or "neus_scale_mat" (object sphere).
   std::string method = "cameras";
@@ -68,6 +69,8 @@ void assign_split(Scene& scene, const SplitOptions& options);
 /// Normalisation from the camera centres: centre = centroid, radius = 1.1 × max distance, and the
 /// normalised frame scales by 1/radius so all cameras lie inside the unit sphere.
 [[nodiscard]] Normalization normalization_from_cameras(std::span<const Camera> cameras);
+/// 1.1 × max distance of the camera centres from their centroid (3DGS's cameras_extent).
+[[nodiscard]] double camera_extent(std::span<const Camera> cameras);
 /// Moves cameras and points into the frame given by `normalized_from_world` (from the source
 /// frame).
 void apply_normalization(Scene& scene, const Normalization& normalization);

@@ -8,6 +8,7 @@
 #include <span>
 
 #include "mvgsr/core/result.h"
+#include "mvgsr/geometry/camera.h"
 #include "mvgsr/geometry/mesh.h"
 #include "mvgsr/scene/scene.h"
 
@@ -20,6 +21,12 @@ struct InitOptions {
   /// (normalised units) with random grey-ish colours.
   std::size_t random_points = 100000;
   double random_radius = 1.0;
+  /// Scene without sparse points: this many extra points for what lies outside that sphere
+  /// (walls, tables, equipment — DTU's background), drawn along random pixel rays of the training
+  /// cameras between the sphere and `background_far` (normalised units from the camera), uniform
+  /// in inverse depth so that near background is sampled densely and far background coarsely.
+  std::size_t background_points = 50000;
+  double background_far = 10.0;
   std::uint64_t seed = 0;
   int threads = 0;
   [[nodiscard]] Result<void> validate() const;
@@ -28,7 +35,9 @@ struct InitOptions {
 /// Gaussians at `points` (positions, 0..1 colours).
 [[nodiscard]] Result<GaussianSet> init_from_points(std::span<const ScenePoint> points,
                                                    const InitOptions& options);
-/// Points for scenes without any: uniform in the ball of `random_radius`.
-[[nodiscard]] std::vector<ScenePoint> random_init_points(const InitOptions& options);
+/// Points for scenes without any: uniform in the ball of `random_radius`, plus
+/// `background_points` along the rays of `cameras` beyond that ball (none when `cameras` is empty).
+[[nodiscard]] std::vector<ScenePoint> random_init_points(const InitOptions& options,
+                                                         std::span<const Camera> cameras = {});
 
 }  // namespace mvgsr::train

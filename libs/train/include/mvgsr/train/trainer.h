@@ -6,6 +6,13 @@
 ///   L = (1 − λ)·L1 + λ·(1 − SSIM)                          photometric, ignored pixels excluded
 ///     + w_flat · mean_visible(min scale)                    PGSR flattening (log-scale gradient)
 ///     + w_normal · mean(edge · (1 − ⟨N̂_render, N̂_depth⟩))   after normal_from_iteration
+///     + w_mv · L_mv(view, random neighbour)                 after mv_from_iteration (MVGSR)
+///     + w_mv_geo · L_geo(view, same neighbour)              optional (PGSR's geometric term)
+/// L_mv and L_geo are train/multiview.h's losses; the neighbour is drawn from the view's neighbour
+/// list and rendered with geometry for its planar depth (and back-propagated for L_geo).
+/// With `exposure` on, the photometric terms compare exp(a_v)·I + b_v (one scalar pair per training
+/// image, PGSR's exposure compensation) with the photo; a_v, b_v start at 0 and are optimised by
+/// Adam; renders of test views use none.
 /// N̂_depth is the normal of the back-projected planar depth map (finite differences); it is held
 /// constant in the gradient (the rendered normal is pulled towards it), a simplification of PGSR,
 /// which differentiates both. Edge weight (1 − |∇I|)² as PGSR (grey image gradient, clamped).
@@ -26,6 +33,7 @@
 #include "mvgsr/splat/rasterizer.h"
 #include "mvgsr/train/init.h"
 #include "mvgsr/train/model.h"
+#include "mvgsr/train/multiview.h"
 
 namespace mvgsr::train {
 
@@ -40,12 +48,18 @@ struct TrainOptions {
   double lr_opacity = 0.05;
   double lr_scaling = 5e-3;
   double lr_rotation = 1e-3;
+  bool exposure = false;
+  double lr_exposure = 1e-3;
   int sh_increase_every = 1000;  ///< active SH degree +1 every this many iterations
   int max_sh_degree = 3;
   double lambda_dssim = 0.2;
   double flatten_weight = 100.0;  ///< PGSR's smallest-scale loss weight
   double normal_weight = 0.015;   ///< single-view normal consistency weight
   int normal_from_iteration = 7000;
+  double mv_weight = 0.2;            ///< MVGSR's multi-view photometric loss weight (0: off)
+  double mv_geometric_weight = 0.0;  ///< PGSR's multi-view geometric loss (PGSR: 0.03; 0: off)
+  int mv_from_iteration = 7000;
+  MultiViewOptions mv;  ///< patch size, samples, thresholds (threads: taken from `threads`)
   // Densification (iterations inclusive ranges as 3DGS).
   int densify_from = 500;
   int densify_until = 15000;
@@ -58,20 +72,25 @@ struct TrainOptions {
   [[nodiscard]] Result<void> validate() const;
 };
 
-/// One training image with its optional ignore mask (255 = pixel gives no gradient).
+/// One training image with its optional ignore mask (255 = pixel gives no gradient) and its
+/// multi-view neighbours (indices into the trainer's view list; empty: no multi-view terms).
 struct TrainView {
   Camera camera;
   ImageF image;
   std::optional<ImageU8> ignore_mask;
+  std::vector<std::size_t> neighbors;
 };
 
 /// Losses and counters of one iteration.
 struct IterationStats {
   int iteration = 0;  ///< 1-based, after the step
   double loss = 0, l1 = 0, ssim = 0, flatten = 0, normal = 0, psnr = 0;
+  double mv = 0, mv_geometric = 0;  ///< weighted terms (0 when inactive)
+  std::size_t mv_samples = 0;       ///< samples used by L_mv
+  std::optional<std::size_t> neighbor;
   std::size_t gaussians = 0;
   std::size_t view = 0;
-  double forward_ms = 0, backward_ms = 0, step_ms = 0;
+  double forward_ms = 0, backward_ms = 0, step_ms = 0, mv_ms = 0;
   std::optional<DensifyReport> densified;
 };
 
@@ -91,6 +110,8 @@ class Trainer {
   [[nodiscard]] const TrainState& state() const { return state_; }
   [[nodiscard]] const GaussianSet& model() const { return state_.params; }
   [[nodiscard]] int active_sh_degree() const { return active_sh_; }
+  /// Per training view (a, b) of exp(a)·I + b; all zero unless `exposure` is on.
+  [[nodiscard]] std::span<const float> exposure() const { return exposure_; }
 
   /// Checkpoint: the whole optimisation state (parameters, Adam moments, statistics, iteration).
   /// Randomness is derived from (seed, iteration), so no RNG state needs saving and a resumed run
@@ -100,6 +121,9 @@ class Trainer {
 
  private:
   Trainer() = default;
+  /// Renders a neighbour of `view` and adds the multi-view terms to the loss and map gradients.
+  [[nodiscard]] Result<void> multiview_terms(const TrainView& view, const splat::RenderOptions& ro,
+                                             IterationStats& st, bool& nb_backward);
   std::vector<TrainView> views_;
   TrainState state_;
   TrainOptions options_;
@@ -107,7 +131,11 @@ class Trainer {
   int iteration_ = 0;
   int active_sh_ = 0;
   std::unique_ptr<splat::Rasterizer> raster_;
+  std::unique_ptr<splat::Rasterizer> raster_nb_;  ///< the neighbour's render (multi-view terms)
   splat::ForwardOutput fwd_;
+  splat::ForwardOutput fwd_nb_;
+  splat::MapGradients map_grads_nb_;
+  splat::GaussianGradients grads_nb_;
   splat::MapGradients map_grads_;
   splat::GaussianGradients grads_;
   // Per-iteration buffers reused across steps (no allocation once warm).
@@ -115,6 +143,10 @@ class Trainer {
   ImageF l1_grad_;
   std::vector<ImageU8> valid_masks_;  ///< complement of each view's ignore mask (for PSNR)
   std::vector<float> sh_lr_columns_;
+  std::vector<float> exposure_;  ///< 2 per view: a, b
+  AdamState exposure_adam_;
+  std::vector<float> exposure_grad_;
+  ImageF exposed_;  ///< exp(a)·rgb + b of the current view
 };
 
 }  // namespace mvgsr::train

@@ -1,0 +1,530 @@
+#include "mvgsr/train/multiview.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "mvgsr/core/parallel.h"
+
+namespace mvgsr::train {
+
+namespace {
+
+/// Points at or behind this camera z (scene units) are not projected.
+constexpr double kMinCameraZ = 1e-9;
+/// Centres per parallel work item of the photometric loss (one scratch buffer each).
+constexpr std::int64_t kSamplesPerBlock = 256;
+
+/// The fixed matrices of one (reference, neighbour) pair.
+struct PairGeometry {
+  Mat3 K_r_inv;
+  Mat3 R_rel;
+  Vec3 t_rel;
+  Mat3 M0;       ///< K_n R_rel K_r⁻¹: H = M0 − kn_t (K_r⁻ᵀ N)ᵀ / D
+  Vec3 kn_t;     ///< K_n t_rel
+  Mat3 kn_rrel;  ///< K_n R_rel
+  Mat3 B;        ///< K_r R_relᵀ K_n⁻¹: back-projected neighbour pixel → reference pixel
+  Vec3 c;        ///< K_r R_relᵀ t_rel
+};
+
+PairGeometry make_pair_geometry(const Camera& ref, const Camera& nb) {
+  PairGeometry g;
+  const Mat3 K_r = ref.intrinsics.K(), K_n = nb.intrinsics.K();
+  g.K_r_inv = K_r.inverse();
+  const Mat3 K_n_inv = K_n.inverse();
+  g.R_rel = nb.cam_from_world.R * ref.cam_from_world.R.transpose();
+  g.t_rel = -g.R_rel * ref.cam_from_world.t + nb.cam_from_world.t;
+  g.M0 = K_n * g.R_rel * g.K_r_inv;
+  g.kn_t = K_n * g.t_rel;
+  g.kn_rrel = K_n * g.R_rel;
+  g.B = K_r * g.R_rel.transpose() * K_n_inv;
+  g.c = K_r * g.R_rel.transpose() * g.t_rel;
+  return g;
+}
+
+/// The four pixels and weights of a bilinear sample.
+struct Bilinear {
+  int x0 = 0, y0 = 0;  ///< top-left tap; the others are +1 in x and/or y
+  double fx = 0, fy = 0;
+};
+
+/// Taps for continuous coordinates (u, v); false outside [0.5, w − 0.5] × [0.5, h − 0.5]
+/// (requires w, h ≥ 2). On the last row/column the tap is moved in by one with weight 1.
+inline bool bilinear_taps(double u, double v, int w, int h, Bilinear& b) {
+  const double x = u - 0.5, y = v - 0.5;
+  if (!(x >= 0 && y >= 0 && x <= w - 1 && y <= h - 1)) return false;  // also rejects NaN
+  b.x0 = std::min(static_cast<int>(x), w - 2);
+  b.y0 = std::min(static_cast<int>(y), h - 2);
+  b.fx = x - b.x0;
+  b.fy = y - b.y0;
+  return true;
+}
+
+/// Forward–backward reprojection of one reference pixel centre and the derivatives of e.
+struct Reprojection {
+  double error = 0;   ///< e, pixels
+  Bilinear taps;      ///< where the neighbour depth was sampled
+  double de_dzr = 0;  ///< ∂e/∂Z_r
+  double de_dzn = 0;  ///< ∂e/∂(sampled neighbour depth); times the tap weights for each tap
+};
+
+/// False when the pixel cannot be reprojected (behind a camera, outside the neighbour, a neighbour
+/// depth tap ≤ 0 or not finite). The chain rule is written out inline.
+bool reproject(const PairGeometry& g, double px, double py, double zr, const ImageF& nb_depth,
+               Reprojection& out) {
+  const Vec3 s = g.K_r_inv * Vec3(px, py, 1.0);  // ray with z = 1
+  // Neighbour homogeneous pixel U = K_n (R_rel Z_r s + t_rel) = Z_r a + K_n t_rel.
+  const Vec3 a = g.kn_rrel * s;
+  const Vec3 U = zr * a + g.kn_t;
+  if (!(U.z() > kMinCameraZ)) return false;
+  const double pnx = U.x() / U.z(), pny = U.y() / U.z();
+  Bilinear& t = out.taps;
+  if (!bilinear_taps(pnx, pny, nb_depth.width(), nb_depth.height(), t)) return false;
+  const double z00 = nb_depth.at(t.x0, t.y0), z10 = nb_depth.at(t.x0 + 1, t.y0);
+  const double z01 = nb_depth.at(t.x0, t.y0 + 1), z11 = nb_depth.at(t.x0 + 1, t.y0 + 1);
+  if (!(z00 > 0 && z10 > 0 && z01 > 0 && z11 > 0) ||
+      !std::isfinite(z00 + z10 + z01 + z11))  // NaN fails the first test, inf the second
+    return false;
+  const double zn =
+      (1 - t.fy) * ((1 - t.fx) * z00 + t.fx * z10) + t.fy * ((1 - t.fx) * z01 + t.fx * z11);
+  const double dzn_du = (1 - t.fy) * (z10 - z00) + t.fy * (z11 - z01);
+  const double dzn_dv = (1 - t.fx) * (z01 - z00) + t.fx * (z11 - z10);
+  // Back in the reference: V = K_r R_relᵀ (Z_n K_n⁻¹ q − t_rel) = Z_n B q − c, q = (p_n, 1).
+  const Vec3 q(pnx, pny, 1.0);
+  const Vec3 Bq = g.B * q;
+  const Vec3 V = zn * Bq - g.c;
+  if (!(V.z() > kMinCameraZ)) return false;
+  const double rx = V.x() / V.z() - px, ry = V.y() / V.z() - py;
+  const double e = std::sqrt(rx * rx + ry * ry);
+  out.error = e;
+  if (!(e > 0)) {  // |·| has no derivative at 0; use 0 there
+    out.de_dzr = out.de_dzn = 0;
+    return std::isfinite(e);
+  }
+  // g_v = ∂e/∂V.
+  const double ex = rx / e, ey = ry / e;
+  const Vec3 gv(ex / V.z(), ey / V.z(), -(ex * V.x() + ey * V.y()) / (V.z() * V.z()));
+  out.de_dzn = gv.dot(Bq);
+  // ∂e/∂p_n: through q in V (Z_n B columns 0, 1) and through the sampled depth's slope.
+  const Vec3 Btg = g.B.transpose() * gv;
+  const double de_dpnx = zn * Btg.x() + out.de_dzn * dzn_du;
+  const double de_dpny = zn * Btg.y() + out.de_dzn * dzn_dv;
+  // ∂p_n/∂Z_r from U = Z_r a + K_n t_rel.
+  const double dpnx_dzr = (a.x() * U.z() - U.x() * a.z()) / (U.z() * U.z());
+  const double dpny_dzr = (a.y() * U.z() - U.y() * a.z()) / (U.z() * U.z());
+  out.de_dzr = de_dpnx * dpnx_dzr + de_dpny * dpny_dzr;
+  return true;
+}
+
+/// Grey plane of a 1- or 3-channel image (0.299 R + 0.587 G + 0.114 B).
+std::vector<float> grey_plane(const ImageF& img) {
+  std::vector<float> g(img.pixel_count());
+  const auto d = img.data();
+  if (img.channels() == 1) {
+    std::copy(d.begin(), d.end(), g.begin());
+  } else {
+    for (std::size_t i = 0; i < g.size(); ++i)
+      g[i] = static_cast<float>(0.299 * d[3 * i] + 0.587 * d[3 * i + 1] + 0.114 * d[3 * i + 2]);
+  }
+  return g;
+}
+
+Result<void> check_size(const ImageF& img, int w, int h, int channels, const char* what) {
+  if (img.width() != w || img.height() != h || img.channels() != channels)
+    return fail(ErrorCode::kInconsistent, std::string(what) + " is " + std::to_string(img.width()) +
+                                              "x" + std::to_string(img.height()) + "x" +
+                                              std::to_string(img.channels()) + ", expected " +
+                                              std::to_string(w) + "x" + std::to_string(h) + "x" +
+                                              std::to_string(channels));
+  return ok();
+}
+
+Result<void> check_mask(const ImageU8* m, int w, int h, const char* what) {
+  if (m && (m->width() != w || m->height() != h || m->channels() != 1))
+    return fail(ErrorCode::kInconsistent, std::string(what) + " does not match its image size");
+  return ok();
+}
+
+Result<void> check_photo(const MultiViewFrame& f, const char* what) {
+  const auto& K = f.camera.intrinsics;
+  if (f.image.width() != K.width || f.image.height() != K.height ||
+      (f.image.channels() != 1 && f.image.channels() != 3))
+    return fail(ErrorCode::kInconsistent,
+                std::string(what) + " image must have its camera's size and 1 or 3 channels");
+  return check_mask(f.ignore_mask, K.width, K.height, what);
+}
+
+/// Reference-side validity of a pixel for both losses (mask, alpha, planar depth).
+inline bool reference_pixel_ok(const splat::ForwardOutput& r, const ImageU8* ignore, int x, int y,
+                               double min_alpha) {
+  if (ignore && ignore->at(x, y)) return false;
+  const float z = r.depth.at(x, y);
+  return r.alpha.at(x, y) >= min_alpha && z > 0 && std::isfinite(z);
+}
+
+/// Per-sample slot of the photometric loss.
+enum class SampleStatus : std::uint8_t { kUsed, kOutside, kMasked, kLowVariance, kPoorMatch };
+struct SampleSlot {
+  double loss = 0;  ///< w (1 − NCC)
+  double g_n[3] = {0, 0, 0};
+  double g_d = 0;
+  SampleStatus status = SampleStatus::kOutside;
+};
+
+/// Scratch of one patch: warped sample, its image gradient and the homogeneous point.
+struct PatchPoint {
+  double a;       ///< reference grey value
+  double b;       ///< warped neighbour grey value
+  double gu, gv;  ///< ∂b/∂(u, v)
+  double pu, pv;  ///< warped continuous coordinates (u, v) = (h0, h1) / h2
+  double inv_z;   ///< 1 / h2
+};
+
+}  // namespace
+
+Mat3 plane_homography(const Camera& reference, const Camera& neighbour, const Vec3& normal,
+                      double distance) {
+  const Mat3 R_rel = neighbour.cam_from_world.R * reference.cam_from_world.R.transpose();
+  const Vec3 t_rel = -R_rel * reference.cam_from_world.t + neighbour.cam_from_world.t;
+  return neighbour.intrinsics.K() * (R_rel - t_rel * normal.transpose() / distance) *
+         reference.intrinsics.K().inverse();
+}
+
+Result<void> MultiViewOptions::validate() const {
+  if (patch_size < 3 || patch_size > 63 || patch_size % 2 == 0)
+    return fail(ErrorCode::kInvalidArgument, "patch_size must be odd, 3..63");
+  if (max_samples < 1) return fail(ErrorCode::kInvalidArgument, "max_samples must be >= 1");
+  if (!(max_reprojection_error_px > 0) || !std::isfinite(max_reprojection_error_px))
+    return fail(ErrorCode::kInvalidArgument, "max_reprojection_error_px must be > 0 and finite");
+  if (!(min_alpha >= 0 && min_alpha <= 1))
+    return fail(ErrorCode::kInvalidArgument, "min_alpha must be in [0, 1]");
+  if (!(max_ncc_loss > 0 && max_ncc_loss <= 2))
+    return fail(ErrorCode::kInvalidArgument, "max_ncc_loss must be in (0, 2]");
+  if (!(min_patch_variance > 0) || !std::isfinite(min_patch_variance))
+    return fail(ErrorCode::kInvalidArgument, "min_patch_variance must be > 0 and finite");
+  if (threads < 0) return fail(ErrorCode::kInvalidArgument, "threads must be >= 0");
+  return ok();
+}
+
+Result<MultiViewLoss> multiview_photometric_loss(const MultiViewFrame& reference,
+                                                 const splat::ForwardOutput& reference_render,
+                                                 const MultiViewFrame& neighbour,
+                                                 const ImageF& neighbour_depth, Rng& rng,
+                                                 const MultiViewOptions& options) {
+  MVGSR_TRY_VOID(options.validate());
+  MVGSR_TRY_VOID(check_photo(reference, "reference"));
+  MVGSR_TRY_VOID(check_photo(neighbour, "neighbour"));
+  const int w = reference.image.width(), h = reference.image.height();
+  const int nw = neighbour.image.width(), nh = neighbour.image.height();
+  const auto& rr = reference_render;
+  MVGSR_TRY_VOID(check_size(rr.normal, w, h, 3, "reference normal map"));
+  MVGSR_TRY_VOID(check_size(rr.distance, w, h, 1, "reference distance map"));
+  MVGSR_TRY_VOID(check_size(rr.depth, w, h, 1, "reference depth map"));
+  MVGSR_TRY_VOID(check_size(rr.alpha, w, h, 1, "reference alpha map"));
+  MVGSR_TRY_VOID(check_size(neighbour_depth, nw, nh, 1, "neighbour depth map"));
+  const int half = options.patch_size / 2;
+  if (w < options.patch_size || h < options.patch_size)
+    return fail(ErrorCode::kInconsistent, "reference image is smaller than the patch");
+  if (nw < 2 || nh < 2) return fail(ErrorCode::kInconsistent, "neighbour image is below 2x2");
+
+  const PairGeometry g = make_pair_geometry(reference.camera, neighbour.camera);
+  const std::vector<float> ref_grey = grey_plane(reference.image);
+  const std::vector<float> nb_grey = grey_plane(neighbour.image);
+  const ImageU8* ref_mask = reference.ignore_mask;
+  const ImageU8* nb_mask = neighbour.ignore_mask;
+
+  // Ignored reference pixels per patch in O(1): an integral image of the mask.
+  std::vector<std::int32_t> mask_sum;
+  if (ref_mask) {
+    mask_sum.assign(static_cast<std::size_t>(w + 1) * (h + 1), 0);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x)
+        mask_sum[static_cast<std::size_t>(y + 1) * (w + 1) + x + 1] =
+            (ref_mask->at(x, y) ? 1 : 0) + mask_sum[static_cast<std::size_t>(y) * (w + 1) + x + 1] +
+            mask_sum[static_cast<std::size_t>(y + 1) * (w + 1) + x] -
+            mask_sum[static_cast<std::size_t>(y) * (w + 1) + x];
+  }
+  const auto patch_masked = [&](int x, int y) {
+    if (!ref_mask) return false;
+    const auto at = [&](int xx, int yy) {
+      return mask_sum[static_cast<std::size_t>(yy) * (w + 1) + xx];
+    };
+    return at(x + half + 1, y + half + 1) - at(x - half, y + half + 1) -
+               at(x + half + 1, y - half) + at(x - half, y - half) !=
+           0;
+  };
+
+  // Pass 1, per pixel: centre tests and the reprojection error.
+  enum : std::uint8_t { kInvalid, kUnprojectable, kOccluded, kCandidate };
+  std::vector<std::uint8_t> state(static_cast<std::size_t>(w) * h, kInvalid);
+  std::vector<double> error(static_cast<std::size_t>(w) * h, 0.0);
+  parallel_for(h, options.threads, [&](std::int64_t yi) {
+    const int y = static_cast<int>(yi);
+    if (y < half || y + half >= h) return;
+    for (int x = half; x + half < w; ++x) {
+      if (!reference_pixel_ok(rr, ref_mask, x, y, options.min_alpha)) continue;
+      const double D = rr.distance.at(x, y);
+      const Vec3 N(rr.normal.at(x, y, 0), rr.normal.at(x, y, 1), rr.normal.at(x, y, 2));
+      if (!(D > 0) || !std::isfinite(D) || !N.allFinite() || N.squaredNorm() == 0) continue;
+      if (patch_masked(x, y)) continue;
+      const std::size_t i = static_cast<std::size_t>(y) * w + x;
+      Reprojection rp;
+      if (!reproject(g, x + 0.5, y + 0.5, rr.depth.at(x, y), neighbour_depth, rp)) {
+        state[i] = kUnprojectable;
+        continue;
+      }
+      error[i] = rp.error;
+      state[i] = rp.error > options.max_reprojection_error_px ? kOccluded : kCandidate;
+    }
+  });
+
+  MultiViewLoss out;
+  MultiViewCounts& cnt = out.counts;
+  std::vector<std::int32_t> centres;
+  for (std::size_t i = 0; i < state.size(); ++i) {
+    if (state[i] == kInvalid) continue;
+    ++cnt.reference_valid;
+    if (state[i] == kUnprojectable) ++cnt.unprojectable;
+    if (state[i] == kOccluded) ++cnt.occluded;
+    if (state[i] == kCandidate) centres.push_back(static_cast<std::int32_t>(i));
+  }
+  cnt.candidates = centres.size();
+  if (centres.size() > options.max_samples) {
+    // Partial Fisher–Yates: the first max_samples entries are a uniform subset.
+    const auto n = static_cast<std::int64_t>(centres.size());
+    for (std::int64_t k = 0; k < static_cast<std::int64_t>(options.max_samples); ++k)
+      std::swap(centres[static_cast<std::size_t>(k)],
+                centres[static_cast<std::size_t>(rng.uniform_int(k, n - 1))]);
+    centres.resize(options.max_samples);
+    std::sort(centres.begin(), centres.end());  // memory order for the sampling pass
+  }
+  cnt.sampled = centres.size();
+
+  // Pass 2, per sample: warp, NCC, gradient. Every slot is owned by its sample.
+  const auto P = static_cast<std::size_t>(options.patch_size) * options.patch_size;
+  const double inv_p = 1.0 / static_cast<double>(P);
+  std::vector<SampleSlot> slots(centres.size());
+  const auto n_samples = static_cast<std::int64_t>(centres.size());
+  const std::int64_t n_blocks = (n_samples + kSamplesPerBlock - 1) / kSamplesPerBlock;
+  parallel_for(n_blocks, options.threads, [&](std::int64_t block) {
+    std::vector<PatchPoint> pts(P);
+    const std::int64_t end = std::min(n_samples, (block + 1) * kSamplesPerBlock);
+    for (std::int64_t s = block * kSamplesPerBlock; s < end; ++s) {
+      SampleSlot& slot = slots[static_cast<std::size_t>(s)];
+      const int idx = centres[static_cast<std::size_t>(s)];
+      const int x = idx % w, y = idx / w;
+      const double D = rr.distance.at(x, y);
+      const Vec3 N(rr.normal.at(x, y, 0), rr.normal.at(x, y, 1), rr.normal.at(x, y, 2));
+      const Vec3 m = g.K_r_inv.transpose() * N;  // N·(K_r⁻¹ q) = m·q
+      const Mat3 H = g.M0 - g.kn_t * m.transpose() / D;
+      // Warp and sample the patch; along a row, H q advances by H's first column.
+      SampleStatus status = SampleStatus::kUsed;
+      double sum_a = 0, sum_b = 0;
+      std::size_t k = 0;
+      for (int dy = -half; dy <= half && status == SampleStatus::kUsed; ++dy) {
+        Vec3 hq = H * Vec3(x + 0.5 - half, y + 0.5 + dy, 1.0);
+        const float* ref_row = &ref_grey[static_cast<std::size_t>(y + dy) * w + x - half];
+        for (int dx = -half; dx <= half; ++dx, ++k, hq += H.col(0)) {
+          if (!(hq.z() > kMinCameraZ)) {
+            status = SampleStatus::kOutside;
+            break;
+          }
+          const double inv_z = 1.0 / hq.z();
+          const double pu = hq.x() * inv_z, pv = hq.y() * inv_z;
+          Bilinear t;
+          if (!bilinear_taps(pu, pv, nw, nh, t)) {
+            status = SampleStatus::kOutside;
+            break;
+          }
+          if (nb_mask && (nb_mask->at(t.x0, t.y0) || nb_mask->at(t.x0 + 1, t.y0) ||
+                          nb_mask->at(t.x0, t.y0 + 1) || nb_mask->at(t.x0 + 1, t.y0 + 1))) {
+            status = SampleStatus::kMasked;
+            break;
+          }
+          const std::size_t i00 = static_cast<std::size_t>(t.y0) * nw + t.x0;
+          const double g00 = nb_grey[i00], g10 = nb_grey[i00 + 1];
+          const double g01 = nb_grey[i00 + nw], g11 = nb_grey[i00 + nw + 1];
+          const double top = (1 - t.fx) * g00 + t.fx * g10;
+          const double bottom = (1 - t.fx) * g01 + t.fx * g11;
+          PatchPoint& pt = pts[k];
+          pt.b = top + t.fy * (bottom - top);
+          pt.gu = (1 - t.fy) * (g10 - g00) + t.fy * (g11 - g01);
+          pt.gv = bottom - top;
+          pt.pu = pu;
+          pt.pv = pv;
+          pt.inv_z = inv_z;
+          pt.a = ref_row[dx + half];
+          sum_a += pt.a;
+          sum_b += pt.b;
+        }
+      }
+      if (status != SampleStatus::kUsed) {
+        slot.status = status;
+        continue;
+      }
+      // NCC of the mean-free patches.
+      const double mean_a = sum_a * inv_p, mean_b = sum_b * inv_p;
+      double saa = 0, sbb = 0, sab = 0;
+      for (std::size_t j = 0; j < P; ++j) {
+        const double a = pts[j].a - mean_a, b = pts[j].b - mean_b;
+        saa += a * a;
+        sbb += b * b;
+        sab += a * b;
+      }
+      if (saa * inv_p < options.min_patch_variance || sbb * inv_p < options.min_patch_variance) {
+        slot.status = SampleStatus::kLowVariance;
+        continue;
+      }
+      const double sigma = std::sqrt(saa * sbb);
+      const double ncc = sab / sigma;
+      if (1 - ncc > options.max_ncc_loss) {
+        slot.status = SampleStatus::kPoorMatch;
+        continue;
+      }
+      const double weight = 1.0 / (1.0 + error[static_cast<std::size_t>(idx)]);
+      slot.loss = weight * (1 - ncc);
+      // ∂loss/∂b_j = −w (a'_j / σ − NCC b'_j / Σb'²) (the mean subtraction drops out because
+      // Σ a' = Σ b' = 0). Through (u, v) = (h0, h1) / h2 to h_j = H q_j:
+      //   γ_j = ∂loss/∂h_j = (∂u, ∂v, −(∂u·u + ∂v·v)) / h2,
+      // then to N and D through h = M0 q − kn_t (m·q) / D with kn_t = K_n t_rel, m = K_r⁻ᵀ N:
+      //   ∂h/∂N = −kn_t (K_r⁻¹ q)ᵀ / D, ∂h/∂D = kn_t (m·q) / D².
+      // With c_j = γ_j·kn_t and Q = Σ c_j q_j: ∂loss/∂N = −K_r⁻¹ Q / D, ∂loss/∂D = m·Q / D².
+      const double ka = -weight / sigma, kb = weight * ncc / sbb;
+      double sum_c = 0, sum_c_dx = 0, sum_c_dy = 0;
+      k = 0;
+      for (int dy = -half; dy <= half; ++dy) {
+        double row_c = 0, row_c_dx = 0;
+        for (int dx = -half; dx <= half; ++dx, ++k) {
+          const PatchPoint& pt = pts[k];
+          const double db = ka * (pt.a - mean_a) + kb * (pt.b - mean_b);
+          const double du = db * pt.gu, dv = db * pt.gv;
+          const double c = pt.inv_z * (du * (g.kn_t.x() - pt.pu * g.kn_t.z()) +
+                                       dv * (g.kn_t.y() - pt.pv * g.kn_t.z()));
+          row_c += c;
+          row_c_dx += c * dx;
+        }
+        sum_c += row_c;
+        sum_c_dx += row_c_dx;
+        sum_c_dy += row_c * dy;
+      }
+      const Vec3 Q(sum_c * (x + 0.5) + sum_c_dx, sum_c * (y + 0.5) + sum_c_dy, sum_c);
+      const Vec3 gN = -(g.K_r_inv * Q) / D;
+      slot.g_n[0] = gN.x();
+      slot.g_n[1] = gN.y();
+      slot.g_n[2] = gN.z();
+      slot.g_d = m.dot(Q) / (D * D);
+      slot.status = SampleStatus::kUsed;
+    }
+  });
+
+  // Serial reduction in sample order (bit-identical for any thread count).
+  double sum = 0;
+  for (std::size_t s = 0; s < slots.size(); ++s) {
+    switch (slots[s].status) {
+      case SampleStatus::kUsed:
+        ++cnt.used;
+        sum += slots[s].loss;
+        out.used_centres.push_back(centres[s]);
+        break;
+      case SampleStatus::kOutside:
+        ++cnt.outside;
+        break;
+      case SampleStatus::kMasked:
+        ++cnt.masked;
+        break;
+      case SampleStatus::kLowVariance:
+        ++cnt.low_variance;
+        break;
+      case SampleStatus::kPoorMatch:
+        ++cnt.poor_match;
+        break;
+    }
+  }
+  out.grad_normal = ImageF(w, h, 3);
+  out.grad_distance = ImageF(w, h, 1);
+  if (cnt.used == 0) return out;
+  const double inv_n = 1.0 / static_cast<double>(cnt.used);
+  out.value = sum * inv_n;
+  for (std::size_t s = 0; s < slots.size(); ++s) {
+    const SampleSlot& slot = slots[s];
+    if (slot.status != SampleStatus::kUsed) continue;
+    const int x = centres[s] % w, y = centres[s] / w;
+    for (int c = 0; c < 3; ++c)
+      out.grad_normal.at(x, y, c) = static_cast<float>(slot.g_n[c] * inv_n);
+    out.grad_distance.at(x, y) = static_cast<float>(slot.g_d * inv_n);
+  }
+  return out;
+}
+
+Result<GeometricLoss> multiview_geometric_loss(const Camera& reference_camera,
+                                               const splat::ForwardOutput& reference_render,
+                                               const ImageU8* reference_ignore,
+                                               const Camera& neighbour_camera,
+                                               const ImageF& neighbour_depth,
+                                               const MultiViewOptions& options) {
+  MVGSR_TRY_VOID(options.validate());
+  const int w = reference_camera.intrinsics.width, h = reference_camera.intrinsics.height;
+  const int nw = neighbour_camera.intrinsics.width, nh = neighbour_camera.intrinsics.height;
+  const auto& rr = reference_render;
+  MVGSR_TRY_VOID(check_size(rr.depth, w, h, 1, "reference depth map"));
+  MVGSR_TRY_VOID(check_size(rr.alpha, w, h, 1, "reference alpha map"));
+  MVGSR_TRY_VOID(check_mask(reference_ignore, w, h, "reference ignore mask"));
+  MVGSR_TRY_VOID(check_size(neighbour_depth, nw, nh, 1, "neighbour depth map"));
+  if (nw < 2 || nh < 2) return fail(ErrorCode::kInconsistent, "neighbour image is below 2x2");
+
+  const PairGeometry g = make_pair_geometry(reference_camera, neighbour_camera);
+  struct Slot {
+    bool used = false;
+    double we = 0;  ///< w e
+    double w = 0;   ///< exp(−e)
+    Reprojection rp;
+  };
+  std::vector<Slot> slots(static_cast<std::size_t>(w) * h);
+  parallel_for(h, options.threads, [&](std::int64_t yi) {
+    const int y = static_cast<int>(yi);
+    for (int x = 0; x < w; ++x) {
+      if (!reference_pixel_ok(rr, reference_ignore, x, y, options.min_alpha)) continue;
+      Slot& s = slots[static_cast<std::size_t>(y) * w + x];
+      if (!reproject(g, x + 0.5, y + 0.5, rr.depth.at(x, y), neighbour_depth, s.rp)) continue;
+      if (s.rp.error > options.max_reprojection_error_px) continue;
+      s.used = true;
+      s.w = std::exp(-s.rp.error);
+      s.we = s.w * s.rp.error;
+    }
+  });
+
+  GeometricLoss out;
+  out.error = ImageF(w, h, 1);
+  out.grad_reference_depth = ImageF(w, h, 1);
+  out.grad_neighbour_depth = ImageF(nw, nh, 1);
+  double sum = 0;
+  for (const Slot& s : slots) {
+    if (!s.used) continue;
+    ++out.used;
+    sum += s.we;
+  }
+  if (out.used == 0) return out;
+  const double inv_n = 1.0 / static_cast<double>(out.used);
+  out.value = sum * inv_n;
+  // Neighbour taps are shared between reference pixels: accumulate serially in pixel order, in
+  // double, then store.
+  std::vector<double> acc(static_cast<std::size_t>(nw) * nh, 0.0);
+  for (std::size_t i = 0; i < slots.size(); ++i) {
+    const Slot& s = slots[i];
+    if (!s.used) continue;
+    out.error.data()[i] = static_cast<float>(s.rp.error);
+    out.grad_reference_depth.data()[i] = static_cast<float>(s.w * s.rp.de_dzr * inv_n);
+    const Bilinear& t = s.rp.taps;
+    const double k = s.w * s.rp.de_dzn * inv_n;
+    const std::size_t i00 = static_cast<std::size_t>(t.y0) * nw + t.x0;
+    acc[i00] += k * (1 - t.fx) * (1 - t.fy);
+    acc[i00 + 1] += k * t.fx * (1 - t.fy);
+    acc[i00 + nw] += k * (1 - t.fx) * t.fy;
+    acc[i00 + nw + 1] += k * t.fx * t.fy;
+  }
+  for (std::size_t i = 0; i < acc.size(); ++i)
+    out.grad_neighbour_depth.data()[i] = static_cast<float>(acc[i]);
+  return out;
+}
+
+}  // namespace mvgsr::train

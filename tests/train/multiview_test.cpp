@@ -1,0 +1,451 @@
+#include "mvgsr/train/multiview.h"
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numbers>
+#include <set>
+
+using namespace mvgsr;
+using namespace mvgsr::train;
+
+namespace {
+
+/// A textured plane in world coordinates.
+struct Plane {
+  Vec3 point;
+  Vec3 normal;  // unit
+};
+
+/// Smooth grey texture on the plane (a sum of sinusoids in plane coordinates, wavelengths of
+/// 0.45–0.8 scene units = 13–25 px at the test scales, so bilinear sampling stays smooth).
+double texture(const Plane& pl, const Vec3& X) {
+  const Vec3 e1 = pl.normal.unitOrthogonal();
+  const Vec3 e2 = pl.normal.cross(e1);
+  const double s = (X - pl.point).dot(e1), t = (X - pl.point).dot(e2);
+  constexpr double k = 2 * std::numbers::pi;
+  return 0.5 + 0.18 * std::sin(k * s / 0.45) + 0.12 * std::sin(k * (0.6 * s + 0.8 * t) / 0.6 + 1) +
+         0.1 * std::cos(k * t / 0.8);
+}
+
+Camera make_camera(int w, int h, double f, const Vec3& eye, const Vec3& target) {
+  Camera c;
+  c.intrinsics = {w, h, f, f, 0.5 * w, 0.5 * h};
+  c.cam_from_world = look_at(eye, target, Vec3(0, -1, 0));
+  return c;
+}
+
+/// The plane as the rasterizer would render it (alpha-scaled normal/distance, planar depth) and
+/// its photo, point-sampled at pixel centres (RGB whose grey value is the texture).
+struct View {
+  Camera camera;
+  ImageF image;
+  splat::ForwardOutput maps;
+};
+
+View render_plane(const Camera& cam, const Plane& pl, float alpha = 0.9f) {
+  const int w = cam.intrinsics.width, h = cam.intrinsics.height;
+  View v{cam, ImageF(w, h, 3), {}};
+  v.maps.normal = ImageF(w, h, 3);
+  v.maps.distance = ImageF(w, h, 1);
+  v.maps.depth = ImageF(w, h, 1);
+  v.maps.alpha = ImageF(w, h, 1, alpha);
+  Vec3 n_c = cam.cam_from_world.R * pl.normal;
+  double d_c = -n_c.dot(cam.cam_from_world * pl.point);
+  if (d_c < 0) n_c = -n_c, d_c = -d_c;  // face the camera: d = −n·p > 0
+  const Mat3 K_inv = cam.intrinsics.K().inverse();
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const Vec3 r = K_inv * Vec3(x + 0.5, y + 0.5, 1);
+      const double z = -d_c / n_c.dot(r);
+      const Vec3 X = cam.cam_from_world.inverse() * (z * r);
+      const double g = texture(pl, X);
+      v.image.at(x, y, 0) = static_cast<float>(g + 0.05);
+      v.image.at(x, y, 1) = static_cast<float>(g - 0.02);
+      v.image.at(x, y, 2) = static_cast<float>(g - 0.05 * 0.299 / 0.114 + 0.02 * 0.587 / 0.114);
+      for (int c = 0; c < 3; ++c) v.maps.normal.at(x, y, c) = static_cast<float>(alpha * n_c[c]);
+      v.maps.distance.at(x, y) = static_cast<float>(alpha * d_c);
+      v.maps.depth.at(x, y) = static_cast<float>(z);
+    }
+  return v;
+}
+
+/// A tilted plane seen by a reference and a neighbour camera (both posed, baseline ~0.35).
+struct Scene {
+  Plane plane{Vec3(0.1, -0.05, 3.0), Vec3(0.25, -0.15, -1.0).normalized()};
+  View ref, nb;
+};
+
+Scene make_scene(int w, int h, double f) {
+  Scene s;
+  const Vec3 target(0.1, -0.05, 3.0);
+  s.ref = render_plane(make_camera(w, h, f, Vec3(0.05, 0.02, 0.2), target), s.plane);
+  s.nb = render_plane(make_camera(w, h, f, Vec3(0.38, -0.12, 0.3), target), s.plane);
+  return s;
+}
+
+Result<MultiViewLoss> photometric(const Scene& s, const splat::ForwardOutput& ref_maps,
+                                  const MultiViewOptions& o, const ImageU8* ref_mask = nullptr,
+                                  const ImageU8* nb_mask = nullptr,
+                                  const ImageF* nb_depth = nullptr, std::uint64_t seed = 7) {
+  Rng rng(seed);
+  return multiview_photometric_loss({s.ref.camera, s.ref.image, ref_mask}, ref_maps,
+                                    {s.nb.camera, s.nb.image, nb_mask},
+                                    nb_depth ? *nb_depth : s.nb.maps.depth, rng, o);
+}
+
+/// The continuous coordinates at which a patch point lands, as the loss computes them.
+Vec2 warp(const Mat3& H, double u, double v) {
+  const Vec3 p = H * Vec3(u, v, 1);
+  return {p.x() / p.z(), p.y() / p.z()};
+}
+
+/// True when any bilinear tap of any warped patch point of centre (x, y) lies in `mask`.
+bool patch_touches(const Scene& s, const splat::ForwardOutput& m, const ImageU8& mask, int x, int y,
+                   int half) {
+  const Vec3 N(m.normal.at(x, y, 0), m.normal.at(x, y, 1), m.normal.at(x, y, 2));
+  const Mat3 H = plane_homography(s.ref.camera, s.nb.camera, N, m.distance.at(x, y));
+  for (int dy = -half; dy <= half; ++dy)
+    for (int dx = -half; dx <= half; ++dx) {
+      const Vec2 p = warp(H, x + 0.5 + dx, y + 0.5 + dy);
+      const int x0 = std::min(static_cast<int>(p.x() - 0.5), mask.width() - 2);
+      const int y0 = std::min(static_cast<int>(p.y() - 0.5), mask.height() - 2);
+      if (mask.at(x0, y0) || mask.at(x0 + 1, y0) || mask.at(x0, y0 + 1) || mask.at(x0 + 1, y0 + 1))
+        return true;
+    }
+  return false;
+}
+
+MultiViewOptions all_samples() {
+  MultiViewOptions o;
+  o.max_ncc_loss = 2;  // keep every sample: no threshold crossings in the checks below
+  o.threads = 2;
+  return o;
+}
+
+}  // namespace
+
+TEST_CASE("train/multiview: the plane homography maps pixels like the plane's 3D points") {
+  const Scene s = make_scene(64, 48, 60);
+  const Camera& r = s.ref.camera;
+  const Camera& n = s.nb.camera;
+  // The plane in the reference frame, with an arbitrary positive scale (alpha cancels).
+  Vec3 n_c = r.cam_from_world.R * s.plane.normal;
+  double d_c = -n_c.dot(r.cam_from_world * s.plane.point);
+  if (d_c < 0) n_c = -n_c, d_c = -d_c;
+  const Mat3 H = plane_homography(r, n, 0.37 * n_c, 0.37 * d_c);
+  const Mat3 K_inv = r.intrinsics.K().inverse();
+  double worst = 0;
+  for (double v = 0.5; v < 48; v += 3.7)
+    for (double u = 0.5; u < 64; u += 4.3) {
+      const Vec3 ray = K_inv * Vec3(u, v, 1);
+      const Vec3 X_cam = (-d_c / n_c.dot(ray)) * ray;
+      const Vec3 X_world = r.cam_from_world.inverse() * X_cam;
+      const Vec3 expected = n.project(X_world);
+      worst = std::max(worst, (warp(H, u, v) - expected.head<2>()).norm());
+    }
+  MESSAGE("largest |H p - project(X)| = " << worst << " px");
+  CHECK(worst < 1e-4);
+}
+
+TEST_CASE("train/multiview: NCC is ~1 at the true plane and the loss is smallest there") {
+  const Scene s = make_scene(96, 72, 90);
+  const MultiViewOptions o = all_samples();
+  const auto truth = photometric(s, s.ref.maps, o).value();
+  REQUIRE(truth.counts.used > 1000);
+  CHECK(truth.counts.occluded == 0);
+  MESSAGE("loss at the true plane " << truth.value << " over " << truth.counts.used << " samples");
+  CHECK(truth.value < 2e-3);  // mean w (1 − NCC): NCC ≈ 1, e ≈ 0
+  // Wrong planes: D scaled (depth error) or the normal tilted; the reference depth (which only
+  // enters the weights and the occlusion test) stays true.
+  const auto scaled = [&](double k, const Vec3& tilt) {
+    splat::ForwardOutput m = s.ref.maps;
+    for (std::size_t i = 0; i < m.distance.pixel_count(); ++i) {
+      m.distance.data()[i] *= static_cast<float>(k);
+      for (int c = 0; c < 3; ++c) m.normal.data()[3 * i + c] += static_cast<float>(0.9 * tilt[c]);
+    }
+    return photometric(s, m, o).value().value;
+  };
+  double prev = truth.value;
+  for (double k : {1.02, 1.05, 1.1}) {
+    const double up = scaled(k, Vec3::Zero()), down = scaled(1 / k, Vec3::Zero());
+    MESSAGE("D x " << k << ": " << up << ", D / " << k << ": " << down);
+    CHECK(up > prev);
+    CHECK(down > truth.value);
+    prev = up;
+  }
+  CHECK(scaled(1, Vec3(0.08, 0, 0)) > 5 * truth.value);
+  CHECK(scaled(1, Vec3(0, 0.08, 0)) > 5 * truth.value);
+  // The gradient points back to the truth: descent lowers D that is too large and raises D that
+  // is too small at (nearly) every used centre.
+  for (const float k : {1.05f, 1 / 1.05f}) {
+    splat::ForwardOutput m = s.ref.maps;
+    for (float& d : m.distance.data()) d *= k;
+    const auto r = photometric(s, m, o).value();
+    std::size_t agree = 0;
+    for (int i : r.used_centres)
+      agree += (r.grad_distance.data()[static_cast<std::size_t>(i)] > 0) == (k > 1);
+    CHECK(agree > 0.95 * static_cast<double>(r.counts.used));
+  }
+}
+
+TEST_CASE("train/multiview: photometric gradient matches central differences in N and D") {
+  const Scene s = make_scene(64, 48, 60);
+  const MultiViewOptions o = all_samples();
+  // Wrong geometry so that the loss and its gradient are not at their minimum.
+  splat::ForwardOutput m = s.ref.maps;
+  for (std::size_t i = 0; i < m.distance.pixel_count(); ++i) {
+    m.distance.data()[i] *= 1.04f;
+    m.normal.data()[3 * i] += 0.03f;
+  }
+  const auto base = photometric(s, m, o).value();
+  REQUIRE(base.counts.used > 500);
+  const std::size_t used = base.counts.used;
+  double worst = 0;
+  int checked = 0;
+  for (std::size_t k = 0; k < 10; ++k) {
+    const int idx = base.used_centres[k * (used - 1) / 9];
+    const int x = idx % 64, y = idx / 64;
+    for (int c = 0; c < 4; ++c) {
+      float& v = c < 3 ? m.normal.at(x, y, c) : m.distance.at(x, y);
+      const float v0 = v;
+      const double step = 1e-5 * std::max(1.0, std::abs(static_cast<double>(v0)));
+      const float vp = static_cast<float>(v0 + step), vm = static_cast<float>(v0 - step);
+      v = vp;
+      const auto lp = photometric(s, m, o).value();
+      v = vm;
+      const auto lm = photometric(s, m, o).value();
+      v = v0;
+      REQUIRE(lp.counts.used == used);
+      REQUIRE(lm.counts.used == used);
+      // The step the float map really took, in double.
+      const double fd = (lp.value - lm.value) / (static_cast<double>(vp) - vm);
+      const double an = c < 3 ? base.grad_normal.at(x, y, c) : base.grad_distance.at(x, y);
+      const double rel = std::abs(fd - an) / std::max({std::abs(fd), std::abs(an), 1e-9});
+      worst = std::max(worst, rel);
+      ++checked;
+      CHECK_MESSAGE(rel < 1e-5, "pixel " << x << "," << y << " param " << c << " fd " << fd
+                                         << " analytic " << an);
+    }
+  }
+  MESSAGE("photometric gradient: worst relative error " << worst << " over " << checked
+                                                        << " entries");
+  // Pixels that are not used centres get no gradient.
+  std::vector<std::uint8_t> is_used(64 * 48, 0);
+  for (int i : base.used_centres) is_used[static_cast<std::size_t>(i)] = 1;
+  for (std::size_t i = 0; i < is_used.size(); ++i)
+    if (!is_used[i]) REQUIRE(base.grad_distance.data()[i] == 0.f);
+}
+
+TEST_CASE("train/multiview: masked reference and neighbour pixels are never used") {
+  const Scene s = make_scene(64, 48, 60);
+  const MultiViewOptions o = all_samples();
+  const int half = o.patch_size / 2;
+  const auto plain = photometric(s, s.ref.maps, o).value();
+
+  // Reference mask: a block; no used centre's patch may cover it.
+  ImageU8 ref_mask(64, 48, 1, 0);
+  for (int y = 15; y < 30; ++y)
+    for (int x = 20; x < 34; ++x) ref_mask.at(x, y) = 255;
+  const auto rm = photometric(s, s.ref.maps, o, &ref_mask).value();
+  std::size_t expected = 0;
+  for (int i : plain.used_centres) {
+    const int x = i % 64, y = i / 64;
+    expected += !(x + half >= 20 && x - half < 34 && y + half >= 15 && y - half < 30);
+  }
+  CHECK(rm.counts.used == expected);
+  CHECK(rm.counts.used < plain.counts.used);
+  for (int i : rm.used_centres) {
+    const int x = i % 64, y = i / 64;
+    CHECK_FALSE((x + half >= 20 && x - half < 34 && y + half >= 15 && y - half < 30));
+  }
+  for (int y = 15; y < 30; ++y)
+    for (int x = 20; x < 34; ++x) REQUIRE(rm.grad_distance.at(x, y) == 0.f);
+
+  // Neighbour mask: samples whose warped patch reads a masked pixel drop out, the others stay.
+  ImageU8 nb_mask(64, 48, 1, 0);
+  for (int y = 10; y < 20; ++y)
+    for (int x = 30; x < 40; ++x) nb_mask.at(x, y) = 255;
+  const auto nm = photometric(s, s.ref.maps, o, nullptr, &nb_mask).value();
+  std::vector<int> kept;
+  for (int i : plain.used_centres)
+    if (!patch_touches(s, s.ref.maps, nb_mask, i % 64, i / 64, half)) kept.push_back(i);
+  CHECK(nm.used_centres == kept);
+  CHECK(nm.counts.masked == plain.counts.used - kept.size());
+  CHECK(nm.counts.masked > 50);
+  MESSAGE("used: " << plain.counts.used << " unmasked, " << rm.counts.used
+                   << " with the reference mask, " << nm.counts.used << " with the neighbour mask");
+}
+
+TEST_CASE("train/multiview: an occluder in the neighbour depth excludes samples via e") {
+  const Scene s = make_scene(64, 48, 60);
+  MultiViewOptions o = all_samples();
+  // Something in front of the plane in the neighbour: its rendered depth is 30 % shorter there.
+  ImageF depth = s.nb.maps.depth;
+  for (int y = 12; y < 36; ++y)
+    for (int x = 18; x < 40; ++x) depth.at(x, y) *= 0.7f;
+  const auto plain = photometric(s, s.ref.maps, o).value();
+  const auto occ = photometric(s, s.ref.maps, o, nullptr, nullptr, &depth).value();
+  CHECK(plain.counts.occluded == 0);
+  CHECK(occ.counts.occluded > 200);
+  CHECK(occ.counts.used + occ.counts.occluded == plain.counts.used);
+  // No used centre projects (with the true reference depth) into the occluder.
+  for (int i : occ.used_centres) {
+    const int x = i % 64, y = i / 64;
+    const double z = s.ref.maps.depth.at(x, y);
+    const Vec3 X = s.ref.camera.cam_from_world.inverse() *
+                   (z * (s.ref.camera.intrinsics.K().inverse() * Vec3(x + 0.5, y + 0.5, 1)));
+    const Vec3 p = s.nb.camera.project(X);
+    CHECK_FALSE((p.x() > 19 && p.x() < 39 && p.y() > 13 && p.y() < 35));
+  }
+  // The same samples come back when the threshold allows any error.
+  o.max_reprojection_error_px = 1e9;
+  const auto loose = photometric(s, s.ref.maps, o, nullptr, nullptr, &depth).value();
+  CHECK(loose.counts.occluded == 0);
+  CHECK(loose.counts.used == plain.counts.used);
+}
+
+TEST_CASE("train/multiview: sampling is seeded and results do not depend on the thread count") {
+  const Scene s = make_scene(160, 120, 150);
+  MultiViewOptions o;
+  o.max_samples = 5000;
+  splat::ForwardOutput m = s.ref.maps;
+  for (std::size_t i = 0; i < m.distance.pixel_count(); ++i) m.distance.data()[i] *= 1.03f;
+  o.threads = 1;
+  const auto a = photometric(s, m, o).value();
+  o.threads = 2;
+  const auto b = photometric(s, m, o).value();
+  const auto c = photometric(s, m, o, nullptr, nullptr, nullptr, 8).value();
+  REQUIRE(a.counts.candidates > 5000);
+  CHECK(a.counts.sampled == 5000);
+  CHECK(a.counts.used > 4000);
+  CHECK(a.value == b.value);  // bit-exact
+  CHECK(a.used_centres == b.used_centres);
+  CHECK(a.grad_normal == b.grad_normal);
+  CHECK(a.grad_distance == b.grad_distance);
+  CHECK(a.used_centres != c.used_centres);  // another seed draws other pixels
+  // Without replacement: all drawn centres distinct.
+  CHECK(std::set<int>(a.used_centres.begin(), a.used_centres.end()).size() == a.counts.used);
+
+  const auto ga = multiview_geometric_loss(s.ref.camera, m, nullptr, s.nb.camera, s.nb.maps.depth,
+                                           {.threads = 1})
+                      .value();
+  const auto gb = multiview_geometric_loss(s.ref.camera, m, nullptr, s.nb.camera, s.nb.maps.depth,
+                                           {.threads = 2})
+                      .value();
+  CHECK(ga.value == gb.value);
+  CHECK(ga.grad_reference_depth == gb.grad_reference_depth);
+  CHECK(ga.grad_neighbour_depth == gb.grad_neighbour_depth);
+}
+
+TEST_CASE("train/multiview: geometric loss gradient matches central differences") {
+  const Scene s = make_scene(64, 48, 60);
+  // A neighbour depth that disagrees a little with the truth, so that e ≈ 0.05–0.3 px.
+  ImageF nb_depth = s.nb.maps.depth;
+  for (int y = 0; y < 48; ++y)
+    for (int x = 0; x < 64; ++x)
+      nb_depth.at(x, y) *= static_cast<float>(1 + 0.008 * std::sin(0.21 * x + 0.13 * y));
+  splat::ForwardOutput m = s.ref.maps;
+  const MultiViewOptions o{.threads = 2};
+  const auto run = [&]() {
+    return multiview_geometric_loss(s.ref.camera, m, nullptr, s.nb.camera, nb_depth, o).value();
+  };
+  const auto base = run();
+  REQUIRE(base.used > 1500);
+  const double n = static_cast<double>(base.used);
+  MESSAGE("geometric loss " << base.value << " over " << base.used << " pixels");
+  CHECK(base.value > 0);
+  // The analytic gradient holds w = exp(−e) constant; the finite difference of the returned value
+  // does not. For the reference depth one term moves: d(w e)/dZ = (1 − e) w de/dZ.
+  double worst_ref = 0;
+  for (int k = 0; k < 12; ++k) {
+    const int x = 5 + (k * 37) % 54, y = 4 + (k * 23) % 40;
+    float& v = m.depth.at(x, y);
+    const float v0 = v;
+    const float vp = v0 * (1 + 1e-4f), vm = v0 * (1 - 1e-4f);
+    v = vp;
+    const double lp = run().value;
+    v = vm;
+    const double lm = run().value;
+    v = v0;
+    const double e = base.error.at(x, y);
+    const double fd = (lp - lm) / (static_cast<double>(vp) - vm) / (1 - e);
+    const double an = base.grad_reference_depth.at(x, y);
+    const double rel = std::abs(fd - an) / std::max({std::abs(fd), std::abs(an), 1e-12});
+    worst_ref = std::max(worst_ref, rel);
+    CHECK_MESSAGE(rel < 1e-5, "ref pixel " << x << "," << y << " fd " << fd << " an " << an);
+  }
+  // For a neighbour depth tap several reference pixels move; rebuild the frozen-weight loss
+  // Σ w_i e_i / n from the returned error maps.
+  double worst_nb = 0;
+  for (int k = 0; k < 12; ++k) {
+    const int x = 8 + (k * 29) % 48, y = 6 + (k * 17) % 36;
+    float& v = nb_depth.at(x, y);
+    const float v0 = v;
+    const float vp = v0 * (1 + 2e-4f), vm = v0 * (1 - 2e-4f);
+    v = vp;
+    const auto lp = run();
+    v = vm;
+    const auto lm = run();
+    v = v0;
+    REQUIRE(lp.used == base.used);
+    REQUIRE(lm.used == base.used);
+    double diff = 0;
+    for (std::size_t i = 0; i < base.error.pixel_count(); ++i) {
+      const double e0 = base.error.data()[i];
+      diff += std::exp(-e0) * (static_cast<double>(lp.error.data()[i]) - lm.error.data()[i]);
+    }
+    const double fd = diff / n / (static_cast<double>(vp) - vm);
+    const double an = base.grad_neighbour_depth.at(x, y);
+    const double rel = std::abs(fd - an) / std::max({std::abs(fd), std::abs(an), 1e-12});
+    worst_nb = std::max(worst_nb, rel);
+    CHECK_MESSAGE(rel < 1e-4, "nb pixel " << x << "," << y << " fd " << fd << " an " << an);
+  }
+  MESSAGE("geometric gradient: worst relative error " << worst_ref << " (reference depth), "
+                                                      << worst_nb << " (neighbour depth)");
+}
+
+TEST_CASE("train/multiview: inputs are validated") {
+  const Scene s = make_scene(32, 24, 30);
+  Rng rng(1);
+  MultiViewOptions o;
+  o.patch_size = 10;
+  CHECK(multiview_photometric_loss({s.ref.camera, s.ref.image}, s.ref.maps,
+                                   {s.nb.camera, s.nb.image}, s.nb.maps.depth, rng, o)
+            .error()
+            .code() == ErrorCode::kInvalidArgument);
+  const ImageF small(10, 10, 1);
+  CHECK(multiview_photometric_loss({s.ref.camera, s.ref.image}, s.ref.maps,
+                                   {s.nb.camera, s.nb.image}, small, rng)
+            .error()
+            .code() == ErrorCode::kInconsistent);
+  const ImageU8 bad_mask(5, 5, 1);
+  CHECK(multiview_photometric_loss({s.ref.camera, s.ref.image, &bad_mask}, s.ref.maps,
+                                   {s.nb.camera, s.nb.image}, s.nb.maps.depth, rng)
+            .error()
+            .code() == ErrorCode::kInconsistent);
+}
+
+TEST_CASE("train/multiview: timing of 102400 11x11 samples at 400x300") {
+  const Scene s = make_scene(400, 300, 380);
+  MultiViewOptions o;
+  o.threads = 2;
+  double best_ms = 1e30;
+  MultiViewCounts counts;
+  for (int rep = 0; rep < 3; ++rep) {  // best of 3: the machine may be shared
+    Rng rng(3);
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto r = multiview_photometric_loss({s.ref.camera, s.ref.image}, s.ref.maps,
+                                              {s.nb.camera, s.nb.image}, s.nb.maps.depth, rng, o)
+                       .value();
+    best_ms = std::min(
+        best_ms,
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    counts = r.counts;
+  }
+  CHECK(counts.sampled == 102400);
+  MESSAGE("photometric loss: " << best_ms << " ms (best of 3) for " << counts.sampled
+                               << " samples (" << counts.used << " used), 2 threads");
+}
