@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The demo: builds mvgsr, then runs the pipeline end to end on the committed sample (data/sample):
 #   import -> robustify (DTU-Robust shapes on half the training views) -> train with the
-#   distractor masks -> render the test views -> evaluate PSNR/SSIM on the clean test views.
+#   distractor masks -> render the test views -> evaluate PSNR/SSIM on the clean test views
+#   -> mvgsr-report (report/report.html: splats, metrics, curves, masks; opens from file://).
 # The distractor masks are the injected GT here; MVGSR's own mask stage replaces them when it lands.
 # Output: runs/demo/. Usage: scripts/demo.sh [output-root] [iterations]
 set -euo pipefail
@@ -18,7 +19,10 @@ start=$(date +%s)
     --densify.until $((ITERS / 2)) --loss.normal-from $((ITERS / 2))
 "$BIN/mvgsr-render" "$OUT/robust" --views test
 "$BIN/mvgsr-eval" images "$OUT/robust"
+web/scripts/build.sh  # the page mvgsr-report embeds (npm ci + esbuild, once)
+"$BIN/mvgsr-report" "$OUT/robust"
 echo "demo finished in $(( $(date +%s) - start )) s"
 echo "  model:   $OUT/robust/train/point_cloud.ply"
 echo "  renders: $OUT/robust/render/test/"
 echo "  metrics: $OUT/robust/eval/images.csv"
+echo "  report:  $OUT/robust/report/report.html"

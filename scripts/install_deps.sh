@@ -11,8 +11,8 @@ build_pkgs=(
   libgl1-mesa-dri libegl-mesa0
 )
 test_pkgs=(
-  colmap xvfb xauth
-  python3-numpy python3-scipy python3-opencv python3-skimage
+  colmap xvfb xauth chromium
+  python3-numpy python3-scipy python3-opencv python3-skimage python3-open3d python3-torch
 )
 want=("${build_pkgs[@]}")
 if [[ "${1:-}" != "--build-only" ]]; then want+=("${test_pkgs[@]}"); fi

@@ -9,3 +9,4 @@ BUILD_DIR=${MVGSR_BUILD_DIR:-build}
 # process's core (libgomp spins by default), so idle workers sleep instead.
 export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-passive}
 ctest --test-dir "$BUILD_DIR" --output-on-failure --timeout 900 -j "$(nproc)" "$@"
+[[ $# -gt 0 ]] || MVGSR_BUILD_DIR="$BUILD_DIR" ./web/test/run.sh  # browser tests (web/README.md), unless ctest args filter

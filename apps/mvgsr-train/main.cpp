@@ -16,8 +16,9 @@ int main(int argc, char** argv) {
   app.add_option("--stage", o.stage, "Output folder name inside the run dir")->default_val(o.stage);
   app.add_option("-n,--iterations", t.iterations, "Iterations")->default_val(t.iterations);
   app.add_option("--seed", t.seed, "Random seed")->default_val(t.seed);
-  app.add_option("--masks", masks, "auto | none | ignore | distractor-gt")
-      ->check(CLI::IsMember({"auto", "none", "ignore", "distractor-gt"}));
+  app.add_option("--masks", masks,
+                 "auto | none | ignore | distractor-gt | mvgsr (masks/sam) | mvgsr-mv (masks/mv)")
+      ->check(CLI::IsMember({"auto", "none", "ignore", "distractor-gt", "mvgsr", "mvgsr-mv"}));
   app.add_option("--lr.position-init", t.lr_position_init, "Position LR at the start (× extent)")
       ->default_val(t.lr_position_init);
   app.add_option("--lr.position-final", t.lr_position_final, "Position LR at the end (× extent)")
@@ -81,6 +82,18 @@ int main(int argc, char** argv) {
   app.add_option("--init.background-far", o.init.background_far,
                  "Random init: farthest background point (distance from the camera)")
       ->default_val(o.init.background_far);
+  std::string mv_prune = "off";
+  app.add_option("--mv-prune", mv_prune, "MV-Prune policy: off | reset | retain")
+      ->check(CLI::IsMember({"off", "reset", "retain"}))
+      ->default_val(mv_prune);
+  app.add_option("--mv-prune.views", t.mv_prune_views, "δ_prune: views a Gaussian must dominate")
+      ->default_val(t.mv_prune_views);
+  app.add_option("--mv-prune.opacity", t.mv_prune_opacity, "δ_opacity: blend weight T·α")
+      ->default_val(t.mv_prune_opacity);
+  app.add_option("--mv-prune.from", t.mv_prune_from, "First MV-Prune iteration")
+      ->default_val(t.mv_prune_from);
+  app.add_option("--mv-prune.every", t.mv_prune_every, "MV-Prune interval")
+      ->default_val(t.mv_prune_every);
   app.add_flag("--exposure", t.exposure,
                "Optimise a per-image exposure exp(a)·I + b (PGSR); test views render without it");
   app.add_option("--lr.exposure", t.lr_exposure, "Exposure learning rate")
@@ -97,7 +110,12 @@ int main(int argc, char** argv) {
     o.masks = masks == "none"            ? TrainMasks::kNone
               : masks == "ignore"        ? TrainMasks::kIgnore
               : masks == "distractor-gt" ? TrainMasks::kDistractorGt
+              : masks == "mvgsr"         ? TrainMasks::kMvgsrSam
+              : masks == "mvgsr-mv"      ? TrainMasks::kMvgsrMv
                                          : TrainMasks::kAuto;
+    t.mv_prune = mv_prune == "reset"    ? train::MvPrune::kReset
+                 : mv_prune == "retain" ? train::MvPrune::kRetain
+                                        : train::MvPrune::kOff;
     o.init.threads = t.threads;
     o.init.seed = t.seed;
     const auto s = MVGSR_TRY(run_train(o, ctx));

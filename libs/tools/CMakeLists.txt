@@ -1,2 +1,2 @@
 # Typed entry points of every CLI stage (run_import, run_synth, ...): apps and tests call these.
-mvgsr_add_library(tools DEPS mvgsr::io mvgsr::synth mvgsr::metrics mvgsr::recon mvgsr::splat mvgsr::train PRIVATE_DEPS opencv_imgcodecs)
+mvgsr_add_library(tools DEPS mvgsr::io mvgsr::synth mvgsr::metrics mvgsr::recon mvgsr::splat mvgsr::train mvgsr::features PRIVATE_DEPS opencv_imgcodecs)

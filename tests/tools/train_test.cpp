@@ -11,6 +11,8 @@
 #include "mvgsr/core/fs.h"
 #include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/io/image_io.h"
+#include "mvgsr/io/mesh_io.h"
+#include "mvgsr/splat/surface_gaussians.h"
 #include "mvgsr/tools/import.h"
 #include "mvgsr/train/trainer.h"
 #include "test_util.h"
@@ -194,6 +196,68 @@ TEST_CASE("train/trainer: the multi-view terms run on the view's neighbours and 
   off.mv_weight = 0;
   off.mv_geometric_weight = 0;
   CHECK_FALSE(train_for(setup, off) == t.model());
+}
+
+TEST_CASE("train/trainer: MV-Prune counts views per Gaussian and removes a near-camera floater") {
+  auto setup = make_setup();
+  // A converged-looking surface (opaque flat Gaussians on the GT mesh, large enough to dominate
+  // 64×48 pixels) plus a small opaque Gaussian 0.25 units in front of view 0.
+  const RunDir run(small_run());
+  splat::SurfaceGaussianOptions so;
+  so.count = 3000;
+  so.min_opacity = 0.9f;
+  GaussianSet model =
+      splat::sample_surface_gaussians(read_mesh_ply(run.scene().gt_mesh_ply()).value(), so).value();
+  const std::size_t f = model.size();
+  model.resize(f + 1);
+  const Camera& cam = setup.views[0].camera;
+  const Vec3 p = cam.center_in_world() + 0.25 * cam.view_dir_in_world();
+  for (int a = 0; a < 3; ++a) {
+    model.means[3 * f + static_cast<std::size_t>(a)] = static_cast<float>(p[a]);
+    model.log_scales[3 * f + static_cast<std::size_t>(a)] = std::log(0.005f);
+  }
+  model.quats[4 * f] = 1;
+  model.opacity_logits[f] = 6;  // opacity 0.9975
+  auto o = quick_options(1);
+  o.mv_prune_from = 1;
+  o.mv_prune_every = 1;
+  o.densify_from = 1000;  // no other structural change in this step
+  o.lr_position_init = o.lr_position_final = o.lr_sh_dc = o.lr_sh_rest = o.lr_opacity =
+      o.lr_scaling = o.lr_rotation = 0;  // the step leaves the parameters as they are
+  auto t0 = train::Trainer::create(setup.views, model, setup.extent, o).value();
+  const auto counts = t0.multiview_contribution().value();
+  REQUIRE(counts.size() == model.size());
+  std::vector<std::uint32_t> surface(counts.begin(), counts.begin() + static_cast<long>(f));
+  std::sort(surface.begin(), surface.end());
+  const std::uint32_t median = surface[f / 2], p90 = surface[f * 9 / 10], top = surface.back();
+  MESSAGE("floater dominant in " << counts[f] << " of " << setup.views.size()
+                                 << " views; surface Gaussians: median " << median << ", 90th "
+                                 << p90 << ", max " << top);
+  CHECK(counts[f] >= 1);  // it covers pixels of view 0
+  CHECK(top <= setup.views.size());
+  CHECK(counts[f] < top);
+  // kRetain with δ_prune = the floater's count: the floater goes, those above it stay.
+  o.mv_prune = train::MvPrune::kRetain;
+  o.mv_prune_views = static_cast<int>(counts[f]);
+  std::size_t above = 0;
+  for (std::size_t i = 0; i < f; ++i) above += counts[i] > counts[f];
+  auto t = train::Trainer::create(setup.views, model, setup.extent, o).value();
+  const auto st = t.step().value();
+  REQUIRE(st.mv_pruned);
+  CHECK(st.mv_pruned->above == above);
+  CHECK(st.mv_pruned->removed == model.size() - above);
+  CHECK(t.model().size() == above);
+  // kReset keeps every Gaussian and lowers only the opacity of those above δ_prune.
+  o.mv_prune = train::MvPrune::kReset;
+  auto t2 = train::Trainer::create(setup.views, model, setup.extent, o).value();
+  const auto st2 = t2.step().value();
+  REQUIRE(st2.mv_pruned);
+  CHECK(st2.mv_pruned->reset == above);
+  CHECK(t2.model().size() == model.size());
+  CHECK(t2.model().opacity_logits[f] > 5);  // the floater is not above δ_prune: untouched
+  std::size_t lowered = 0;
+  for (std::size_t i = 0; i < f; ++i) lowered += t2.model().opacity_logits[i] < -4;
+  CHECK(lowered == above);
 }
 
 TEST_CASE("train/trainer: per-image exposure absorbs a brightness change of some photos") {

@@ -49,6 +49,16 @@ Result<std::vector<train::TrainView>> load_views(const RunDir& run, const Scene&
     train::TrainView tv;
     tv.camera = v.camera;
     tv.image = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
+    if (masks == TrainMasks::kMvgsrSam || masks == TrainMasks::kMvgsrMv) {
+      const fs::path m = run.root() / "masks" / (masks == TrainMasks::kMvgsrSam ? "sam" : "mv") /
+                         (v.name + ".png");
+      if (!fs::exists(m))
+        return fail(ErrorCode::kNotFound,
+                    m.string() + ": no distractor mask for view " + v.name + " (run mvgsr-mask)");
+      tv.ignore_mask = MVGSR_TRY(read_mask(m));
+      views.push_back(std::move(tv));
+      continue;
+    }
     std::optional<MaskKind> kind;
     if (masks == TrainMasks::kIgnore || (masks == TrainMasks::kAuto && v.has_ignore_mask))
       kind = MaskKind::kIgnoreUser;
@@ -153,6 +163,10 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                            {"forward_ms", st.forward_ms},
                            {"backward_ms", st.backward_ms}});
     }
+    if (st.mv_pruned)
+      log::info("{}: MV-Prune at {}: {} Gaussians in > {} views, {} reset, {} removed", ctx.tool,
+                it, st.mv_pruned->above, o.train.mv_prune_views, st.mv_pruned->reset,
+                st.mv_pruned->removed);
     if (o.snapshot_every > 0 && it % o.snapshot_every == 0)
       MVGSR_TRY_VOID(write_gaussian_ply(out_dir / "latest.ply", trainer.model()));
     if (o.checkpoint_every > 0 && it % o.checkpoint_every == 0 && it < o.train.iterations) {
@@ -207,7 +221,13 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                {"masks", o.masks == TrainMasks::kNone           ? "none"
                          : o.masks == TrainMasks::kIgnore       ? "ignore"
                          : o.masks == TrainMasks::kDistractorGt ? "distractor_gt"
-                                                                : "auto"}};
+                         : o.masks == TrainMasks::kMvgsrSam     ? "mvgsr_sam"
+                         : o.masks == TrainMasks::kMvgsrMv      ? "mvgsr_mv"
+                                                                : "auto"},
+               {"mv_prune", t.mv_prune == train::MvPrune::kOff     ? "off"
+                            : t.mv_prune == train::MvPrune::kReset ? "reset"
+                                                                   : "retain"},
+               {"mv_prune_views", t.mv_prune_views}};
   m.summary = {{"iterations", sum.iterations},
                {"gaussians", sum.gaussians},
                {"seconds", sum.seconds},

@@ -50,6 +50,7 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
 
 double exponential_lr(int step, double lr_init, double lr_final, int max_steps) {
   if (max_steps <= 0) return lr_final;
+  if (lr_init <= 0 || lr_final <= 0) return 0;  // a frozen group (log-linear needs both > 0)
   const double t = std::clamp(static_cast<double>(step) / max_steps, 0.0, 1.0);
   return std::exp(std::log(lr_init) * (1 - t) + std::log(lr_final) * t);
 }

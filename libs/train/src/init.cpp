@@ -39,10 +39,12 @@ std::vector<ScenePoint> random_init_points(const InitOptions& o, std::span<const
     const Vec3 d = cam.ray_in_world(rng.uniform(0, cam.intrinsics.width),
                                     rng.uniform(0, cam.intrinsics.height))
                        .normalized();
-    // Start beyond the ball: where the ray leaves it, or at the camera's own distance from it.
+    // Start beyond the ball (where the ray leaves it) and never nearer to the camera than the
+    // scene centre is: points between the cameras and the object would be floaters in every
+    // other view.
     const double b = c.dot(d), disc = b * b - (c.squaredNorm() - r2);
     double t_near = disc > 0 ? std::max(0.0, -b + std::sqrt(disc)) : 0.0;
-    t_near = std::max(t_near, 0.05 * o.background_far);
+    t_near = std::max(t_near, c.norm());
     if (t_near >= o.background_far) continue;
     const double inv = rng.uniform(1.0 / o.background_far, 1.0 / t_near);
     ScenePoint p;

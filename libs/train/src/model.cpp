@@ -174,9 +174,10 @@ DensifyReport densify_and_prune(TrainState& s, const DensifyOptions& o, double e
   return rep;
 }
 
-void reset_opacity(TrainState& s, float reset_to) {
+void reset_opacity(TrainState& s, float reset_to, std::span<const std::uint8_t> select) {
   const float logit = std::log(reset_to / (1 - reset_to));
   for (std::size_t i = 0; i < s.size(); ++i) {
+    if (!select.empty() && !select[i]) continue;
     s.params.opacity_logits[i] = std::min(s.params.opacity_logits[i], logit);
     s.opacity.m[i] = s.opacity.v[i] = 0.f;
     s.opacity.steps[i] = 0;

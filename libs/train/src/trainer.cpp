@@ -19,7 +19,7 @@ Result<void> TrainOptions::validate() const {
     return fail(ErrorCode::kInvalidArgument, "max SH degree must be 0..3");
   if (!(lambda_dssim >= 0 && lambda_dssim <= 1))
     return fail(ErrorCode::kInvalidArgument, "lambda-dssim must be in [0, 1]");
-  if (densify_every < 1 || sh_increase_every < 1)
+  if (densify_every < 1 || sh_increase_every < 1 || mv_prune_every < 1)
     return fail(ErrorCode::kInvalidArgument, "intervals must be >= 1");
   for (double lr : {lr_position_init, lr_position_final, lr_sh_dc, lr_sh_rest, lr_opacity,
                     lr_scaling, lr_rotation, lr_exposure})
@@ -69,9 +69,13 @@ Result<Trainer> Trainer::create(std::vector<TrainView> views, GaussianSet initia
       t.valid_masks_[i].data()[p] = m->data()[p] ? 0 : 255;
   }
   const int K = t.state_.params.coeffs();
+  // SH: one Adam call at the larger rate, the columns scaled to each band's own rate.
+  const double sh_lr = std::max(options.lr_sh_dc, options.lr_sh_rest);
   t.sh_lr_columns_.assign(static_cast<std::size_t>(K) * 3,
-                          static_cast<float>(options.lr_sh_rest / options.lr_sh_dc));
-  t.sh_lr_columns_[0] = t.sh_lr_columns_[1] = t.sh_lr_columns_[2] = 1.f;
+                          sh_lr > 0 ? static_cast<float>(options.lr_sh_rest / sh_lr) : 0.f);
+  for (int c = 0; c < 3; ++c)
+    t.sh_lr_columns_[static_cast<std::size_t>(c)] =
+        sh_lr > 0 ? static_cast<float>(options.lr_sh_dc / sh_lr) : 0.f;
   t.exposure_.assign(2 * t.views_.size(), 0.f);
   t.exposure_adam_.resize(t.exposure_.size());
   t.exposure_grad_.assign(t.exposure_.size(), 0.f);
@@ -281,8 +285,8 @@ Result<IterationStats> Trainer::step() {
             o.threads);
   adam_step(g.opacity_logits, grads_.opacity_logits, state_.opacity,
             static_cast<float>(o.lr_opacity), {}, {}, 1, {}, o.threads);
-  adam_step(g.sh, grads_.sh, state_.sh, static_cast<float>(o.lr_sh_dc), {}, {}, g.coeffs() * 3,
-            sh_lr_columns_, o.threads);
+  adam_step(g.sh, grads_.sh, state_.sh, static_cast<float>(std::max(o.lr_sh_dc, o.lr_sh_rest)), {},
+            {}, g.coeffs() * 3, sh_lr_columns_, o.threads);
   if (o.exposure) {
     // Only this view's pair has a gradient; the others must not move (Adam's momentum would).
     std::vector<std::uint8_t> touched(views_.size(), 0);
@@ -299,6 +303,24 @@ Result<IterationStats> Trainer::step() {
     }
     if (it % o.opacity_reset_every == 0) reset_opacity(state_);
   }
+  if (o.mv_prune != MvPrune::kOff && it >= o.mv_prune_from && it <= o.densify_until &&
+      (it - o.mv_prune_from) % o.mv_prune_every == 0) {
+    const auto counts = MVGSR_TRY(multiview_contribution(active_sh_));
+    IterationStats::MvPruneReport rep;
+    std::vector<std::uint8_t> above(counts.size());
+    for (std::size_t i = 0; i < counts.size(); ++i) {
+      above[i] = counts[i] > static_cast<std::uint32_t>(o.mv_prune_views);
+      rep.above += above[i];
+    }
+    if (o.mv_prune == MvPrune::kReset) {
+      reset_opacity(state_, 0.01f, above);
+      rep.reset = rep.above;
+    } else if (rep.above > 0) {  // never empty the model
+      keep_only(state_, above);
+      rep.removed = counts.size() - rep.above;
+    }
+    st.mv_pruned = rep;
+  }
   const auto t3 = Clock::now();
   iteration_ = it;
   st.gaussians = state_.size();
@@ -306,6 +328,20 @@ Result<IterationStats> Trainer::step() {
   st.backward_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
   st.step_ms = std::chrono::duration<double, std::milli>(t3 - t2).count();
   return st;
+}
+
+Result<std::vector<std::uint32_t>> Trainer::multiview_contribution(int sh_degree) {
+  std::vector<std::uint32_t> counts(state_.size(), 0);
+  splat::RenderOptions ro;
+  ro.background = options_.background;
+  ro.sh_degree = sh_degree;
+  ro.threads = options_.threads;
+  const float thr = static_cast<float>(options_.mv_prune_opacity);
+  for (const TrainView& v : views_) {
+    MVGSR_TRY_VOID(raster_nb_->forward(state_.params, v.camera, ro, fwd_nb_));
+    for (std::size_t i = 0; i < counts.size(); ++i) counts[i] += fwd_nb_.max_weight[i] > thr;
+  }
+  return counts;
 }
 
 Result<void> Trainer::multiview_terms(const TrainView& view, const splat::RenderOptions& ro,

@@ -20,6 +20,8 @@ enum class TrainMasks {
   kNone,          ///< train on every pixel
   kIgnore,        ///< scene/masks/ignore
   kDistractorGt,  ///< scene/masks/distractor_gt (robustified scenes: the GT masks)
+  kMvgsrSam,      ///< masks/sam (mvgsr-mask: refined Mask_sam)
+  kMvgsrMv,       ///< masks/mv (mvgsr-mask: multi-view Mask_mv before refinement)
 };
 
 struct TrainToolOptions {

@@ -23,8 +23,9 @@ struct InitOptions {
   double random_radius = 1.0;
   /// Scene without sparse points: this many extra points for what lies outside that sphere
   /// (walls, tables, equipment — DTU's background), drawn along random pixel rays of the training
-  /// cameras between the sphere and `background_far` (normalised units from the camera), uniform
-  /// in inverse depth so that near background is sampled densely and far background coarsely.
+  /// cameras from beyond the sphere (and no nearer to the camera than the scene centre) to
+  /// `background_far` (normalised units from the camera), uniform in inverse depth so that near
+  /// background is sampled densely and far background coarsely.
   std::size_t background_points = 50000;
   double background_far = 10.0;
   std::uint64_t seed = 0;

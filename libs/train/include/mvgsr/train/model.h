@@ -59,7 +59,9 @@ struct DensifyReport {
 DensifyReport densify_and_prune(TrainState& s, const DensifyOptions& o, double scene_extent,
                                 bool prune_large, Rng& rng);
 
-/// Sets every opacity to min(current, reset_to) (3DGS opacity reset) and zeroes its moments.
-void reset_opacity(TrainState& s, float reset_to = 0.01f);
+/// Sets every opacity to min(current, reset_to) (3DGS opacity reset) and zeroes its moments;
+/// with `select` (one flag per Gaussian) only the selected ones.
+void reset_opacity(TrainState& s, float reset_to = 0.01f,
+                   std::span<const std::uint8_t> select = {});
 
 }  // namespace mvgsr::train

@@ -37,6 +37,13 @@
 
 namespace mvgsr::train {
 
+/// MVGSR's MV-Prune (REFERENCE.md item 8). C_MV(i) = number of training views in which Gaussian i
+/// reaches a blend weight T·α > mv_prune_opacity at some pixel. kReset: Gaussians with
+/// C_MV > mv_prune_views get their opacity reset (to 0.01) so that gradients pass them again, and
+/// those that do not regain opacity fall to the ordinary opacity culling (the paper's method
+/// text). kRetain: only Gaussians with C_MV > mv_prune_views are kept (its implementation section).
+enum class MvPrune { kOff, kReset, kRetain };
+
 /// Every schedule number with the 3DGS/PGSR default (REFERENCE.md).
 struct TrainOptions {
   int iterations = 30000;
@@ -60,6 +67,12 @@ struct TrainOptions {
   double mv_geometric_weight = 0.0;  ///< PGSR's multi-view geometric loss (PGSR: 0.03; 0: off)
   int mv_from_iteration = 7000;
   MultiViewOptions mv;  ///< patch size, samples, thresholds (threads: taken from `threads`)
+  MvPrune mv_prune = MvPrune::kOff;
+  double mv_prune_opacity = 0.5;  ///< δ_opacity
+  int mv_prune_views = 8;         ///< δ_prune
+  /// MV-Prune at iterations from + k·every up to densify_until (between the opacity resets).
+  int mv_prune_from = 1500;
+  int mv_prune_every = 3000;
   // Densification (iterations inclusive ranges as 3DGS).
   int densify_from = 500;
   int densify_until = 15000;
@@ -92,6 +105,12 @@ struct IterationStats {
   std::size_t view = 0;
   double forward_ms = 0, backward_ms = 0, step_ms = 0, mv_ms = 0;
   std::optional<DensifyReport> densified;
+  /// MV-Prune ran: Gaussians whose count passed δ_prune, and those reset (kReset) or removed
+  /// (kRetain).
+  struct MvPruneReport {
+    std::size_t above = 0, reset = 0, removed = 0;
+  };
+  std::optional<MvPruneReport> mv_pruned;
 };
 
 class Trainer {
@@ -112,6 +131,10 @@ class Trainer {
   [[nodiscard]] int active_sh_degree() const { return active_sh_; }
   /// Per training view (a, b) of exp(a)·I + b; all zero unless `exposure` is on.
   [[nodiscard]] std::span<const float> exposure() const { return exposure_; }
+  /// MV-Prune's count C_MV of every Gaussian of the current model (renders every training view).
+  [[nodiscard]] Result<std::vector<std::uint32_t>> multiview_contribution() {
+    return multiview_contribution(active_sh_);
+  }
 
   /// Checkpoint: the whole optimisation state (parameters, Adam moments, statistics, iteration).
   /// Randomness is derived from (seed, iteration), so no RNG state needs saving and a resumed run
@@ -121,6 +144,8 @@ class Trainer {
 
  private:
   Trainer() = default;
+  /// C_MV per Gaussian over all training views (forward renders of the current model).
+  [[nodiscard]] Result<std::vector<std::uint32_t>> multiview_contribution(int sh_degree);
   /// Renders a neighbour of `view` and adds the multi-view terms to the loss and map gradients.
   [[nodiscard]] Result<void> multiview_terms(const TrainView& view, const splat::RenderOptions& ro,
                                              IterationStats& st, bool& nb_backward);

@@ -1,0 +1,1 @@
+mvgsr_add_app(mvgsr-mesh DEPS mvgsr::tools)

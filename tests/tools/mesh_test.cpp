@@ -1,0 +1,163 @@
+// mvgsr-mesh end to end on the sample scene: an ideal model (flat Gaussians on the GT mesh) must
+// give a mesh on the GT surface; a briefly trained model goes through the real binaries; bad
+// input fails cleanly.
+#include <doctest/doctest.h>
+#include <unistd.h>
+
+#include <fstream>
+
+#include "mvgsr/core/fs.h"
+#include "mvgsr/io/gaussian_ply.h"
+#include "mvgsr/io/mesh_io.h"
+#include "mvgsr/recon/geometry_eval.h"
+#include "mvgsr/recon/tsdf.h"
+#include "mvgsr/splat/surface_gaussians.h"
+#include "mvgsr/tools/import.h"
+#include "mvgsr/tools/mesh_tool.h"
+#include "test_util.h"
+
+using namespace mvgsr;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string bin(const char* tool) {
+  return (test::bin_dir() / tool).string();
+}
+
+const tools::ToolContext kQuiet{.tool = "test", .progress_style = ProgressOptions::Style::kSilent};
+
+/// The sample scene imported at 128x96 with an "ideal" model: flat Gaussians sampled on the GT
+/// mesh, as a converged PGSR model would be (once per test process).
+const fs::path& ideal_run() {
+  static const test::ScratchDir scratch("mesh_sample-" + std::to_string(::getpid()));
+  static const fs::path dir = [] {
+    const fs::path d = scratch.path() / "run";
+    tools::ImportOptions o;
+    o.input = test::source_dir() / "data" / "sample";
+    o.run_dir = d;
+    o.downscale = 2;
+    REQUIRE(tools::run_import(o, kQuiet));
+    const auto gt = read_mesh_ply(RunDir(d).scene().gt_mesh_ply()).value();
+    const auto model =
+        splat::sample_surface_gaussians(gt, {.count = 60000, .sh_degree = 0, .min_opacity = 0.6f})
+            .value();
+    REQUIRE(write_gaussian_ply(d / "ideal" / "point_cloud.ply", model));
+    return d;
+  }();
+  return dir;
+}
+
+std::string read_text(const fs::path& p) {
+  return read_file_text(p).value_or("");
+}
+
+}  // namespace
+
+TEST_CASE("tools/mesh: an ideal model gives a mesh on the ground-truth surface") {
+  const fs::path run = ideal_run();
+  tools::MeshToolOptions o{
+      .run_dir = run, .model_stage = "ideal", .voxel = 0.01, .components = 1, .threads = 2};
+  const auto s = tools::run_mesh(o, kQuiet);
+  REQUIRE_MESSAGE(s, (s ? "" : s.error().what()));
+  MESSAGE("ideal model: " << s->views << " views, " << s->vertices << " vertices, " << s->faces
+                          << " faces (" << s->components << " components before filtering), "
+                          << s->blocks << " blocks, " << s->volume_bytes / 1e6 << " MB, "
+                          << s->seconds << " s (render " << s->render_s << ", fuse " << s->fuse_s
+                          << ", extract " << s->extract_s << ")");
+  const fs::path out = run / "mesh";
+  const auto mesh = read_mesh_ply(out / "mesh.ply").value();
+  CHECK(mesh.vertices.size() == s->vertices);
+  CHECK(mesh.faces.size() == s->faces);
+  CHECK(mesh.colors.size() == mesh.vertices.size());
+  CHECK(mesh.normals.size() == mesh.vertices.size());
+  CHECK(recon::count_components(mesh) == 1);
+  const auto glb = read_mesh_glb(out / "mesh.glb").value();
+  CHECK(glb.faces.size() == mesh.faces.size());
+  const auto manifest = read_manifest(RunDir(run), "mesh").value();
+  CHECK(manifest.stage == "mesh");
+  CHECK(manifest.summary["faces"].get<std::size_t>() == s->faces);
+  CHECK(manifest.options["sdf_trunc"].get<double>() == doctest::Approx(0.04));
+  CHECK(read_text(run / "progress.jsonl").find("\"stage\":\"mesh\"") != std::string::npos);
+
+  // Every vertex close to the GT surface; the GT surface seen by the cameras mostly covered.
+  const auto gt = read_mesh_ply(RunDir(run).scene().gt_mesh_ply()).value();
+  const auto r =
+      recon::evaluate_meshes(mesh, gt, 0.003, {.max_distance = 0.1, .f1_threshold = o.voxel})
+          .value();
+  MESSAGE("vs GT mesh: accuracy " << r.accuracy << " completeness " << r.completeness
+                                  << " precision@" << o.voxel << " " << r.precision << " recall "
+                                  << r.recall);
+  CHECK(r.accuracy < 0.5 * o.voxel);
+  CHECK(r.precision > 0.9);
+
+  // With the object masks the ground plane goes: the objects are separate components.
+  o.object_masks = true;
+  o.components = 0;
+  o.out_stage = "mesh_objects";
+  const auto objects = tools::run_mesh(o, kQuiet);
+  REQUIRE_MESSAGE(objects, (objects ? "" : objects.error().what()));
+  const auto obj_mesh = read_mesh_ply(run / "mesh_objects" / "mesh.ply").value();
+  MESSAGE("object masks: " << obj_mesh.faces.size() << " faces, "
+                           << recon::count_components(obj_mesh) << " components");
+  CHECK(obj_mesh.faces.size() < mesh.faces.size());
+  CHECK(recon::count_components(obj_mesh) >= 4);
+}
+
+TEST_CASE("tools/mesh: a briefly trained model through mvgsr-train and mvgsr-mesh") {
+  test::ScratchDir dir("mesh_cli");
+  const fs::path run = dir / "run";
+  tools::ImportOptions io;
+  io.input = test::source_dir() / "data" / "sample";
+  io.run_dir = run;
+  io.downscale = 4;
+  REQUIRE(tools::run_import(io, kQuiet));
+  REQUIRE(test::run_command(bin("mvgsr-train") + " " + run.string() +
+                            " -q --iterations 150 --densify.from 30 --densify.every 30 "
+                            "--densify.until 150 --loss.normal-from 75 --checkpoint-every 0 "
+                            "--snapshot-every 0 -j 2") == 0);
+  const std::string mesh_cmd = bin("mvgsr-mesh") + " " + run.string() + " --voxel 0.02 -j 2 ";
+  const std::string log = (dir / "log.txt").string();
+  REQUIRE(test::run_command(mesh_cmd + "--progress lines > " + log + " 2>&1") == 0);
+  const std::string printed = read_text(log);
+  CHECK(printed.find("mesh [") != std::string::npos);  // counted progress lines
+  const auto summary = printed.find("views fused");
+  REQUIRE(summary != std::string::npos);
+  MESSAGE(printed.substr(summary));
+  const auto mesh = read_mesh_ply(run / "mesh" / "mesh.ply");
+  REQUIRE(mesh);
+  CHECK(mesh->faces.size() > 100);
+  CHECK(fs::exists(run / "mesh" / "mesh.glb"));
+  const auto manifest = read_manifest(RunDir(run), "mesh").value();
+  CHECK(manifest.tool == "mvgsr-mesh");
+  CHECK(manifest.options["voxel"].get<double>() == doctest::Approx(0.02));
+  CHECK(manifest.summary["volume_bytes"].get<std::size_t>() > 0);
+
+  // A missing model: exit 1, the message names the file, no folder and no staging leftovers.
+  const fs::path missing = dir / "nope" / "model.ply";
+  const std::string err = (dir / "err.txt").string();
+  CHECK(test::run_command(mesh_cmd + "--stage mesh_bad --model " + missing.string() + " 2> " +
+                          err) == 1);
+  CHECK(read_text(err).find(missing.string()) != std::string::npos);
+  // A truncated model file: named as well.
+  const fs::path broken = dir / "broken.ply";
+  auto bytes = read_file_bytes(run / "train" / "point_cloud.ply").value();
+  bytes.resize(bytes.size() / 3);
+  REQUIRE(write_file_atomic(broken, bytes));
+  CHECK(test::run_command(mesh_cmd + "--stage mesh_bad --model " + broken.string() + " 2> " +
+                          err) == 1);
+  CHECK(read_text(err).find("broken.ply") != std::string::npos);
+  // Options out of range.
+  CHECK(test::run_command(bin("mvgsr-mesh") + " " + run.string() +
+                          " --stage mesh_bad --voxel 0 2> " + err) == 1);
+  CHECK(read_text(err).find("--voxel") != std::string::npos);
+  // A run dir without a scene.
+  CHECK(test::run_command(bin("mvgsr-mesh") + " " + (dir / "empty").string() + " 2> " + err) == 1);
+  CHECK(read_text(err).find("scene.json") != std::string::npos);
+  for (const auto& e : fs::directory_iterator(run))
+    CHECK_MESSAGE(e.path().filename().string().rfind("mesh_bad", 0) != 0,
+                  "left behind: " << e.path());
+  CHECK_FALSE(fs::exists(dir / "empty"));
+  // The good mesh from before is untouched.
+  CHECK(read_mesh_ply(run / "mesh" / "mesh.ply").value().faces == mesh->faces);
+}
