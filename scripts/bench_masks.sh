@@ -8,7 +8,7 @@
 #        extra import flags via MVGSR_IMPORT_FLAGS (e.g. "--downscale 2").
 set -euo pipefail
 cd "$(dirname "$0")/.."
-./scripts/build.sh --build-only-deps
+[[ -n "${MVGSR_SKIP_BUILD:-}" ]] || ./scripts/build.sh --build-only-deps
 BIN=${MVGSR_BUILD_DIR:-build}/bin
 SRC=${1:-data/sample}
 ITERS=${2:-3000}

@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
   CommonFlags flags;
   add_common_flags(app, flags);
   app.require_subcommand(1);
+  app.fallthrough();  // common flags after the subcommand too
   CLI::App* raster =
       app.add_subcommand("raster", "Rasterizer forward/backward time and G evaluations/s");
   splat::RasterBenchOptions o;

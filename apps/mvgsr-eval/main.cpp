@@ -12,6 +12,7 @@ int main(int argc, char** argv) {
   CommonFlags flags;
   add_common_flags(app, flags);
   app.require_subcommand(1);
+  app.fallthrough();  // common flags after the subcommand too
   EvalImagesOptions io;
   auto* images = app.add_subcommand(
       "images", "PSNR and SSIM of the test views -> eval/images.csv, eval/images.json");

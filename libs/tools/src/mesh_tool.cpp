@@ -1,13 +1,12 @@
 #include "mvgsr/tools/mesh_tool.h"
 
-#include <sys/resource.h>
-
 #include <algorithm>
 #include <optional>
 #include <vector>
 
 #include "mvgsr/core/fs.h"
 #include "mvgsr/core/log.h"
+#include "mvgsr/core/memory.h"
 #include "mvgsr/core/progress.h"
 #include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/io/image_io.h"
@@ -37,12 +36,6 @@ Result<void> MeshToolOptions::validate() const {
 }
 
 namespace {
-
-std::size_t peak_rss_bytes() {
-  rusage usage{};
-  if (getrusage(RUSAGE_SELF, &usage) != 0) return 0;
-  return static_cast<std::size_t>(usage.ru_maxrss) * 1024;  // Linux reports KiB
-}
 
 /// The rasterizer blends colour unnormalised (Σ w c over a black background): divide by alpha for
 /// the surface colour.

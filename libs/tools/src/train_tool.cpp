@@ -6,6 +6,7 @@
 
 #include "mvgsr/core/fs.h"
 #include "mvgsr/core/log.h"
+#include "mvgsr/core/memory.h"
 #include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/io/image_io.h"
 #include "mvgsr/tools/import.h"
@@ -228,11 +229,9 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                             : t.mv_prune == train::MvPrune::kReset ? "reset"
                                                                    : "retain"},
                {"mv_prune_views", t.mv_prune_views}};
-  m.summary = {{"iterations", sum.iterations},
-               {"gaussians", sum.gaussians},
-               {"seconds", sum.seconds},
-               {"mean_train_psnr_last100", sum.mean_psnr_last},
-               {"resumed_from", sum.resumed_from}};
+  m.summary = {{"iterations", sum.iterations},     {"gaussians", sum.gaussians},
+               {"seconds", sum.seconds},           {"mean_train_psnr_last100", sum.mean_psnr_last},
+               {"resumed_from", sum.resumed_from}, {"peak_rss_bytes", peak_rss_bytes()}};
   m.elapsed_s = sum.seconds;
   MVGSR_TRY_VOID(write_manifest(out_dir, m));
   // The final model supersedes the checkpoints.

@@ -190,6 +190,29 @@ Mat3 plane_homography(const Camera& reference, const Camera& neighbour, const Ve
          reference.intrinsics.K().inverse();
 }
 
+Result<ImageF> reprojection_error_map(const Camera& reference_camera, const ImageF& reference_depth,
+                                      const Camera& neighbour_camera, const ImageF& neighbour_depth,
+                                      int threads) {
+  const int w = reference_camera.intrinsics.width, h = reference_camera.intrinsics.height;
+  const int nw = neighbour_camera.intrinsics.width, nh = neighbour_camera.intrinsics.height;
+  MVGSR_TRY_VOID(check_size(reference_depth, w, h, 1, "reference depth map"));
+  MVGSR_TRY_VOID(check_size(neighbour_depth, nw, nh, 1, "neighbour depth map"));
+  if (nw < 2 || nh < 2) return fail(ErrorCode::kInconsistent, "neighbour image is below 2x2");
+  const PairGeometry g = make_pair_geometry(reference_camera, neighbour_camera);
+  ImageF out(w, h, 1, -1.f);
+  parallel_for(h, threads, [&](std::int64_t yi) {
+    const int y = static_cast<int>(yi);
+    for (int x = 0; x < w; ++x) {
+      const float z = reference_depth.at(x, y);
+      if (!(z > 0) || !std::isfinite(z)) continue;
+      Reprojection rp;
+      if (reproject(g, x + 0.5, y + 0.5, z, neighbour_depth, rp))
+        out.at(x, y) = static_cast<float>(rp.error);
+    }
+  });
+  return out;
+}
+
 Result<void> MultiViewOptions::validate() const {
   if (patch_size < 3 || patch_size > 63 || patch_size % 2 == 0)
     return fail(ErrorCode::kInvalidArgument, "patch_size must be odd, 3..63");

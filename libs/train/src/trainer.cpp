@@ -301,7 +301,10 @@ Result<IterationStats> Trainer::step() {
       Rng rng = Rng::for_item(o.seed ^ 0xDE45ull, static_cast<std::uint64_t>(it));
       st.densified = densify_and_prune(state_, o.densify, extent_, it > o.opacity_reset_every, rng);
     }
-    if (it % o.opacity_reset_every == 0) reset_opacity(state_);
+    // 3DGS resets opacities every 3,000 iterations while densifying; a reset in the last stretch
+    // of a short run would leave the saved model nearly transparent, so none happens there.
+    const bool final_stretch = it + std::min(1000, o.iterations / 5) > o.iterations;
+    if (it % o.opacity_reset_every == 0 && !final_stretch) reset_opacity(state_);
   }
   if (o.mv_prune != MvPrune::kOff && it >= o.mv_prune_from && it <= o.densify_until &&
       (it - o.mv_prune_from) % o.mv_prune_every == 0) {

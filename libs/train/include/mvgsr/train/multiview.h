@@ -52,6 +52,19 @@ namespace mvgsr::train {
 [[nodiscard]] Mat3 plane_homography(const Camera& reference, const Camera& neighbour,
                                     const Vec3& normal, double distance);
 
+/// The forward–backward reprojection error e (pixels, file comment) of every reference pixel
+/// centre, the test both losses use, for callers that need per-pixel visibility in a neighbour
+/// without a loss (mvgsr-mask: a reference pixel counts as visible in the neighbour where e is
+/// small). Pixels that cannot be reprojected get −1: planar depth ≤ 0 or not finite, behind a
+/// camera, outside the neighbour's bilinear domain, or a neighbour depth tap ≤ 0 (nothing rendered
+/// there). Returns a reference-size, 1-channel map. `threads`: 0 = all hardware threads; the
+/// result does not depend on it. Errors: kInconsistent (a depth map's size disagrees with its
+/// camera; neighbour smaller than 2×2).
+[[nodiscard]] Result<ImageF> reprojection_error_map(const Camera& reference_camera,
+                                                    const ImageF& reference_depth,
+                                                    const Camera& neighbour_camera,
+                                                    const ImageF& neighbour_depth, int threads = 0);
+
 /// Options of both multi-view losses. The geometric loss reads only max_reprojection_error_px,
 /// min_alpha and threads.
 struct MultiViewOptions {

@@ -1,0 +1,1 @@
+mvgsr_add_app(mvgsr-mask DEPS mvgsr::tools)

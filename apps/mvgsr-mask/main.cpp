@@ -1,0 +1,94 @@
+// mvgsr-mask: MVGSR distractor masks (Mask_mv by multi-view feature voting, Mask_sam by prompted
+// segmentation) for every training view, from a coarse model.
+#include <cstdio>
+
+#include "mvgsr/core/log.h"
+#include "mvgsr/tools/cli.h"
+#include "mvgsr/tools/mask_tool.h"
+
+int main(int argc, char** argv) {
+  using namespace mvgsr;
+  using namespace mvgsr::tools;
+  CLI::App app{
+      "Distractor masks from a coarse model: features of each photo vs the renders of its "
+      "neighbours (Mask_mv), refined by prompted segmentation (Mask_sam)",
+      "mvgsr-mask"};
+  CommonFlags flags;
+  add_common_flags(app, flags);
+  MaskToolOptions o;
+  auto& mv = o.mv;
+  auto& rf = o.refine;
+  std::string visibility = "reprojection";
+  bool signed_cosine = false;
+  app.add_option("run_dir", o.run_dir, "Run directory with scene/ and a coarse model")->required();
+  app.add_option("--model", o.model, "Model .ply (default <run>/<model-stage>/point_cloud.ply)");
+  app.add_option("--model-stage", o.model_stage, "Stage folder holding the coarse model")
+      ->default_val(o.model_stage);
+  app.add_option("--stage", o.out_stage, "Output folder inside the run dir")
+      ->default_val(o.out_stage);
+  app.add_option("--features", o.features.backend, "Feature backend: builtin | dinov2")
+      ->check(CLI::IsMember({"builtin", "dinov2"}))
+      ->default_val(o.features.backend);
+  app.add_option("--weights", o.features.weights, "dinov2: model.safetensors of facebook/dinov2-*");
+  app.add_option("--features.long-side", o.features.long_side,
+                 "dinov2: resize so the long side is near this (multiples of 14; 0: keep)")
+      ->default_val(o.features.long_side);
+  app.add_option("--mv.near", mv.near_threshold,
+                 "delta_near: feature similarity below this flags a pixel in a neighbour")
+      ->default_val(mv.near_threshold);
+  app.add_flag("--mv.signed-cosine", signed_cosine,
+               "Compare the signed cosine instead of the paper's |cos|");
+  app.add_option("--mv.min-votes", mv.min_votes, "Visible neighbours that must flag a pixel")
+      ->default_val(mv.min_votes);
+  app.add_option("--mv.min-alpha", mv.min_alpha, "Skip reference pixels with alpha below this")
+      ->default_val(mv.min_alpha);
+  app.add_option("--mv.visibility", visibility, "reprojection | depth")
+      ->check(CLI::IsMember({"reprojection", "depth"}))
+      ->default_val(visibility);
+  app.add_option("--mv.max-reprojection-error", mv.max_reprojection_error_px,
+                 "Visible where the forward-backward error is at most this (pixels)")
+      ->default_val(mv.max_reprojection_error_px);
+  app.add_option("--mv.max-depth-error", mv.max_relative_depth_error,
+                 "depth visibility: largest relative depth difference")
+      ->default_val(mv.max_relative_depth_error);
+  app.add_option("--mv.stride", mv.stride,
+                 "Evaluate every stride-th pixel and upsample (1: full resolution)")
+      ->default_val(mv.stride);
+  app.add_option("--segmenter", o.segmenter, "Prompted segmentation backend: grabcut")
+      ->check(CLI::IsMember({"grabcut", "sam"}))
+      ->default_val(o.segmenter);
+  app.add_flag("--no-refine", o.no_refine, "Skip the refinement (Mask_sam = Mask_mv)");
+  app.add_option("--refine.positive", rf.positive_points, "Positive points per component")
+      ->default_val(rf.positive_points);
+  app.add_option("--refine.negative", rf.negative_points, "Negative points per component")
+      ->default_val(rf.negative_points);
+  app.add_option("--refine.top-k", rf.top_k, "Best-scored prompt results that vote")
+      ->default_val(rf.top_k);
+  app.add_option("--refine.min-votes", rf.min_votes, "Votes a refined pixel needs")
+      ->default_val(rf.min_votes);
+  app.add_option("--refine.min-component", rf.min_component_px,
+                 "Mask_mv components smaller than this (pixels) are dropped from Mask_sam")
+      ->default_val(rf.min_component_px);
+  app.add_option("--refine.max-growth", rf.max_growth,
+                 "Reject a refinement larger than this x its Mask_mv component")
+      ->default_val(rf.max_growth);
+  app.add_option("--seed", rf.seed, "Seed of the prompt point sampling")->default_val(rf.seed);
+  app.add_option("--grabcut.iterations", o.grabcut.iterations, "GrabCut iterations")
+      ->default_val(o.grabcut.iterations);
+  app.add_option("--grabcut.point-radius", o.grabcut.point_radius,
+                 "Radius of the sure-foreground/background disks at prompt points (pixels)")
+      ->default_val(o.grabcut.point_radius);
+  app.add_option("-j,--threads", o.threads, "Threads (0: all cores)");
+  return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
+    mv.visibility = visibility == "depth" ? Visibility::kDepth : Visibility::kReprojection;
+    mv.absolute_cosine = !signed_cosine;
+    const auto s = MVGSR_TRY(run_mask(o, ctx));
+    if (!flags.quiet) std::fputs(format_mask_table(s).c_str(), stdout);
+    log::info(
+        "{} views in {:.1f} s (render {:.1f} s, features {:.1f} s, Mask_mv {:.1f} s, Mask_sam "
+        "{:.1f} s, write {:.1f} s) -> {}",
+        s.views.size(), s.seconds, s.render_s, s.features_s, s.mv_s, s.sam_s, s.write_s,
+        (o.run_dir / o.out_stage).string());
+    return ok();
+  });
+}

@@ -1,0 +1,1 @@
+mvgsr_add_app(mvgsr DEPS mvgsr::tools)

@@ -1,0 +1,77 @@
+// mvgsr: the whole MVGSR pipeline in one command (`mvgsr run`), over the stage tools' libraries.
+#include <cstdio>
+
+#include "mvgsr/core/log.h"
+#include "mvgsr/tools/cli.h"
+#include "mvgsr/tools/pipeline.h"
+
+int main(int argc, char** argv) {
+  using namespace mvgsr;
+  using namespace mvgsr::tools;
+  CLI::App app{"MVGSR: robust surface reconstruction from photos with distractors", "mvgsr"};
+  CommonFlags flags;
+  add_common_flags(app, flags);
+  app.require_subcommand(1);
+  app.fallthrough();  // -q, --progress, ... after the subcommand too
+  auto o = PipelineOptions::mvgsr_defaults();
+  auto* run = app.add_subcommand(
+      "run",
+      "import -> coarse 7k -> distractor masks -> train 30k (masks, L_mv, MV-Prune) -> mesh -> "
+      "eval -> report; resumable (finished stages with unchanged options are skipped)");
+  run->add_option("input", o.input,
+                  "Dataset folder (COLMAP, NeuS/DTU, transforms.json) or a run dir")
+      ->required();
+  run->add_option("-o,--run-dir", o.run_dir, "Run directory (default: the input when it is one)");
+  run->add_option("--downscale", o.import.downscale, "Import: integer image downscale")
+      ->default_val(o.import.downscale);
+  run->add_option("-n,--iterations", o.train.train.iterations, "Final training iterations")
+      ->default_val(o.train.train.iterations);
+  run->add_option("--coarse-iterations", o.coarse.train.iterations, "Coarse training iterations")
+      ->default_val(o.coarse.train.iterations);
+  std::string masks = "mvgsr";
+  run->add_option("--masks", masks,
+                  "Final training masks: mvgsr (mvgsr-mask) | gt (injected distractor GT) | none")
+      ->check(CLI::IsMember({"mvgsr", "gt", "none"}))
+      ->default_val(masks);
+  run->add_option("--features", o.masks.features.backend, "Mask features: builtin | dinov2")
+      ->check(CLI::IsMember({"builtin", "dinov2"}))
+      ->default_val(o.masks.features.backend);
+  run->add_option("--weights", o.masks.features.weights, "DINOv2 model.safetensors");
+  std::string prune = "retain";
+  run->add_option("--mv-prune", prune, "MV-Prune policy: off | reset | retain")
+      ->check(CLI::IsMember({"off", "reset", "retain"}))
+      ->default_val(prune);
+  run->add_option("--loss.mv", o.train.train.mv_weight, "L_mv weight (0: off)")
+      ->default_val(o.train.train.mv_weight);
+  run->add_option("--voxel", o.mesh.voxel, "Mesh TSDF voxel (normalised units)")
+      ->default_val(o.mesh.voxel);
+  run->add_flag("--object-masks", o.mesh.object_masks, "Mesh: fuse only object-mask pixels");
+  std::uint64_t seed = 0;
+  run->add_option("--seed", seed, "Random seed (training)")->default_val(seed);
+  run->add_flag("!--no-report", o.report, "Skip the HTML report");
+  run->add_option("--web-dir", o.web_dirs, "Folder(s) with the built web bundle");
+  run->add_option("-j,--threads", o.threads, "Threads (0: all cores)");
+  return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
+    if (o.run_dir.empty()) o.run_dir = o.input;
+    o.final_masks = masks == "gt"     ? PipelineMasks::kGroundTruth
+                    : masks == "none" ? PipelineMasks::kNone
+                                      : PipelineMasks::kMvgsr;
+    o.train.train.mv_prune = prune == "reset"    ? train::MvPrune::kReset
+                             : prune == "retain" ? train::MvPrune::kRetain
+                                                 : train::MvPrune::kOff;
+    for (auto* t : {&o.coarse, &o.train}) {
+      t->train.seed = seed;
+      t->train.threads = o.threads;
+      t->init.seed = seed;
+      t->init.threads = o.threads;
+    }
+    o.coarse.train.densify_until =
+        std::min(o.coarse.train.densify_until, o.coarse.train.iterations);
+    scale_schedule(o.train.train, o.train.train.iterations);
+    const auto s = MVGSR_TRY(run_pipeline(o, ctx));
+    std::fputs(format_timings(s).c_str(), stdout);
+    std::printf("test PSNR %.2f dB, SSIM %.4f\n", s.test_psnr, s.test_ssim);
+    if (!s.report.empty()) std::printf("report: %s\n", s.report.string().c_str());
+    return ok();
+  });
+}

@@ -1,0 +1,169 @@
+#pragma once
+/// MVGSR's distractor masks (paper §"Distractor Detection", REFERENCE.md steps 2–6) as pure
+/// functions of in-memory maps, so they are testable without files; `mvgsr-mask` (mask_tool.h)
+/// feeds them from a run dir.
+///
+/// Mask_mv (multiview_mask). For a reference view r rendered from the coarse model (normal N,
+/// distance D, planar depth Z, alpha; splat/rasterizer.h) and features F_r of its *real* photo,
+/// each reference pixel centre p with alpha ≥ min_alpha and a valid plane (D > 0, N ≠ 0, Z > 0) is
+/// mapped into every neighbour n by the plane-induced homography p_n = H_nr(N, D) p
+/// (train::plane_homography). Where p is visible in n (visibility below), the features F*_n of the
+/// *rendered* neighbour (so n's own distractors do not mislead) are sampled bilinearly at p_n and
+/// compared with F_r(p): similarity |cos| (the paper's Eq. "dist"; signed cos as an option) below
+/// δ_near flags p in n. p is a distractor when at least min_votes neighbours in which it is
+/// visible flag it. Pixels with alpha < min_alpha or no valid plane (background, holes of the
+/// coarse model) have nothing to map and are never in Mask_mv; the refinement below may still
+/// grow a component into them. Feature samples are taken at coordinates clamped to the feature
+/// map's cell-centre domain (nearest extrapolation in the half-cell border band), so border pixels
+/// are not lost to the feature stride.
+///
+/// Visibility of p in n: kReprojection (default) = the forward–backward reprojection error through
+/// n's rendered planar depth (train::reprojection_error_map, PGSR's check and MVGSR's E_repro) is
+/// at most max_reprojection_error_px; kDepth = p's point, moved into n, lies inside n's image and
+/// its camera z is within max_relative_depth_error × the depth n renders at the nearest pixel.
+///
+/// Mask_sam (refine_mask). Per 8-connected component of Mask_mv of at least min_component_px
+/// pixels: `positive_points` positive points drawn uniformly inside the component (from its
+/// 1-px-eroded interior when that is not empty), `negative_points` drawn outside in the ring
+/// around it (not on any Mask_mv pixel), and the region of interest = the component's box grown by
+/// half its larger side (≥ 8 px). The paper's vote ("the segmentation results being considered
+/// valid if the top 10 votes exceeded 2"), read as: one prompt per positive point (that point, all
+/// negative points, the component as prior), each prompt's best-scored candidate kept; the top_k
+/// candidates by score vote per pixel and pixels with at least min_votes votes (> 2) form the
+/// refined component. Only its connected parts that overlap the Mask_mv component are kept. A
+/// refinement that is empty, or larger than max_growth × the component (a cut that leaked into the
+/// background), is rejected and the Mask_mv component is kept as it is. Components below
+/// min_component_px are dropped from Mask_sam (isolated specks of feature noise).
+
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <span>
+
+#include "mvgsr/core/image.h"
+#include "mvgsr/core/result.h"
+#include "mvgsr/features/features.h"
+#include "mvgsr/geometry/camera.h"
+#include "mvgsr/splat/rasterizer.h"
+#include "mvgsr/tools/prompt_segmenter.h"
+
+namespace mvgsr::tools {
+
+enum class Visibility {
+  kReprojection,  ///< forward–backward reprojection error ≤ max_reprojection_error_px
+  kDepth,         ///< relative depth difference ≤ max_relative_depth_error
+};
+
+/// Options of multiview_mask().
+struct MaskMvOptions {
+  /// δ_near: similarity below this flags a pixel in a neighbour; in (0, 1]. Paper: 0.5 (its
+  /// ablation: 0.3 and 0.8 are worse).
+  double near_threshold = 0.5;
+  /// true: similarity = |cos| as the paper's Eq. "dist" writes it; false: the signed cosine, so
+  /// anti-correlated features (cos < 0) also count as dissimilar.
+  bool absolute_cosine = true;
+  /// Visible neighbours that must flag a pixel, ≥ 1. Paper: 2.
+  int min_votes = 2;
+  /// Reference pixels with rendered alpha below this are skipped (never distractors); [0, 1].
+  /// 0.5 as PGSR's fusion: below it the pixel is mostly background.
+  double min_alpha = 0.5;
+  Visibility visibility = Visibility::kReprojection;
+  /// kReprojection: largest forward–backward error (pixels) of a visible pixel; > 0. PGSR's loss
+  /// uses 1 px; a coarse (7k-iteration) model's depth is noisier, hence 2.
+  double max_reprojection_error_px = 2.0;
+  /// kDepth: largest |z − z_n| / z_n of a visible pixel; > 0.
+  double max_relative_depth_error = 0.03;
+  /// Evaluate the centre pixel of every stride × stride block and give the whole block its
+  /// decision (nearest upsampling); 1 = every pixel (the default, full resolution). ≥ 1.
+  int stride = 1;
+  /// Worker threads, 0 = all hardware threads. Never changes the result.
+  int threads = 0;
+  /// Errors: kInvalidArgument naming the field.
+  [[nodiscard]] Result<void> validate() const;
+};
+
+/// The reference view. Non-owning: the referenced objects must outlive the call.
+struct MaskReference {
+  const Camera& camera;
+  const features::FeatureMap& features;  ///< of the real photo I_r
+  const splat::ForwardOutput& render;    ///< coarse render of r with geometry (N, D, Z, alpha)
+};
+
+/// One neighbour view. Non-owning.
+struct MaskNeighbour {
+  const Camera& camera;
+  const features::FeatureMap& features;  ///< of the rendered neighbour I*_n
+  const ImageF& depth;                   ///< n's rendered planar depth (camera z), n's image size
+};
+
+/// Result of multiview_mask(); all images have the reference size, 1 channel.
+struct MaskMvResult {
+  ImageU8 mask;                ///< Mask_mv, 255 = distractor
+  ImageU8 votes;               ///< visible neighbours that flag the pixel
+  ImageU8 visible;             ///< neighbours in which the pixel is visible
+  ImageU8 surface_mask;        ///< 255 where evaluated (alpha ≥ min_alpha, valid plane)
+  std::size_t evaluated = 0;   ///< pixels evaluated (block centres when stride > 1)
+  std::size_t surface = 0;     ///< of those, alpha ≥ min_alpha with a valid plane
+  std::size_t distractor = 0;  ///< of those, distractors (before upsampling)
+  /// (surface pixel, neighbour) pairs: mapped inside the neighbour, visible there, flagged.
+  std::size_t inside_pairs = 0, visible_pairs = 0, flagged_pairs = 0;
+  /// Mean similarity over the visible pairs (0 when none).
+  double mean_similarity = 0;
+};
+
+/// Mask_mv of one reference view (file comment). Feature maps must have equal channel counts.
+/// With no neighbour the mask is empty. Errors: kInvalidArgument (options, a feature map with no
+/// cells or another channel count), kInconsistent (a map size disagrees with its camera).
+[[nodiscard]] Result<MaskMvResult> multiview_mask(const MaskReference& reference,
+                                                  std::span<const MaskNeighbour> neighbours,
+                                                  const MaskMvOptions& options = {});
+
+/// Options of refine_mask().
+struct RefineOptions {
+  int positive_points = 20;  ///< per component, ≥ 1 (paper: 20)
+  int negative_points = 1;   ///< per component, ≥ 0 (paper: 1)
+  int top_k = 10;            ///< best-scored prompt results that vote, 1..255 (paper: 10)
+  int min_votes = 3;         ///< votes a pixel needs, 1..top_k (paper: "exceeded 2")
+  /// Components smaller than this (pixels) are dropped from Mask_sam; ≥ 1.
+  int min_component_px = 16;
+  /// A refined component larger than this × its Mask_mv area is rejected; ≥ 1.
+  double max_growth = 4.0;
+  std::uint64_t seed = 0;  ///< point sampling; the view's index is mixed in by the caller
+  [[nodiscard]] Result<void> validate() const;
+};
+
+/// Result of refine_mask().
+struct RefineResult {
+  ImageU8 mask;                ///< Mask_sam, 255 = distractor
+  std::size_t components = 0;  ///< components of Mask_mv
+  std::size_t refined = 0;     ///< replaced by their refinement
+  std::size_t kept = 0;        ///< refinement rejected, Mask_mv component kept
+  std::size_t dropped = 0;     ///< below min_component_px
+};
+
+/// Mask_sam from Mask_mv and the real photo (file comment). Errors: kInvalidArgument (options,
+/// sizes), the segmenter's errors.
+[[nodiscard]] Result<RefineResult> refine_mask(const ImageF& photo, const ImageU8& mask_mv,
+                                               PromptSegmenter& segmenter,
+                                               const RefineOptions& options = {});
+
+/// Pixel counts of a predicted mask against a ground-truth mask (non-zero = set).
+struct MaskScore {
+  std::size_t predicted = 0, truth = 0, intersection = 0, union_size = 0;
+  /// |P ∩ G| / |P|; none when nothing is predicted.
+  [[nodiscard]] std::optional<double> precision() const;
+  /// |P ∩ G| / |G|; none when the truth is empty.
+  [[nodiscard]] std::optional<double> recall() const;
+  /// |P ∩ G| / |P ∪ G|; none when both are empty.
+  [[nodiscard]] std::optional<double> iou() const;
+  MaskScore& operator+=(const MaskScore& o);
+};
+/// Masks of different sizes are a bug (checked).
+[[nodiscard]] MaskScore score_mask(const ImageU8& predicted, const ImageU8& truth);
+
+/// The photo with Mask_mv outlined in yellow and Mask_sam in magenta (outline width grows with
+/// the image: 1 px up to 400 px on the short side).
+[[nodiscard]] ImageF mask_overlay(const ImageF& photo, const ImageU8& mask_mv,
+                                  const ImageU8& mask_sam);
+
+}  // namespace mvgsr::tools

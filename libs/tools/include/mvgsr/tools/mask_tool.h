@@ -1,0 +1,104 @@
+#pragma once
+/// `mvgsr-mask`: MVGSR's distractor masks (REFERENCE.md steps 2–6) for every training view of a
+/// run dir, from a coarse model trained without masks (`mvgsr-train <run> --stage coarse --masks
+/// none --iterations 7000`). Per training view r: render r and its neighbours (scene/neighbors.json
+/// restricted to training views) with the CPU rasterizer, extract dense features (libs/features)
+/// of r's real photo and of every neighbour's *render*, vote Mask_mv (distractor_masks.h:
+/// multiview_mask) and refine it by prompted segmentation to Mask_sam (refine_mask, GrabCut by
+/// default). Writes `<run>/<out_stage>/` through a staging folder:
+///   mv/<name>.png        Mask_mv, 8-bit, 255 = distractor (the scene masks' convention)
+///   sam/<name>.png       Mask_sam (what `mvgsr-train --masks mvgsr` trains with)
+///   overlay/<name>.png   the photo with Mask_mv (yellow) and Mask_sam (magenta) outlined
+///   metrics.json         per-view and mean/pooled precision, recall, IoU of both masks against
+///                        scene/masks/distractor_gt when the scene has them, and pixel counts
+///   manifest.json        written last
+/// and appends to `<run>/progress.jsonl` (stage "masks"). A failure leaves the previous folder or
+/// none. Every training view gets a mask (empty where nothing was found, or when it has no
+/// training-view neighbour).
+
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "mvgsr/core/result.h"
+#include "mvgsr/features/features.h"
+#include "mvgsr/tools/distractor_masks.h"
+#include "mvgsr/tools/prompt_segmenter.h"
+#include "mvgsr/tools/tool.h"
+
+namespace mvgsr::tools {
+
+struct MaskToolOptions {
+  std::filesystem::path run_dir;
+  /// Coarse model .ply; empty = `<run>/<model_stage>/point_cloud.ply`.
+  std::filesystem::path model;
+  std::string model_stage = "coarse";
+  /// Output folder inside the run dir.
+  std::string out_stage = "masks";
+  features::FeatureOptions features;  ///< backend "builtin" | "dinov2" (+ weights)
+  MaskMvOptions mv;
+  RefineOptions refine;
+  std::string segmenter = "grabcut";  ///< "grabcut" (SAM not built in yet)
+  GrabCutOptions grabcut;
+  /// Skip the refinement: Mask_sam = Mask_mv.
+  bool no_refine = false;
+  /// Threads for rendering and Mask_mv (0 = all cores); overrides mv.threads and features.threads
+  /// when they are 0.
+  int threads = 0;
+
+  /// Errors: kInvalidArgument naming the option.
+  [[nodiscard]] Result<void> validate() const;
+};
+
+/// One view's outcome.
+struct MaskViewResult {
+  std::string view;
+  std::size_t neighbours = 0;  ///< training-view neighbours used
+  std::size_t mv_pixels = 0, sam_pixels = 0;
+  std::size_t components = 0, refined = 0;  ///< of Mask_mv; replaced by their refinement
+  /// multiview_mask's counts: surface pixels, (pixel, neighbour) pairs mapped inside the
+  /// neighbour, visible there and flagged, and the mean similarity of the visible pairs.
+  std::size_t surface = 0, inside_pairs = 0, visible_pairs = 0, flagged_pairs = 0;
+  double mean_similarity = 0;
+  /// GT distractor pixels on rendered surface (where Mask_mv can fire): the ceiling of its recall.
+  std::size_t gt_on_surface = 0;
+  std::optional<MaskScore> mv, sam;  ///< against the GT mask, when the view has one
+};
+
+struct MaskSummary {
+  std::vector<MaskViewResult> views;
+  bool has_gt = false;  ///< at least one view had a GT distractor mask
+  /// Mean over views of each metric where it is defined (macro), and over all pixels (pooled).
+  struct Means {
+    std::optional<double> precision, recall, iou;
+  };
+  Means mean_mv, mean_sam;
+  MaskScore pooled_mv, pooled_sam;
+  /// GT distractor pixels on rendered surface, over all views.
+  std::size_t gt_on_surface = 0;
+  /// Wall times: rendering (both passes), feature extraction, Mask_mv, and the refinement pass
+  /// (Mask_sam, GT scores and file writes, parallel over views when the segmenter allows);
+  /// write_s is the file-writing time summed over views.
+  double render_s = 0, features_s = 0, mv_s = 0, sam_s = 0, write_s = 0, seconds = 0;
+  std::string feature_backend, segmenter;
+};
+
+/// Runs the stage with the extractor and segmenter that the options name (make_extractor,
+/// make_segmenter). Errors: kInvalidArgument (options), kNotFound / kParse naming the file
+/// (scene, model, photos, GT masks, feature weights), kIo.
+[[nodiscard]] Result<MaskSummary> run_mask(const MaskToolOptions& options, const ToolContext& ctx);
+
+/// Same with a given extractor and segmenter (tests, other backends); options.features and
+/// options.segmenter are recorded in the manifest only.
+[[nodiscard]] Result<MaskSummary> run_mask(const MaskToolOptions& options, const ToolContext& ctx,
+                                           features::FeatureExtractor& extractor,
+                                           PromptSegmenter& segmenter);
+
+/// The per-view metrics as a fixed-width text table (one line per view, then mean and pooled),
+/// "-" where a value is undefined.
+[[nodiscard]] std::string format_mask_table(const MaskSummary& summary);
+
+}  // namespace mvgsr::tools

@@ -1,0 +1,73 @@
+#pragma once
+/// `mvgsr run`: the whole MVGSR chain over the stage tools' library entry points —
+///   import → coarse (7k, no masks) → masks (Mask_mv → Mask_sam) → train (30k with the masks,
+///   L_mv and MV-Prune) → mesh (TSDF) → render + eval (test views; geometry when a GT mesh
+///   exists) → report
+/// in one run directory. Resumable: `<run>/pipeline.json` records, per finished stage, a key made
+/// of the stage's options and its upstream stage's key; a stage whose manifest exists and whose
+/// key matches is skipped, any other is (re)run — and a training stage killed midway continues
+/// from its last checkpoint when its key still matches. One progress file for all stages
+/// (`<run>/progress.jsonl`), and a timing table at the end next to the paper's (RTX 4090) times.
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "mvgsr/core/result.h"
+#include "mvgsr/tools/import.h"
+#include "mvgsr/tools/mask_tool.h"
+#include "mvgsr/tools/mesh_tool.h"
+#include "mvgsr/tools/tool.h"
+#include "mvgsr/tools/train_tool.h"
+
+namespace mvgsr::tools {
+
+/// Which masks the final training uses (the comparison (a)–(d) runs these).
+enum class PipelineMasks { kMvgsr, kGroundTruth, kNone };
+
+struct PipelineOptions {
+  /// A dataset folder to import, or an existing run dir (with scene/scene.json: no import).
+  std::filesystem::path input;
+  std::filesystem::path run_dir;
+  ImportOptions import;  ///< input/run_dir are filled in from the above
+  TrainToolOptions coarse;
+  MaskToolOptions masks;
+  TrainToolOptions train;
+  MeshToolOptions mesh;
+  PipelineMasks final_masks = PipelineMasks::kMvgsr;
+  bool report = true;  ///< a missing web bundle only warns
+  std::vector<std::filesystem::path> web_dirs;
+  int threads = 0;
+
+  /// MVGSR's defaults: coarse 7,000 iterations without masks or L_mv; final 30,000 with the
+  /// masks from mvgsr-mask, L_mv from 7,000 and MV-Prune.
+  static PipelineOptions mvgsr_defaults();
+  [[nodiscard]] Result<void> validate() const;
+};
+
+/// Moves the schedule points of a 30,000-iteration run (normal and multi-view terms from 7,000,
+/// densification until 15,000, MV-Prune from/every, opacity resets every 3,000) to the same
+/// fractions of `iterations` (short runs: demos, tests).
+void scale_schedule(train::TrainOptions& t, int iterations);
+
+struct StageTiming {
+  std::string stage;
+  double seconds = 0;
+  bool skipped = false;  ///< finished earlier with the same key
+  std::string note;      ///< a short summary (Gaussians, PSNR, mask IoU, ...)
+};
+
+struct PipelineSummary {
+  std::vector<StageTiming> stages;
+  double seconds = 0;
+  double test_psnr = 0, test_ssim = 0;
+  std::filesystem::path report;  ///< empty when no report was written
+};
+
+[[nodiscard]] Result<PipelineSummary> run_pipeline(const PipelineOptions& options,
+                                                   const ToolContext& ctx);
+
+/// The timing table (with the paper's times where it reports them), one line per stage.
+[[nodiscard]] std::string format_timings(const PipelineSummary& summary);
+
+}  // namespace mvgsr::tools

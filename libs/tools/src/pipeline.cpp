@@ -1,0 +1,339 @@
+#include "mvgsr/tools/pipeline.h"
+
+#include <cstdio>
+#include <optional>
+
+#include "mvgsr/core/fs.h"
+#include "mvgsr/core/json.h"
+#include "mvgsr/core/log.h"
+#include "mvgsr/core/run_dir.h"
+#include "mvgsr/tools/render_eval.h"
+#include "mvgsr/tools/report.h"
+
+namespace mvgsr::tools {
+
+PipelineOptions PipelineOptions::mvgsr_defaults() {
+  PipelineOptions o;
+  o.coarse.stage = "coarse";
+  o.coarse.masks = TrainMasks::kNone;
+  o.coarse.train.iterations = 7000;
+  o.coarse.train.densify_until = 7000;
+  o.coarse.train.mv_weight = 0;  // the coarse model only has to render the static scene
+  o.coarse.checkpoint_every = 1000;
+  o.coarse.snapshot_every = 1000;
+  o.coarse.log_every = 50;
+  o.masks.model_stage = "coarse";
+  o.train.stage = "train";
+  o.train.masks = TrainMasks::kMvgsrSam;
+  o.train.train.iterations = 30000;
+  o.train.train.mv_prune = train::MvPrune::kRetain;
+  o.train.checkpoint_every = 2000;
+  o.train.snapshot_every = 1000;
+  o.train.log_every = 50;
+  o.mesh.model_stage = "train";
+  return o;
+}
+
+void scale_schedule(train::TrainOptions& t, int iterations) {
+  const train::TrainOptions d;  // the 30k defaults
+  const auto at = [&](int point) {
+    return std::max(1, static_cast<int>(static_cast<long long>(point) * iterations / d.iterations));
+  };
+  t.iterations = iterations;
+  t.normal_from_iteration = at(d.normal_from_iteration);
+  t.mv_from_iteration = at(d.mv_from_iteration);
+  t.densify_until = at(d.densify_until);
+  t.opacity_reset_every = at(d.opacity_reset_every);
+  t.mv_prune_from = at(d.mv_prune_from);
+  t.mv_prune_every = at(d.mv_prune_every);
+}
+
+Result<void> PipelineOptions::validate() const {
+  if (input.empty()) return fail(ErrorCode::kInvalidArgument, "no input given");
+  if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
+  if (coarse.stage == train.stage)
+    return fail(ErrorCode::kInvalidArgument, "coarse and final training need different stages");
+  return ok();
+}
+
+namespace {
+
+/// Options that decide a training stage's result (not its logging cadence).
+Json train_key(const TrainToolOptions& o) {
+  const auto& t = o.train;
+  return Json{
+      {"iterations", t.iterations},
+      {"seed", t.seed},
+      {"masks", static_cast<int>(o.masks)},
+      {"lr",
+       {t.lr_position_init, t.lr_position_final, t.lr_sh_dc, t.lr_sh_rest, t.lr_opacity,
+        t.lr_scaling, t.lr_rotation, t.lr_exposure}},
+      {"exposure", t.exposure},
+      {"loss",
+       {t.lambda_dssim, t.flatten_weight, t.normal_weight,
+        static_cast<double>(t.normal_from_iteration), t.mv_weight, t.mv_geometric_weight,
+        static_cast<double>(t.mv_from_iteration)}},
+      {"mv", {t.mv.patch_size, static_cast<int>(t.mv.max_samples)}},
+      {"mv_prune",
+       {static_cast<int>(t.mv_prune), t.mv_prune_views, t.mv_prune_opacity,
+        static_cast<double>(t.mv_prune_from), static_cast<double>(t.mv_prune_every)}},
+      {"densify", {t.densify_from, t.densify_until, t.densify_every, t.opacity_reset_every}},
+      {"densify_thresholds",
+       {t.densify.grad_threshold, t.densify.abs_grad_threshold, t.densify.percent_dense,
+        t.densify.min_opacity, static_cast<double>(t.densify.max_gaussians)}},
+      {"init",
+       {static_cast<double>(o.init.random_points), o.init.random_radius,
+        static_cast<double>(o.init.background_points), o.init.background_far}},
+      {"sh", {t.max_sh_degree, t.sh_increase_every}},
+      {"threads", t.threads}};  // results are deterministic per thread count
+}
+
+class Driver {
+ public:
+  Driver(const PipelineOptions& o, const ToolContext& ctx)
+      : o_(o), ctx_(ctx), run_(o.run_dir), record_path_(o.run_dir / "pipeline.json") {}
+
+  Result<PipelineSummary> run() {
+    const Stopwatch total;
+    MVGSR_TRY_VOID(load_record());
+    const bool have_scene = std::filesystem::exists(o_.input / "scene" / "scene.json");
+    std::string key;
+
+    // 1. Import (an input that is already a run dir is used as it is).
+    if (have_scene) {
+      if (std::filesystem::weakly_canonical(o_.input) !=
+          std::filesystem::weakly_canonical(o_.run_dir))
+        return fail(ErrorCode::kInvalidArgument,
+                    o_.input.string() +
+                        ": is a run directory; pass it as both input and --run-dir (or pass the "
+                        "dataset folder)");
+      key = "existing:" + std::to_string(std::filesystem::last_write_time(run_.scene().scene_json())
+                                             .time_since_epoch()
+                                             .count());
+      summary_.stages.push_back({"import", 0, true, "existing run dir"});
+    } else {
+      ImportOptions io = o_.import;
+      io.input = o_.input;
+      io.run_dir = o_.run_dir;
+      io.threads = o_.threads;
+      key = Json{{"input", std::filesystem::absolute(o_.input).string()},
+                 {"downscale", io.downscale},
+                 {"test_every", io.split.test_every},
+                 {"test_offset", io.split.test_offset}}
+                .dump();
+      MVGSR_TRY_VOID(stage("import", "scene", key, [&]() -> Result<std::string> {
+        const auto s = MVGSR_TRY(run_import(io, sub("mvgsr-import")));
+        return std::to_string(s.views) + " views " + std::to_string(s.width) + "x" +
+               std::to_string(s.height);
+      }));
+    }
+
+    // 2. Coarse training without masks.
+    const bool need_masks = o_.final_masks == PipelineMasks::kMvgsr;
+    if (need_masks) {
+      TrainToolOptions c = o_.coarse;
+      c.run_dir = o_.run_dir;
+      c.resume = true;
+      key = key + "|" + train_key(c).dump();
+      MVGSR_TRY_VOID(stage(c.stage, c.stage, key, [&]() -> Result<std::string> {
+        const auto s = MVGSR_TRY(run_train(c, sub("mvgsr-train")));
+        return std::to_string(s.gaussians) + " Gaussians";
+      }));
+      // 3. Distractor masks from the coarse model.
+      MaskToolOptions m = o_.masks;
+      m.run_dir = o_.run_dir;
+      m.model_stage = c.stage;
+      m.threads = o_.threads;
+      key = key + "|" +
+            Json{{"features", m.features.backend},
+                 {"weights", m.features.weights.string()},
+                 {"near", m.mv.near_threshold},
+                 {"votes", m.mv.min_votes},
+                 {"stride", m.mv.stride},
+                 {"segmenter", m.segmenter},
+                 {"refine", !m.no_refine},
+                 {"points",
+                  {m.refine.positive_points, m.refine.negative_points, m.refine.top_k,
+                   m.refine.min_votes}}}
+                .dump();
+      MVGSR_TRY_VOID(stage("masks", m.out_stage, key, [&]() -> Result<std::string> {
+        const auto s = MVGSR_TRY(run_mask(m, sub("mvgsr-mask")));
+        char note[160];
+        if (s.has_gt && s.pooled_sam.iou() && s.pooled_mv.iou())
+          std::snprintf(note, sizeof note, "IoU Mask_mv %.3f, Mask_sam %.3f (pooled)",
+                        *s.pooled_mv.iou(), *s.pooled_sam.iou());
+        else
+          std::snprintf(note, sizeof note, "%zu views", s.views.size());
+        return std::string(note);
+      }));
+    }
+
+    // 4. Final training with the masks, L_mv and MV-Prune.
+    TrainToolOptions t = o_.train;
+    t.run_dir = o_.run_dir;
+    t.resume = true;
+    t.masks = o_.final_masks == PipelineMasks::kMvgsr         ? TrainMasks::kMvgsrSam
+              : o_.final_masks == PipelineMasks::kGroundTruth ? TrainMasks::kDistractorGt
+                                                              : TrainMasks::kNone;
+    key = key + "|" + train_key(t).dump();
+    MVGSR_TRY_VOID(stage(t.stage, t.stage, key, [&]() -> Result<std::string> {
+      const auto s = MVGSR_TRY(run_train(t, sub("mvgsr-train")));
+      return std::to_string(s.gaussians) + " Gaussians";
+    }));
+    const std::string train_key_str = key;
+
+    // 5. Mesh.
+    MeshToolOptions me = o_.mesh;
+    me.run_dir = o_.run_dir;
+    me.model_stage = t.stage;
+    me.threads = o_.threads;
+    key = train_key_str + "|" +
+          Json{{"voxel", me.voxel},           {"trunc", me.sdf_trunc},
+               {"depth", me.depth_trunc},     {"alpha", me.min_alpha},
+               {"components", me.components}, {"object_masks", me.object_masks},
+               {"all", me.all_views}}
+              .dump();
+    MVGSR_TRY_VOID(stage("mesh", me.out_stage, key, [&]() -> Result<std::string> {
+      const auto s = MVGSR_TRY(run_mesh(me, sub("mvgsr-mesh")));
+      return std::to_string(s.faces) + " faces";
+    }));
+
+    // 6. Test renders and image metrics (cheap: always rerun), geometry when a GT mesh exists.
+    {
+      const Stopwatch sw;
+      RenderToolOptions ro;
+      ro.run_dir = o_.run_dir;
+      ro.model_stage = t.stage;
+      ro.threads = o_.threads;
+      MVGSR_TRY_VOID(run_render(ro, sub("mvgsr-render")));
+      EvalImagesOptions eo;
+      eo.run_dir = o_.run_dir;
+      eo.model_stage = t.stage;
+      eo.threads = o_.threads;
+      const auto e = MVGSR_TRY(run_eval_images(eo, sub("mvgsr-eval")));
+      summary_.test_psnr = e.mean_psnr;
+      summary_.test_ssim = e.mean_ssim;
+      char note[160];
+      std::snprintf(note, sizeof note, "test PSNR %.2f dB, SSIM %.4f", e.mean_psnr, e.mean_ssim);
+      std::string n = note;
+      if (std::filesystem::exists(run_.scene().gt_mesh_ply())) {
+        EvalGeometryOptions go;
+        go.run_dir = o_.run_dir;
+        go.mesh = run_.stage_dir(me.out_stage) / "mesh.ply";
+        go.threads = o_.threads;
+        const auto g = MVGSR_TRY(run_eval_geometry(go, sub("mvgsr-eval")));
+        std::snprintf(note, sizeof note, "; Chamfer %.5f, F1 %.3f", g.chamfer, g.f1);
+        n += note;
+      }
+      summary_.stages.push_back({"eval", sw.seconds(), false, n});
+    }
+
+    // 7. Report (optional: a missing web bundle only warns).
+    if (o_.report) {
+      const Stopwatch sw;
+      ReportOptions rep;
+      rep.run_dir = o_.run_dir;
+      rep.web_dirs = o_.web_dirs;
+      auto r = run_report(rep, sub("mvgsr-report"));
+      if (r) {
+        summary_.report = r->html;
+        summary_.stages.push_back({"report", sw.seconds(), false, r->html.string()});
+      } else {
+        log::warn("{}: no report: {}", ctx_.tool, r.error().what());
+        summary_.stages.push_back({"report", sw.seconds(), false, "not written (see warning)"});
+      }
+    }
+    summary_.seconds = total.seconds();
+    return summary_;
+  }
+
+ private:
+  ToolContext sub(const char* tool) const {
+    ToolContext c = ctx_;
+    c.tool = tool;
+    return c;
+  }
+
+  Result<void> load_record() {
+    if (!std::filesystem::exists(record_path_)) return ok();
+    const auto text = MVGSR_TRY(read_file_text(record_path_));
+    record_ = Json::parse(text, nullptr, false);
+    if (record_.is_discarded() || !record_.is_object())
+      return fail(ErrorCode::kParse, record_path_.string() + ": not a JSON object");
+    return ok();
+  }
+
+  Result<void> save_record() { return write_file_atomic(record_path_, record_.dump(2) + "\n"); }
+
+  /// Runs `body` unless the stage finished before with the same key (its manifest present).
+  template <typename Body>
+  Result<void> stage(const std::string& name, const std::string& folder, const std::string& key,
+                     Body&& body) {
+    const bool finished = read_manifest(run_, folder).has_value();
+    if (finished && record_.contains(name) && record_[name].value("key", "") == key) {
+      summary_.stages.push_back(
+          {name, record_[name].value("seconds", 0.0), true, record_[name].value("note", "")});
+      log::info("{}: {} is up to date (skipped)", ctx_.tool, name);
+      return ok();
+    }
+    if (record_.contains(name) && record_[name].value("key", "") != key) {
+      // Options changed: checkpoints of the old run must not be resumed.
+      std::error_code ec;
+      std::filesystem::remove_all(run_.stage_dir(folder) / "checkpoints", ec);
+    }
+    record_[name] = Json{{"key", key}, {"finished", false}};
+    MVGSR_TRY_VOID(save_record());
+    log::info("{}: stage {}", ctx_.tool, name);
+    const Stopwatch sw;
+    const std::string note = MVGSR_TRY_CTX(body(), "stage " + name);
+    const double s = sw.seconds();
+    record_[name] = Json{{"key", key}, {"finished", true}, {"seconds", s}, {"note", note}};
+    MVGSR_TRY_VOID(save_record());
+    summary_.stages.push_back({name, s, false, note});
+    return ok();
+  }
+
+  const PipelineOptions& o_;
+  const ToolContext& ctx_;
+  RunDir run_;
+  std::filesystem::path record_path_;
+  Json record_ = Json::object();
+  PipelineSummary summary_;
+};
+
+}  // namespace
+
+Result<PipelineSummary> run_pipeline(const PipelineOptions& options, const ToolContext& ctx) {
+  MVGSR_TRY_VOID(options.validate());
+  return remove_new_dir_on_failure(options.run_dir, [&]() -> Result<PipelineSummary> {
+    if (!std::filesystem::exists(options.input))
+      return fail(ErrorCode::kNotFound, options.input.string() + ": no such dataset or run dir");
+    MVGSR_TRY_VOID(ensure_dir(options.run_dir));
+    Driver d(options, ctx);
+    return d.run();
+  });
+}
+
+std::string format_timings(const PipelineSummary& s) {
+  // The paper's runtime table (RTX 4090, DTU scan24): coarse 123 s, render 20 s, features 42 s,
+  // Mask_mv 92 s, Mask_sam 90 s, 30k training 2029 s, total 39.9 min.
+  const auto paper = [](const std::string& stage) -> std::string {
+    if (stage == "coarse") return "123 s";
+    if (stage == "masks") return "244 s (render+features+mv+sam)";
+    if (stage == "train") return "2029 s";
+    return "";
+  };
+  std::string out = "stage        seconds  status    paper (RTX 4090, scan24)  note\n";
+  char line[512];
+  for (const auto& st : s.stages) {
+    std::snprintf(line, sizeof line, "%-12s %7.1f  %-8s  %-24s  %s\n", st.stage.c_str(), st.seconds,
+                  st.skipped ? "skipped" : "ran", paper(st.stage).c_str(), st.note.c_str());
+    out += line;
+  }
+  std::snprintf(line, sizeof line, "%-12s %7.1f  %-8s  %-24s\n", "total", s.seconds, "",
+                "2394 s (39.9 min)");
+  out += line;
+  return out;
+}
+
+}  // namespace mvgsr::tools

@@ -1,0 +1,455 @@
+// mvgsr-mask: the Mask_mv vote on an analytic textured-plane scene (a pasted square is found, a
+// pixel flagged by one neighbour is not, pixels hidden in a neighbour do not vote), the GrabCut
+// refinement on a blurry prior, and the stage end to end on a robustified sample scene.
+#include <doctest/doctest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+
+#include "mvgsr/core/fs.h"
+#include "mvgsr/core/random.h"
+#include "mvgsr/io/image_io.h"
+#include "mvgsr/tools/distractor_masks.h"
+#include "mvgsr/tools/import.h"
+#include "mvgsr/tools/mask_tool.h"
+#include "mvgsr/tools/robustify.h"
+#include "mvgsr/tools/train_tool.h"
+#include "mvgsr/train/multiview.h"
+#include "test_util.h"
+
+using namespace mvgsr;
+namespace fs = std::filesystem;
+
+namespace {
+
+const tools::ToolContext kQuiet{.tool = "test", .progress_style = ProgressOptions::Style::kSilent};
+
+/// A weight-free stand-in for libs/features in these tests: per 2×2 cell, the mean colour embedded
+/// by Gaussian kernels around the 8 corners of the RGB cube (σ = 0.35), L2-normalised. Similar
+/// colours give cosines near 1, colours from different corners near 0.
+class ColourExtractor final : public features::FeatureExtractor {
+ public:
+  [[nodiscard]] std::string name() const override { return "test-colour"; }
+  Result<features::FeatureMap> extract(const ImageF& rgb) override {
+    constexpr int kCell = 2;
+    features::FeatureMap f;
+    f.width = rgb.width() / kCell;
+    f.height = rgb.height() / kCell;
+    f.channels = 8;
+    f.stride_x = f.stride_y = kCell;
+    f.data.assign(static_cast<std::size_t>(f.width) * f.height * f.channels, 0.f);
+    for (int cy = 0; cy < f.height; ++cy)
+      for (int cx = 0; cx < f.width; ++cx) {
+        float mean[3] = {0, 0, 0};
+        for (int y = cy * kCell; y < (cy + 1) * kCell; ++y)
+          for (int x = cx * kCell; x < (cx + 1) * kCell; ++x)
+            for (int c = 0; c < 3; ++c) mean[c] += rgb.at(x, y, c) / (kCell * kCell);
+        float* out = f.data.data() + (static_cast<std::size_t>(cy) * f.width + cx) * 8;
+        double norm = 0;
+        for (int k = 0; k < 8; ++k) {
+          double d2 = 0;
+          for (int c = 0; c < 3; ++c) {
+            const double corner = (k >> c) & 1;
+            d2 += (mean[c] - corner) * (mean[c] - corner);
+          }
+          out[k] = static_cast<float>(std::exp(-d2 / (0.35 * 0.35)));
+          norm += out[k] * out[k];
+        }
+        for (int k = 0; k < 8; ++k) out[k] = static_cast<float>(out[k] / std::sqrt(norm));
+      }
+    return f;
+  }
+};
+
+/// Texture of the plane z = 0 (reds, magentas and blues; never green).
+Eigen::Vector3f plane_texture(double X, double Y) {
+  return {static_cast<float>(0.75 + 0.2 * std::sin(6 * X)),
+          static_cast<float>(0.25 + 0.15 * std::sin(5 * Y)),
+          static_cast<float>(0.6 + 0.3 * std::cos(4 * X + 3 * Y))};
+}
+const Eigen::Vector3f kGreen(0.1f, 0.9f, 0.1f);
+
+/// An analytic "render" of the textured plane z = 0: what the rasterizer gives for a perfectly
+/// flat, opaque model (N = camera-space normal facing the camera, D = plane distance, planar
+/// depth, alpha 1), and the plane point of every pixel.
+struct PlaneView {
+  Camera camera;
+  splat::ForwardOutput render;
+  std::vector<Vec3> points;  ///< world point per pixel
+};
+
+PlaneView render_plane(const Vec3& eye) {
+  constexpr int kW = 80, kH = 60;
+  PlaneView v;
+  v.camera = {{kW, kH, 70, 70, kW / 2.0, kH / 2.0}, look_at(eye, Vec3(0, 0, 0), Vec3(0, 1, 0))};
+  auto& r = v.render;
+  r.rgb = ImageF(kW, kH, 3);
+  r.alpha = ImageF(kW, kH, 1, 1.f);
+  r.normal = ImageF(kW, kH, 3);
+  r.distance = ImageF(kW, kH, 1);
+  r.depth = ImageF(kW, kH, 1);
+  v.points.resize(static_cast<std::size_t>(kW) * kH);
+  const Vec3 c = v.camera.center_in_world();
+  Vec3 n = v.camera.cam_from_world.R * Vec3(0, 0, 1);
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x) {
+      const Vec3 dir = v.camera.ray_in_world(x + 0.5, y + 0.5);  // camera z = 1
+      const double t = -c.z() / dir.z();
+      const Vec3 X = c + t * dir;
+      const Vec3 p_cam = v.camera.cam_from_world * X;
+      const Vec3 nc = n.dot(p_cam) < 0 ? n : Vec3(-n);
+      for (int k = 0; k < 3; ++k) r.normal.at(x, y, k) = static_cast<float>(nc[k]);
+      r.distance.at(x, y) = static_cast<float>(-nc.dot(p_cam));
+      r.depth.at(x, y) = static_cast<float>(p_cam.z());
+      const auto col = plane_texture(X.x(), X.y());
+      for (int k = 0; k < 3; ++k) r.rgb.at(x, y, k) = col[k];
+      v.points[static_cast<std::size_t>(y) * kW + x] = X;
+    }
+  return v;
+}
+
+void paint(ImageF& img, int x0, int y0, int x1, int y1, const Eigen::Vector3f& colour) {
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; ++x)
+      for (int c = 0; c < 3; ++c) img.at(x, y, c) = colour[c];
+}
+
+ImageU8 box_mask(int w, int h, int x0, int y0, int x1, int y1) {
+  ImageU8 m(w, h, 1);
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; ++x) m.at(x, y) = 255;
+  return m;
+}
+
+/// A reference view above the plane and four neighbours around it.
+struct PlaneScene {
+  PlaneView ref;
+  std::vector<PlaneView> nbs;
+  ImageF photo;  ///< the reference "photo" (with whatever the test pastes)
+  PlaneScene() : ref(render_plane({0, 0, 2})) {
+    for (const Vec3& eye :
+         {Vec3(0.45, 0, 2), Vec3(-0.45, 0, 2), Vec3(0, 0.45, 2), Vec3(0, -0.45, 2)})
+      nbs.push_back(render_plane(eye));
+    photo = ref.render.rgb;
+  }
+  /// Pixels of neighbour k whose plane point lies in the world box [x0, x1] × [y0, y1].
+  template <typename Fn>
+  void for_world_box(std::size_t k, double x0, double y0, double x1, double y1, Fn&& fn) {
+    PlaneView& v = nbs[k];
+    for (int y = 0; y < v.camera.intrinsics.height; ++y)
+      for (int x = 0; x < v.camera.intrinsics.width; ++x) {
+        const Vec3& X = v.points[static_cast<std::size_t>(y) * v.camera.intrinsics.width + x];
+        if (X.x() >= x0 && X.x() <= x1 && X.y() >= y0 && X.y() <= y1) fn(v, x, y);
+      }
+  }
+  tools::MaskMvResult run(const tools::MaskMvOptions& o = {}) {
+    ColourExtractor ex;
+    const auto f_ref = ex.extract(photo).value();
+    std::vector<features::FeatureMap> f_nb;
+    for (const auto& v : nbs) f_nb.push_back(ex.extract(v.render.rgb).value());
+    std::vector<tools::MaskNeighbour> list;
+    for (std::size_t k = 0; k < nbs.size(); ++k)
+      list.push_back({nbs[k].camera, f_nb[k], nbs[k].render.depth});
+    auto r = tools::multiview_mask({ref.camera, f_ref, ref.render}, list, o);
+    REQUIRE_MESSAGE(r, (r ? "" : r.error().what()));
+    return std::move(*r);
+  }
+  /// World box seen by reference pixels [x0, x1) × [y0, y1).
+  void world_box_of(int x0, int y0, int x1, int y1, double box[4]) const {
+    box[0] = box[1] = 1e9;
+    box[2] = box[3] = -1e9;
+    for (int y = y0; y < y1; ++y)
+      for (int x = x0; x < x1; ++x) {
+        const Vec3& X = ref.points[static_cast<std::size_t>(y) * 80 + x];
+        box[0] = std::min(box[0], X.x()), box[1] = std::min(box[1], X.y());
+        box[2] = std::max(box[2], X.x()), box[3] = std::max(box[3], X.y());
+      }
+  }
+};
+
+std::size_t count_in(const ImageU8& m, int x0, int y0, int x1, int y1, int value = -1) {
+  std::size_t n = 0;
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; ++x) n += value < 0 ? (m.at(x, y) != 0) : (m.at(x, y) == value);
+  return n;
+}
+
+}  // namespace
+
+TEST_CASE("tools/mask: the plane homography of a rendered pixel lands where its depth projects") {
+  const PlaneScene s;
+  const auto& r = s.ref.render;
+  for (const auto& nb : s.nbs)
+    for (const auto& [x, y] :
+         std::initializer_list<std::pair<int, int>>{{3, 4}, {40, 30}, {75, 55}}) {
+      const Vec3 N(r.normal.at(x, y, 0), r.normal.at(x, y, 1), r.normal.at(x, y, 2));
+      const Vec3 q = train::plane_homography(s.ref.camera, nb.camera, N, r.distance.at(x, y)) *
+                     Vec3(x + 0.5, y + 0.5, 1);
+      const Vec3 p = nb.camera.project(s.ref.points[static_cast<std::size_t>(y) * 80 + x]);
+      CHECK(q.x() / q.z() == doctest::Approx(p.x()).epsilon(1e-6));
+      CHECK(q.y() / q.z() == doctest::Approx(p.y()).epsilon(1e-6));
+    }
+  // The public reprojection check: a consistent plane reprojects with ~0 error everywhere visible.
+  const auto e =
+      train::reprojection_error_map(s.ref.camera, r.depth, s.nbs[0].camera, s.nbs[0].render.depth)
+          .value();
+  std::size_t valid = 0;
+  float worst = 0;
+  for (const float v : e.data())
+    if (v >= 0) ++valid, worst = std::max(worst, v);
+  CHECK(valid > e.pixel_count() / 2);
+  CHECK(worst < 1e-3f);
+}
+
+TEST_CASE("tools/mask: Mask_mv covers a square pasted into the reference photo") {
+  PlaneScene s;
+  paint(s.photo, 44, 22, 60, 38, kGreen);
+  const auto gt = box_mask(80, 60, 44, 22, 60, 38);
+  const auto r = s.run();
+  const auto score = tools::score_mask(r.mask, gt);
+  MESSAGE("Mask_mv: " << score.predicted << " px, IoU " << score.iou().value_or(0) << ", precision "
+                      << score.precision().value_or(0) << ", recall " << score.recall().value_or(0)
+                      << "; surface " << r.surface << " / " << r.evaluated);
+  CHECK(r.surface == r.evaluated);
+  CHECK(score.iou().value_or(0) > 0.7);
+  CHECK(score.precision().value_or(0) > 0.9);
+  // The square is visible in all four neighbours near the centre, so each flags it there.
+  CHECK(r.visible.at(52, 30) == 4);
+  CHECK(r.votes.at(52, 30) == 4);
+  CHECK(r.votes.at(10, 10) == 0);
+
+  // A stride grid gives nearly the same mask at a quarter of the evaluations.
+  const auto strided = s.run({.stride = 2});
+  CHECK(strided.evaluated == r.evaluated / 4);
+  CHECK(tools::score_mask(strided.mask, gt).iou().value_or(0) > 0.7);
+  // Without the paper's two-neighbour rule nothing changes here; with five required it can never
+  // fire (only four neighbours).
+  CHECK(tools::score_mask(s.run({.min_votes = 5}).mask, gt).predicted == 0);
+}
+
+TEST_CASE("tools/mask: a pixel flagged by only one neighbour is not a distractor") {
+  PlaneScene s;
+  // Neighbour 0's render shows something green on the plane area seen by reference pixels
+  // [30, 46) x [8, 22); the reference photo itself is clean there.
+  double box[4];
+  s.world_box_of(30, 8, 46, 22, box);
+  s.for_world_box(0, box[0], box[1], box[2], box[3], [](PlaneView& v, int x, int y) {
+    for (int c = 0; c < 3; ++c) v.render.rgb.at(x, y, c) = kGreen[c];
+  });
+  const auto r = s.run();
+  const std::size_t inner = 12 * 10;  // [32, 44) x [10, 20): away from the feature blur
+  CHECK(count_in(r.votes, 32, 10, 44, 20, 1) == inner);
+  CHECK(count_in(r.mask, 30, 8, 46, 22) == 0);
+  // With one vote enough (not the paper's rule) the same pixels would be distractors.
+  CHECK(count_in(s.run({.min_votes = 1}).mask, 32, 10, 44, 20) == inner);
+}
+
+TEST_CASE("tools/mask: pixels hidden in a neighbour do not vote there") {
+  PlaneScene s;
+  // An occluder in front of the plane in neighbours 1 and 2 (half the depth, green), over the
+  // plane area of reference pixels [30, 46) x [36, 50). Without the visibility test both would
+  // flag those pixels, which would make them distractors.
+  double box[4];
+  s.world_box_of(30, 36, 46, 50, box);
+  for (const std::size_t k : {std::size_t{1}, std::size_t{2}})
+    s.for_world_box(k, box[0], box[1], box[2], box[3], [](PlaneView& v, int x, int y) {
+      v.render.depth.at(x, y) *= 0.5f;
+      for (int c = 0; c < 3; ++c) v.render.rgb.at(x, y, c) = kGreen[c];
+    });
+  for (const auto vis : {tools::Visibility::kReprojection, tools::Visibility::kDepth}) {
+    CAPTURE(static_cast<int>(vis));
+    const auto r = s.run({.visibility = vis});
+    CHECK(count_in(r.mask, 32, 38, 44, 48) == 0);
+    CHECK(count_in(r.votes, 32, 38, 44, 48, 0) == 12 * 10);
+    // At the occluder's rim the depth test (nearest depth pixel) may accept pixels whose
+    // feature samples are blurred with the occluder's; the reprojection test's bilinear depth
+    // taps reject them.
+    if (vis == tools::Visibility::kReprojection) CHECK(count_in(r.mask, 30, 36, 46, 50) == 0);
+    CHECK(r.visible.at(38, 43) == 2);  // neighbours 1 and 2 do not see the plane there
+    CHECK(r.visible.at(60, 10) == 4);
+  }
+  // A visibility test that accepts everything lets the occluder vote twice.
+  const auto blind = s.run({.max_reprojection_error_px = 1e9});
+  CHECK(count_in(blind.mask, 32, 38, 44, 48) == 12 * 10);
+}
+
+TEST_CASE("tools/mask: GrabCut refinement snaps a blurry prior to the object's boundary") {
+  constexpr int kW = 96, kH = 72;
+  Rng rng(3);
+  ImageF img(kW, kH, 3);
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x) {
+      const float g = static_cast<float>(0.1 * rng.uniform());
+      img.at(x, y, 0) = 0.3f + g, img.at(x, y, 1) = 0.45f + g, img.at(x, y, 2) = 0.6f + g;
+    }
+  // The object: an orange rectangle with a notch.
+  ImageU8 gt = box_mask(kW, kH, 30, 20, 66, 52);
+  for (int y = 20; y < 32; ++y)
+    for (int x = 44; x < 52; ++x) gt.at(x, y) = 0;
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x)
+      if (gt.at(x, y)) {
+        const float g = static_cast<float>(0.08 * rng.uniform());
+        img.at(x, y, 0) = 0.9f - g, img.at(x, y, 1) = 0.55f - g, img.at(x, y, 2) = 0.1f + g;
+      }
+  // A blurry, shifted prior: the blurred mask thresholded low, moved by (3, -2) px.
+  cv::Mat m(kH, kW, CV_32F), blurred;
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x) m.at<float>(y, x) = gt.at(x, y) ? 1.f : 0.f;
+  cv::GaussianBlur(m, blurred, cv::Size(0, 0), 4.0);
+  ImageU8 prior(kW, kH, 1);
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x) {
+      const int sx = x - 3, sy = y + 2;
+      if (sx >= 0 && sy < kH && blurred.at<float>(sy, sx) > 0.3f) prior.at(x, y) = 255;
+    }
+  const double prior_iou = tools::score_mask(prior, gt).iou().value();
+  auto seg = tools::make_grabcut_segmenter().value();
+  const auto r = tools::refine_mask(img, prior, *seg, {.seed = 1});
+  REQUIRE_MESSAGE(r, (r ? "" : r.error().what()));
+  const double refined_iou = tools::score_mask(r->mask, gt).iou().value();
+  MESSAGE("IoU prior " << prior_iou << " -> refined " << refined_iou << " (" << r->components
+                       << " components, " << r->refined << " refined)");
+  CHECK(r->components == 1);
+  CHECK(r->refined == 1);
+  CHECK(refined_iou > prior_iou + 0.1);
+  CHECK(refined_iou > 0.9);
+  // Deterministic: GrabCut's k-means is seeded from the prompt, not OpenCV's running thread RNG.
+  CHECK(tools::refine_mask(img, prior, *seg, {.seed = 1}).value().mask == r->mask);
+
+  // Specks below min_component_px are dropped; an empty mask stays empty.
+  ImageU8 speck(kW, kH, 1);
+  speck.at(5, 5) = 255;
+  const auto d = tools::refine_mask(img, speck, *seg).value();
+  CHECK(d.dropped == 1);
+  CHECK(tools::score_mask(d.mask, d.mask).predicted == 0);
+  CHECK(tools::refine_mask(img, ImageU8(kW, kH, 1), *seg).value().components == 0);
+  // Bad options are refused.
+  CHECK_FALSE(tools::refine_mask(img, prior, *seg, {.top_k = 2, .min_votes = 3}));
+  CHECK_FALSE(tools::make_segmenter("nope"));
+  CHECK(tools::make_segmenter("sam").error().code() == ErrorCode::kUnsupported);
+}
+
+namespace {
+
+/// The sample scene at 64x48, robustified at rate 1.0, with a briefly trained coarse model (once
+/// per test process).
+const fs::path& robust_run() {
+  static const test::ScratchDir scratch("mask_sample-" + std::to_string(::getpid()));
+  static const fs::path dir = [] {
+    tools::ImportOptions io;
+    io.input = test::source_dir() / "data" / "sample";
+    io.run_dir = scratch.path() / "clean";
+    io.downscale = 4;
+    REQUIRE(tools::run_import(io, kQuiet));
+    const fs::path d = scratch.path() / "run";
+    REQUIRE(tools::run_robustify(
+        {.input_run = io.run_dir, .output_run = d, .rate = 1.0, .seed = 1, .threads = 2}, kQuiet));
+    tools::TrainToolOptions to;
+    to.run_dir = d;
+    to.stage = "coarse";
+    to.masks = tools::TrainMasks::kNone;
+    to.train.iterations = 300;
+    to.train.densify_from = 30;
+    to.train.densify_every = 30;
+    to.train.densify_until = 300;
+    to.train.opacity_reset_every = 1000000;
+    to.train.normal_from_iteration = 150;
+    to.train.sh_increase_every = 60;
+    to.train.threads = 2;
+    to.snapshot_every = 0;
+    to.checkpoint_every = 0;
+    const auto t = tools::run_train(to, kQuiet);
+    REQUIRE_MESSAGE(t, (t ? "" : t.error().what()));
+    return d;
+  }();
+  return dir;
+}
+
+std::string bin(const char* tool) {
+  return (test::bin_dir() / tool).string();
+}
+
+}  // namespace
+
+TEST_CASE("tools/mask: the stage end to end on a robustified sample scene") {
+  const fs::path run = robust_run();
+  ColourExtractor ex;
+  auto seg = tools::make_grabcut_segmenter().value();
+  tools::MaskToolOptions o{.run_dir = run, .threads = 2};
+  const auto s = tools::run_mask(o, kQuiet, ex, *seg);
+  REQUIRE_MESSAGE(s, (s ? "" : s.error().what()));
+  MESSAGE("\n"
+          << tools::format_mask_table(*s) << "render " << s->render_s << " s, features "
+          << s->features_s << " s, Mask_mv " << s->mv_s << " s, Mask_sam " << s->sam_s
+          << " s, total " << s->seconds << " s");
+  const auto scene = tools::load_scene(RunDir(run)).value();
+  const auto train_idx = scene.indices(Split::kTrain);
+  REQUIRE(s->views.size() == train_idx.size());
+  CHECK(s->has_gt);
+  for (const auto idx : train_idx) {
+    const auto& name = scene.view(idx).name;
+    for (const char* sub : {"mv", "sam"}) {
+      const auto m = read_mask(run / "masks" / sub / (name + ".png"));
+      REQUIRE_MESSAGE(m, name);
+      CHECK(m->width() == 64);
+      CHECK(m->height() == 48);
+    }
+    CHECK(read_image(run / "masks" / "overlay" / (name + ".png")));
+  }
+  const auto metrics = read_json(run / "masks" / "metrics.json").value();
+  CHECK(metrics["has_gt"].get<bool>());
+  CHECK(metrics["views"].size() == train_idx.size());
+  CHECK(metrics["pooled"]["mv"]["iou"].get<double>() ==
+        doctest::Approx(s->pooled_mv.iou().value()));
+  CHECK(metrics["mean"]["sam"].contains("recall"));
+  const auto manifest = read_manifest(RunDir(run), "masks").value();
+  CHECK(manifest.stage == "masks");
+  CHECK(manifest.options["mv"]["near_threshold"].get<double>() == 0.5);
+  CHECK(manifest.summary["views"].get<std::size_t>() == train_idx.size());
+  CHECK(read_file_text(run / "progress.jsonl").value().find("\"stage\":\"masks\"") !=
+        std::string::npos);
+  // Loose quality floor for a 300-iteration model at 64x48 with colour features: the masks find
+  // a good part of the distractors and are mostly right where they fire.
+  CHECK(s->pooled_mv.recall().value_or(0) > 0.3);
+  CHECK(s->pooled_mv.precision().value_or(0) > 0.5);
+  CHECK(s->pooled_sam.iou().value_or(0) > 0.3);
+
+  // The real binary with the builtin features, when both are built.
+  if (fs::exists(bin("mvgsr-mask"))) {
+    const int rc = test::run_command(bin("mvgsr-mask") + " " + run.string() +
+                                     " --stage masks_cli --features builtin -q -j 2");
+    CHECK(rc == 0);
+    CHECK(fs::exists(run / "masks_cli" / "metrics.json"));
+    CHECK(fs::exists(run / "masks_cli" / "manifest.json"));
+  } else {
+    MESSAGE("mvgsr-mask not built: the CLI part is skipped");
+  }
+}
+
+TEST_CASE("tools/mask: a missing model fails naming the file and leaves no masks folder") {
+  test::ScratchDir dir("mask_bad");
+  tools::ImportOptions io;
+  io.input = test::source_dir() / "data" / "sample";
+  io.run_dir = dir / "run";
+  io.downscale = 8;
+  REQUIRE(tools::run_import(io, kQuiet));
+  ColourExtractor ex;
+  auto seg = tools::make_grabcut_segmenter().value();
+  const auto r = tools::run_mask({.run_dir = dir / "run"}, kQuiet, ex, *seg);
+  REQUIRE_FALSE(r);
+  CHECK(r.error().code() == ErrorCode::kNotFound);
+  CHECK(r.error().what().find("coarse/point_cloud.ply") != std::string::npos);
+  CHECK_FALSE(fs::exists(dir / "run" / "masks"));
+  const auto bad =
+      tools::run_mask({.run_dir = dir / "run", .mv = {.near_threshold = 0}}, kQuiet, ex, *seg);
+  CHECK(bad.error().code() == ErrorCode::kInvalidArgument);
+  if (fs::exists(bin("mvgsr-mask"))) {
+    const std::string log = (dir / "log.txt").string();
+    CHECK(test::run_command(bin("mvgsr-mask") + " " + (dir / "run").string() + " -q 2> " + log) ==
+          1);
+    CHECK(read_file_text(log).value().find("point_cloud.ply") != std::string::npos);
+    CHECK_FALSE(fs::exists(dir / "run" / "masks"));
+  }
+}

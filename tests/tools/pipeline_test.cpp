@@ -1,0 +1,69 @@
+// `mvgsr run` end to end on the sample at 64x48 with distractors: every stage runs through the real
+// binary, a second run skips every finished stage, a changed option reruns that stage and what
+// depends on it, and a bad input fails without leaving a run dir.
+#include <doctest/doctest.h>
+#include <unistd.h>
+
+#include "mvgsr/core/fs.h"
+#include "mvgsr/core/json.h"
+#include "mvgsr/tools/import.h"
+#include "mvgsr/tools/robustify.h"
+#include "test_util.h"
+
+using namespace mvgsr;
+namespace fs = std::filesystem;
+
+namespace {
+
+const tools::ToolContext kQuiet{.tool = "test", .progress_style = ProgressOptions::Style::kSilent};
+
+Json stage_record(const fs::path& run, const std::string& stage) {
+  const Json j = Json::parse(read_file_text(run / "pipeline.json").value());
+  return j.at(stage);
+}
+
+}  // namespace
+
+TEST_CASE("tools/pipeline: mvgsr run chains every stage, resumes and reruns what changed") {
+  test::ScratchDir dir("pipeline-" + std::to_string(::getpid()));
+  tools::ImportOptions io;
+  io.input = test::source_dir() / "data" / "sample";
+  io.run_dir = dir / "clean";
+  io.downscale = 4;
+  REQUIRE(tools::run_import(io, kQuiet));
+  tools::RobustifyOptions ro;
+  ro.input_run = dir / "clean";
+  ro.output_run = dir / "run";
+  ro.rate = 1.0;
+  ro.seed = 1;
+  REQUIRE(tools::run_robustify(ro, kQuiet));
+  const std::string run = (dir / "run").string();
+  const std::string cmd = (test::bin_dir() / "mvgsr").string() + " run " + run +
+                          " -q --progress none --coarse-iterations 60 -n 80 --voxel 0.02 "
+                          "--no-report -j 2";
+  REQUIRE(test::run_command(cmd) == 0);
+  for (const char* f : {"coarse/point_cloud.ply", "masks/manifest.json", "train/point_cloud.ply",
+                        "mesh/mesh.ply", "eval/images.json", "pipeline.json"})
+    CHECK_MESSAGE(fs::exists(dir / "run" / f), f);
+  const double coarse_s = stage_record(dir / "run", "coarse").at("seconds").get<double>();
+  const auto masks_mtime = fs::last_write_time(dir / "run" / "masks" / "manifest.json");
+
+  // Unchanged: nothing is recomputed.
+  REQUIRE(test::run_command(cmd) == 0);
+  CHECK(stage_record(dir / "run", "coarse").at("seconds").get<double>() == coarse_s);
+  CHECK(fs::last_write_time(dir / "run" / "masks" / "manifest.json") == masks_mtime);
+
+  // A final-training option changed: coarse and masks are kept, train and mesh rerun.
+  const auto train_mtime = fs::last_write_time(dir / "run" / "train" / "manifest.json");
+  REQUIRE(test::run_command(cmd + " --loss.mv 0.1") == 0);
+  CHECK(fs::last_write_time(dir / "run" / "masks" / "manifest.json") == masks_mtime);
+  CHECK(fs::last_write_time(dir / "run" / "train" / "manifest.json") != train_mtime);
+
+  // Bad input: the message names it, and no run dir is created.
+  const fs::path missing = dir / "no_such_dataset";
+  CHECK(test::run_command((test::bin_dir() / "mvgsr").string() + " run " + missing.string() +
+                          " -o " + (dir / "bad_run").string() + " -q 2> " +
+                          (dir / "err.txt").string()) != 0);
+  CHECK(read_file_text(dir / "err.txt").value().find("no_such_dataset") != std::string::npos);
+  CHECK_FALSE(fs::exists(dir / "bad_run"));
+}
