@@ -15,12 +15,7 @@
 namespace mvgsr::tools {
 
 Result<void> MaskToolOptions::validate() const {
-  if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
-  if (out_stage.empty() || out_stage == "scene")
-    return fail(ErrorCode::kInvalidArgument, "--stage must not be empty or 'scene'");
-  if (model.empty() && out_stage == model_stage)
-    return fail(ErrorCode::kInvalidArgument,
-                "--stage must differ from --model-stage (the masks would replace the model)");
+  MVGSR_TRY_VOID(validate_stage_folders(run_dir, out_stage, model_stage, model, "the masks"));
   if (threads < 0) return fail(ErrorCode::kInvalidArgument, "--threads must be >= 0");
   MVGSR_TRY_VOID_CTX(features.validate(), "feature options");
   MVGSR_TRY_VOID_CTX(mv.validate(), "Mask_mv options");
@@ -86,17 +81,16 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
   const Stopwatch timer;
   const RunDir run(o.run_dir);
   const Scene scene = MVGSR_TRY(load_scene(run));
-  const fs::path model_path =
-      o.model.empty() ? run.stage_dir(o.model_stage) / "point_cloud.ply" : o.model;
+  const fs::path model_file = model_path(run, o.model, o.model_stage);
   std::error_code ec;
-  if (!fs::exists(model_path, ec))
-    return fail(ErrorCode::kNotFound, model_path.string() +
+  if (!fs::exists(model_file, ec))
+    return fail(ErrorCode::kNotFound, model_file.string() +
                                           ": no coarse model (train one first: mvgsr-train " +
                                           o.run_dir.string() + " --stage " + o.model_stage +
                                           " --masks none --iterations 7000, or pass "
                                           "--model)");
   const GaussianSet model =
-      MVGSR_TRY_CTX(read_gaussian_ply(model_path), "reading the coarse model");
+      MVGSR_TRY_CTX(read_gaussian_ply(model_file), "reading the coarse model");
   const auto train_idx = scene.indices(Split::kTrain);
   if (train_idx.empty())
     return fail(ErrorCode::kInvalidArgument,
@@ -114,7 +108,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
       "{}: {} training views, {} Gaussians from {}; features {}, delta_near {} ({}), min votes "
       "{}, visibility {} {}, stride {}; refinement {} ({} positive / {} negative points, top {}, "
       ">= {} votes)",
-      ctx.tool, n_views, model.size(), model_path.string(), sum.feature_backend,
+      ctx.tool, n_views, model.size(), model_file.string(), sum.feature_backend,
       mv_options.near_threshold, mv_options.absolute_cosine ? "|cos|" : "cos", mv_options.min_votes,
       mv_options.visibility == Visibility::kReprojection ? "reprojection <=" : "depth <=",
       mv_options.visibility == Visibility::kReprojection ? mv_options.max_reprojection_error_px
@@ -264,7 +258,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         ctx.tool, mv_options.min_alpha,
         100.0 * static_cast<double>(surface) * mv_options.stride * mv_options.stride /
             static_cast<double>(pixels),
-        model_path.string());
+        model_file.string());
   sum.has_gt = !mv_scores.empty();
   sum.mean_mv = mean_of(mv_scores);
   sum.mean_sam = mean_of(sam_scores);
@@ -308,7 +302,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
   m.stage = o.out_stage;
   m.tool = ctx.tool;
   m.argv = ctx.argv;
-  m.inputs = {fs::absolute(model_path).string(), "scene/scene.json", "scene/neighbors.json"};
+  m.inputs = {fs::absolute(model_file).string(), "scene/scene.json", "scene/neighbors.json"};
   m.outputs = {o.out_stage + "/mv/", o.out_stage + "/sam/", o.out_stage + "/overlay/",
                o.out_stage + "/metrics.json"};
   const auto& mo = mv_options;

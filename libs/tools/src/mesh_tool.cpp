@@ -18,12 +18,7 @@
 namespace mvgsr::tools {
 
 Result<void> MeshToolOptions::validate() const {
-  if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
-  if (out_stage.empty() || out_stage == "scene")
-    return fail(ErrorCode::kInvalidArgument, "--stage must not be empty or 'scene'");
-  if (model.empty() && out_stage == model_stage)
-    return fail(ErrorCode::kInvalidArgument,
-                "--stage must differ from --model-stage (the mesh would replace the model)");
+  MVGSR_TRY_VOID(validate_stage_folders(run_dir, out_stage, model_stage, model, "the mesh"));
   if (!(voxel > 0)) return fail(ErrorCode::kInvalidArgument, "--voxel must be > 0");
   if (!(sdf_trunc >= 0))
     return fail(ErrorCode::kInvalidArgument, "--sdf-trunc must be >= 0 (0: 4 voxels)");
@@ -55,9 +50,8 @@ Result<MeshSummary> run_mesh(const MeshToolOptions& o, const ToolContext& ctx) {
   const Stopwatch timer;
   const RunDir run(o.run_dir);
   const Scene scene = MVGSR_TRY(load_scene(run));
-  const fs::path model_path =
-      o.model.empty() ? run.stage_dir(o.model_stage) / "point_cloud.ply" : o.model;
-  const GaussianSet model = MVGSR_TRY_CTX(read_gaussian_ply(model_path), "reading the model");
+  const fs::path model_file = model_path(run, o.model, o.model_stage);
+  const GaussianSet model = MVGSR_TRY_CTX(read_gaussian_ply(model_file), "reading the model");
   std::vector<ViewIdx> views;
   for (std::size_t i = 0; i < scene.views.size(); ++i)
     if (o.all_views || scene.views[i].split == Split::kTrain)
@@ -78,7 +72,7 @@ Result<MeshSummary> run_mesh(const MeshToolOptions& o, const ToolContext& ctx) {
       "{}: {} {}, {} Gaussians from {}; voxel {} sdf_trunc {} depth_trunc {} "
       "min_alpha {} components {}{}",
       ctx.tool, views.size(), o.all_views ? "views (all)" : "training views", model.size(),
-      model_path.string(), o.voxel, tsdf_options.truncation(), o.depth_trunc, o.min_alpha,
+      model_file.string(), o.voxel, tsdf_options.truncation(), o.depth_trunc, o.min_alpha,
       o.components, o.object_masks ? ", object masks" : "");
   if (o.object_masks && unmasked > 0)
     log::warn("{}: {} of {} views have no object mask and are fused whole", ctx.tool, unmasked,
@@ -123,7 +117,7 @@ Result<MeshSummary> run_mesh(const MeshToolOptions& o, const ToolContext& ctx) {
   s.volume_bytes = volume.memory_bytes();
   if (mesh.faces.empty())
     return fail(ErrorCode::kInconsistent,
-                model_path.string() + ": no surface extracted from " + std::to_string(s.views) +
+                model_file.string() + ": no surface extracted from " + std::to_string(s.views) +
                     " views (no rendered pixel with alpha >= --min-alpha and depth <= "
                     "--depth-trunc, or the volume has no zero crossing)");
 
@@ -137,7 +131,7 @@ Result<MeshSummary> run_mesh(const MeshToolOptions& o, const ToolContext& ctx) {
   m.stage = o.out_stage;
   m.tool = ctx.tool;
   m.argv = ctx.argv;
-  m.inputs = {fs::absolute(model_path).string(), "scene/scene.json"};
+  m.inputs = {fs::absolute(model_file).string(), "scene/scene.json"};
   m.outputs = {o.out_stage + "/mesh.ply", o.out_stage + "/mesh.glb"};
   m.options = {{"voxel", o.voxel},
                {"sdf_trunc", tsdf_options.truncation()},

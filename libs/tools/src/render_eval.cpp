@@ -50,7 +50,7 @@ std::vector<Camera> orbit_cameras(std::span<const Camera> train, int frames) {
 namespace {
 
 Result<GaussianSet> load_model(const RunDir& run, const fs::path& model, const std::string& stage) {
-  const fs::path path = model.empty() ? run.stage_dir(stage) / "point_cloud.ply" : model;
+  const fs::path path = model_path(run, model, stage);
   return read_gaussian_ply(path);
 }
 
@@ -148,14 +148,11 @@ Result<RenderSummary> run_render(const RenderToolOptions& o, const ToolContext& 
     progress.update(i + 1, frames[i].first);
   }
   progress.finish();
-  Manifest m{
-      .stage = o.out_stage,
-      .tool = ctx.tool,
-      .argv = ctx.argv,
-      .inputs = {fs::absolute(o.model.empty() ? run.stage_dir(o.model_stage) / "point_cloud.ply"
-                                              : o.model)
-                     .string()},
-      .outputs = {o.out_stage + "/" + set + "/"}};
+  Manifest m{.stage = o.out_stage,
+             .tool = ctx.tool,
+             .argv = ctx.argv,
+             .inputs = {fs::absolute(model_path(run, o.model, o.model_stage)).string()},
+             .outputs = {o.out_stage + "/" + set + "/"}};
   m.summary = {{"frames", frames.size()},
                {"ms_per_frame",
                 frames.empty() ? 0.0 : 1000 * render_s / static_cast<double>(frames.size())}};
@@ -201,9 +198,7 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
   MVGSR_TRY_VOID(write_file_atomic(dir / "images.csv", csv));
   MVGSR_TRY_VOID(write_json(
       dir / "images.json",
-      Json{{"model", fs::absolute(o.model.empty() ? run.stage_dir(o.model_stage) / "point_cloud.ply"
-                                                  : o.model)
-                         .string()},
+      Json{{"model", fs::absolute(model_path(run, o.model, o.model_stage)).string()},
            {"mean_psnr", s.mean_psnr},
            {"mean_ssim", s.mean_ssim},
            {"views", per_view},

@@ -7,6 +7,8 @@
 #include <vector>
 
 #include "mvgsr/core/progress.h"
+#include "mvgsr/core/result.h"
+#include "mvgsr/core/run_dir.h"
 
 namespace mvgsr::tools {
 
@@ -25,6 +27,29 @@ auto remove_new_dir_on_failure(const std::filesystem::path& root, Body&& body) {
   auto r = body();
   if (!r && created) std::filesystem::remove_all(root, ec);
   return r;
+}
+
+/// The model a stage reads: `model` when given, else `<run>/<model_stage>/point_cloud.ply`.
+inline std::filesystem::path model_path(const RunDir& run, const std::filesystem::path& model,
+                                        const std::string& model_stage) {
+  return model.empty() ? run.stage_dir(model_stage) / "point_cloud.ply" : model;
+}
+
+/// Checks the folders of a stage that reads a model and writes `out_stage`: a run dir is given,
+/// the output is not scene/ and does not replace the model's folder. `what` names the output in
+/// the error ("the mesh").
+inline Result<void> validate_stage_folders(const std::filesystem::path& run_dir,
+                                           const std::string& out_stage,
+                                           const std::string& model_stage,
+                                           const std::filesystem::path& model,
+                                           const std::string& what) {
+  if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
+  if (out_stage.empty() || out_stage == "scene")
+    return fail(ErrorCode::kInvalidArgument, "--stage must not be empty or 'scene'");
+  if (model.empty() && out_stage == model_stage)
+    return fail(ErrorCode::kInvalidArgument,
+                "--stage must differ from --model-stage (" + what + " would replace the model)");
+  return ok();
 }
 
 }  // namespace mvgsr::tools
