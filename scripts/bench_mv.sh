@@ -38,5 +38,7 @@ for v in ("no_mv", "mv"):
     ms = int(open(os.path.join(out, v, "train_ms")).read())
     print(f"{v:6s} Chamfer {g['chamfer']:.5f} (acc {g['accuracy']:.5f}, comp {g['completeness']:.5f}) "
           f"| F1@{g['f1_threshold']} {g['f1']:.3f} | test PSNR {e['mean_psnr']:.2f} dB "
-          f"SSIM {e['mean_ssim']:.4f} | Gaussians {m['summary']['gaussians']} | train {ms / 1000:.1f} s")
+          f"SSIM {e['mean_ssim']:.4f} | depth err {e.get('mean_depth_abs_error', float('nan')):.5f} "
+          f"normal err {e.get('mean_normal_angle_deg', float('nan')):.2f} deg "
+          f"| Gaussians {m['summary']['gaussians']} | train {ms / 1000:.1f} s")
 EOF

@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include "mvgsr/core/fs.h"
+#include "mvgsr/core/json.h"
 #include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/io/mesh_io.h"
 #include "mvgsr/recon/geometry_eval.h"
@@ -14,6 +15,7 @@
 #include "mvgsr/splat/surface_gaussians.h"
 #include "mvgsr/tools/import.h"
 #include "mvgsr/tools/mesh_tool.h"
+#include "mvgsr/tools/render_eval.h"
 #include "test_util.h"
 
 using namespace mvgsr;
@@ -160,4 +162,28 @@ TEST_CASE("tools/mesh: a briefly trained model through mvgsr-train and mvgsr-mes
   CHECK_FALSE(fs::exists(dir / "empty"));
   // The good mesh from before is untouched.
   CHECK(read_mesh_ply(run / "mesh" / "mesh.ply").value().faces == mesh->faces);
+}
+
+TEST_CASE("tools/eval: depth and normal errors against the GT maps of a synthetic scene") {
+  // The ideal model lies on the GT surface: small errors; moving it along z makes the depth error
+  // grow by about the shift.
+  const fs::path run = ideal_run();
+  tools::EvalImagesOptions o{.run_dir = run, .model_stage = "ideal", .threads = 2};
+  const auto s = tools::run_eval_images(o, kQuiet).value();
+  REQUIRE(s.mean_depth_abs_error);
+  REQUIRE(s.mean_normal_angle_deg);
+  MESSAGE("ideal model: depth error " << *s.mean_depth_abs_error << ", normal error "
+                                      << *s.mean_normal_angle_deg << " deg");
+  CHECK(*s.mean_depth_abs_error < 0.01);
+  CHECK(*s.mean_normal_angle_deg < 15);
+  auto model = read_gaussian_ply(run / "ideal" / "point_cloud.ply").value();
+  for (std::size_t i = 0; i < model.size(); ++i) model.means[3 * i + 2] += 0.05f;
+  REQUIRE(write_gaussian_ply(run / "shifted" / "point_cloud.ply", model));
+  o.model_stage = "shifted";
+  const auto t = tools::run_eval_images(o, kQuiet).value();
+  MESSAGE("shifted by 0.05 in z: depth error " << *t.mean_depth_abs_error);
+  CHECK(*t.mean_depth_abs_error > *s.mean_depth_abs_error + 0.01);
+  const Json j = Json::parse(read_text(run / "eval" / "images.json"));
+  CHECK(j.contains("mean_depth_abs_error"));
+  CHECK(j["views"][0].contains("normal_angle_deg"));
 }

@@ -10,6 +10,7 @@
 #include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/io/image_io.h"
 #include "mvgsr/io/mesh_io.h"
+#include "mvgsr/io/npz.h"
 #include "mvgsr/metrics/image_metrics.h"
 #include "mvgsr/recon/geometry_eval.h"
 #include "mvgsr/splat/rasterizer.h"
@@ -173,15 +174,59 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
   auto raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
   EvalImagesSummary s;
   splat::ForwardOutput f;
+  double depth_sum = 0, normal_sum = 0;
+  std::size_t geometry_views = 0;
   for (const auto idx : test) {
     const View& v = scene.view(idx);
     const ImageF gt = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
+    const fs::path gt_maps = run.scene().gt_maps(v.name);
+    const bool has_maps = fs::exists(gt_maps);
     MVGSR_TRY_VOID(raster->forward(
-        model, v.camera, {.background = o.background, .threads = o.threads, .geometry = false}, f));
-    ViewScore score{v.name, psnr(f.rgb, gt, nullptr, o.threads), ssim(f.rgb, gt, o.threads)};
+        model, v.camera, {.background = o.background, .threads = o.threads, .geometry = has_maps},
+        f));
+    ViewScore score{
+        v.name, psnr(f.rgb, gt, nullptr, o.threads), ssim(f.rgb, gt, o.threads), {}, {}};
+    if (has_maps) {
+      const auto maps = MVGSR_TRY(read_npz(gt_maps));
+      const auto d = maps.find("depth"), n = maps.find("normal");
+      const std::size_t pixels = static_cast<std::size_t>(f.depth.width()) * f.depth.height();
+      if (d == maps.end() || n == maps.end() || d->second.size() != pixels ||
+          n->second.size() != 3 * pixels)
+        return fail(ErrorCode::kParse,
+                    gt_maps.string() + ": needs 'depth' (H, W) and 'normal' (H, W, 3) arrays of " +
+                        "the view's size");
+      const Mat3 world_from_cam = v.camera.cam_from_world.R.transpose();
+      double de = 0, ne = 0;
+      std::size_t count = 0;
+      for (std::size_t p = 0; p < pixels; ++p) {
+        const double gz = d->second.data[p];
+        const int x = static_cast<int>(p % static_cast<std::size_t>(f.depth.width()));
+        const int y = static_cast<int>(p / static_cast<std::size_t>(f.depth.width()));
+        if (!(gz > 0) || f.alpha.at(x, y) < 0.5f || !(f.depth.at(x, y) > 0)) continue;
+        const Vec3 nr =
+            world_from_cam * Vec3(f.normal.at(x, y, 0), f.normal.at(x, y, 1), f.normal.at(x, y, 2));
+        const Vec3 ng(n->second.data[3 * p], n->second.data[3 * p + 1], n->second.data[3 * p + 2]);
+        if (nr.norm() < 1e-12 || ng.norm() < 1e-12) continue;
+        de += std::abs(f.depth.at(x, y) - gz);
+        ne += std::acos(std::clamp(nr.normalized().dot(ng.normalized()), -1.0, 1.0)) * 180 /
+              std::numbers::pi;
+        ++count;
+      }
+      if (count > 0) {
+        score.depth_abs_error = de / static_cast<double>(count);
+        score.normal_angle_deg = ne / static_cast<double>(count);
+        depth_sum += *score.depth_abs_error;
+        normal_sum += *score.normal_angle_deg;
+        ++geometry_views;
+      }
+    }
     s.mean_psnr += score.psnr / static_cast<double>(test.size());
     s.mean_ssim += score.ssim / static_cast<double>(test.size());
     s.views.push_back(score);
+  }
+  if (geometry_views > 0) {
+    s.mean_depth_abs_error = depth_sum / static_cast<double>(geometry_views);
+    s.mean_normal_angle_deg = normal_sum / static_cast<double>(geometry_views);
   }
   std::string csv = "view,psnr,ssim\n";
   Json per_view = Json::array();
@@ -189,20 +234,28 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
     char line[128];
     std::snprintf(line, sizeof line, "%s,%.4f,%.5f\n", v.name.c_str(), v.psnr, v.ssim);
     csv += line;
-    per_view.push_back({{"view", v.name}, {"psnr", v.psnr}, {"ssim", v.ssim}});
+    Json jv{{"view", v.name}, {"psnr", v.psnr}, {"ssim", v.ssim}};
+    if (v.depth_abs_error) jv["depth_abs_error"] = *v.depth_abs_error;
+    if (v.normal_angle_deg) jv["normal_angle_deg"] = *v.normal_angle_deg;
+    per_view.push_back(jv);
   }
   char mean[96];
   std::snprintf(mean, sizeof mean, "mean,%.4f,%.5f\n", s.mean_psnr, s.mean_ssim);
   csv += mean;
   const fs::path dir = run.stage_dir("eval");
   MVGSR_TRY_VOID(write_file_atomic(dir / "images.csv", csv));
-  MVGSR_TRY_VOID(write_json(
-      dir / "images.json",
-      Json{{"model", fs::absolute(model_path(run, o.model, o.model_stage)).string()},
+  Json out{{"model", fs::absolute(model_path(run, o.model, o.model_stage)).string()},
            {"mean_psnr", s.mean_psnr},
            {"mean_ssim", s.mean_ssim},
            {"views", per_view},
-           {"ssim_convention", "scikit-image gaussian_weights sigma 1.5, no sample covariance"}}));
+           {"ssim_convention", "scikit-image gaussian_weights sigma 1.5, no sample covariance"}};
+  if (s.mean_depth_abs_error) {
+    out["mean_depth_abs_error"] = *s.mean_depth_abs_error;
+    out["mean_normal_angle_deg"] = *s.mean_normal_angle_deg;
+    log::info("{}: against the GT maps: mean depth error {:.5f}, normal error {:.2f} deg", ctx.tool,
+              *s.mean_depth_abs_error, *s.mean_normal_angle_deg);
+  }
+  MVGSR_TRY_VOID(write_json(dir / "images.json", out));
   log::info("{}: {} test views, mean PSNR {:.2f} dB, SSIM {:.4f} -> {}", ctx.tool, s.views.size(),
             s.mean_psnr, s.mean_ssim, (dir / "images.csv").string());
   return s;

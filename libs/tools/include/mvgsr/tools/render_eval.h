@@ -7,6 +7,7 @@
 /// `mvgsr-eval geometry`: Chamfer / F1 of a mesh against the scene's GT mesh (libs/recon).
 
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -50,14 +51,20 @@ struct EvalImagesOptions {
   Eigen::Vector3f background = Eigen::Vector3f::Zero();
 };
 
+/// Scores of one test view. Scenes with GT depth/normal maps (`scene/gt/<name>.npz`, made by
+/// mvgsr-import for mvgsr-synth scenes) also get the geometry errors over pixels where the GT has
+/// a surface and the render has alpha ≥ 0.5: mean |planar depth − GT depth| (normalised units)
+/// and mean angle between the rendered and the GT normal (degrees).
 struct ViewScore {
   std::string name;
   double psnr = 0, ssim = 0;
+  std::optional<double> depth_abs_error, normal_angle_deg;
 };
 
 struct EvalImagesSummary {
   std::vector<ViewScore> views;
   double mean_psnr = 0, mean_ssim = 0;
+  std::optional<double> mean_depth_abs_error, mean_normal_angle_deg;
 };
 
 [[nodiscard]] Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& options,
