@@ -13,6 +13,7 @@
 #include "mvgsr/io/mesh_io.h"
 #include "mvgsr/recon/tsdf.h"
 #include "mvgsr/splat/rasterizer.h"
+#include "mvgsr/synth/synth.h"
 #include "mvgsr/tools/import.h"
 
 namespace mvgsr::tools {
@@ -125,6 +126,30 @@ Result<MeshSummary> run_mesh(const MeshToolOptions& o, const ToolContext& ctx) {
   auto staging = MVGSR_TRY(StagingDir::create(out_dir));
   MVGSR_TRY_VOID(write_mesh_ply(staging.path() / "mesh.ply", mesh));
   MVGSR_TRY_VOID(write_mesh_glb(staging.path() / "mesh.glb", mesh));
+  {
+    // A picture to look at: the mesh from the first test view (else the first view), shaded by
+    // its normals (headlight), next to that view's photo.
+    const auto test = scene.indices(Split::kTest);
+    const View& pv = scene.view(test.empty() ? views.front() : test.front());
+    const auto maps = MVGSR_TRY(render_mesh_depth(mesh, pv.camera, o.threads));
+    const ImageF photo = MVGSR_TRY(read_image(run.scene().image(pv.name))).rgb;
+    const int w = photo.width(), h = photo.height();
+    ImageF preview(2 * w, h, 3);
+    const Vec3 toward_camera = -pv.camera.view_dir_in_world();
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const Vec3 n(maps.normals.at(x, y, 0), maps.normals.at(x, y, 1), maps.normals.at(x, y, 2));
+        const float shade =
+            maps.depth.at(x, y) > 0
+                ? static_cast<float>(0.15 + 0.85 * std::max(0.0, n.dot(toward_camera)))
+                : 0.f;
+        for (int c = 0; c < 3; ++c) {
+          preview.at(x, y, c) = photo.at(x, y, c);
+          preview.at(w + x, y, c) = shade;
+        }
+      }
+    MVGSR_TRY_VOID(write_image(staging.path() / "preview.png", preview));
+  }
   s.peak_rss_bytes = peak_rss_bytes();
   s.seconds = timer.seconds();
   Manifest m;
@@ -132,7 +157,7 @@ Result<MeshSummary> run_mesh(const MeshToolOptions& o, const ToolContext& ctx) {
   m.tool = ctx.tool;
   m.argv = ctx.argv;
   m.inputs = {fs::absolute(model_file).string(), "scene/scene.json"};
-  m.outputs = {o.out_stage + "/mesh.ply", o.out_stage + "/mesh.glb"};
+  m.outputs = {o.out_stage + "/mesh.ply", o.out_stage + "/mesh.glb", o.out_stage + "/preview.png"};
   m.options = {{"voxel", o.voxel},
                {"sdf_trunc", tsdf_options.truncation()},
                {"depth_trunc", o.depth_trunc},
