@@ -3,7 +3,7 @@ mvgsr_add_app(mvgsr-report DEPS mvgsr::tools)
 # which the tool finds through this path (after --web-dir, $MVGSR_WEB_DIR and
 # <bin>/../share/mvgsr/web). Building it needs Node.js and npm, so it is not part of `all`:
 # `cmake --build <dir> --target mvgsr-web` or web/scripts/build.sh (demo.sh and test.sh run it).
-target_compile_definitions(mvgsr-report PRIVATE MVGSR_WEB_DIST_DIR="${PROJECT_SOURCE_DIR}/web/dist")
+# (libs/tools compiles the path in: tools::default_web_dirs.)
 find_program(MVGSR_NPM npm)
 if(MVGSR_NPM)
   add_custom_target(mvgsr-web

@@ -1,22 +1,10 @@
 // mvgsr-report: one self-contained HTML page about a run (splats, mesh, metrics, curves, views).
-#include <cstdlib>
 #include <filesystem>
-#include <system_error>
+#include <vector>
 
 #include "mvgsr/core/log.h"
 #include "mvgsr/tools/cli.h"
 #include "mvgsr/tools/report.h"
-
-namespace {
-
-/// Where an installed bundle lives: <bin>/../share/mvgsr/web next to the binary.
-std::filesystem::path installed_web_dir() {
-  std::error_code ec;
-  const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
-  return ec ? std::filesystem::path() : exe.parent_path().parent_path() / "share/mvgsr/web";
-}
-
-}  // namespace
 
 int main(int argc, char** argv) {
   using namespace mvgsr;
@@ -45,13 +33,7 @@ int main(int argc, char** argv) {
                  "progress.jsonl lines kept (thinned evenly per stage)")
       ->default_val(o.max_progress_lines);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
-    if (!web_dir.empty()) {
-      o.web_dirs = {web_dir};
-    } else {
-      if (const char* env = std::getenv("MVGSR_WEB_DIR"); env && *env) o.web_dirs.emplace_back(env);
-      if (auto installed = installed_web_dir(); !installed.empty()) o.web_dirs.push_back(installed);
-      o.web_dirs.emplace_back(MVGSR_WEB_DIST_DIR);
-    }
+    o.web_dirs = web_dir.empty() ? default_web_dirs() : std::vector{web_dir};
     const auto s = MVGSR_TRY(run_report(o, ctx));
     log::info("report: {}", s.html.string());
     return ok();

@@ -4,6 +4,7 @@
 #include "mvgsr/core/log.h"
 #include "mvgsr/tools/cli.h"
 #include "mvgsr/tools/pipeline.h"
+#include "mvgsr/tools/report.h"
 
 int main(int argc, char** argv) {
   using namespace mvgsr;
@@ -68,6 +69,7 @@ int main(int argc, char** argv) {
     o.coarse.train.densify_until =
         std::min(o.coarse.train.densify_until, o.coarse.train.iterations);
     scale_schedule(o.train.train, o.train.train.iterations);
+    if (o.web_dirs.empty()) o.web_dirs = default_web_dirs();
     const auto s = MVGSR_TRY(run_pipeline(o, ctx));
     std::fputs(format_timings(s).c_str(), stdout);
     std::printf("test PSNR %.2f dB, SSIM %.4f\n", s.test_psnr, s.test_ssim);

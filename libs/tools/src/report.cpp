@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <ctime>
 #include <map>
@@ -395,6 +396,16 @@ std::vector<std::string> report_mask_dirs() {
 
 std::vector<std::string> report_extra_metrics() {
   return {(RunDir("").stage_dir("masks") / "metrics.json").generic_string()};
+}
+
+std::vector<fs::path> default_web_dirs() {
+  std::vector<fs::path> dirs;
+  if (const char* env = std::getenv("MVGSR_WEB_DIR"); env && *env) dirs.emplace_back(env);
+  std::error_code ec;
+  const auto exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) dirs.push_back(exe.parent_path().parent_path() / "share/mvgsr/web");
+  dirs.emplace_back(MVGSR_WEB_DIST_DIR);
+  return dirs;
 }
 
 Result<ReportSummary> run_report(const ReportOptions& o, const ToolContext& ctx) {

@@ -97,6 +97,10 @@ struct ReportSummary {
 /// (the message lists the folders tried and says to run web/scripts/build.sh); kParse for a
 /// bundle whose index.html lacks the placeholder or the app script tag, or whose app.js contains
 /// "</script"; errors of the readers (PLY, JSON, images) naming the file; kIo.
+/// Where the built bundle is looked for when none is given: $MVGSR_WEB_DIR, then
+/// <bin>/../share/mvgsr/web next to the running binary, then the source tree's web/dist.
+[[nodiscard]] std::vector<std::filesystem::path> default_web_dirs();
+
 [[nodiscard]] Result<ReportSummary> run_report(const ReportOptions& options,
                                                const ToolContext& ctx);
 
