@@ -82,7 +82,7 @@ int main(int argc, char** argv) {
   app.add_option("--init.background-far", o.init.background_far,
                  "Random init: farthest background point (distance from the camera)")
       ->default_val(o.init.background_far);
-  std::string mv_prune = "off";
+  std::string mv_prune = "reset";
   app.add_option("--mv-prune", mv_prune, "MV-Prune policy: off | reset | retain")
       ->check(CLI::IsMember({"off", "reset", "retain"}))
       ->default_val(mv_prune);

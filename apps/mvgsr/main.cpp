@@ -38,8 +38,9 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"builtin", "dinov2"}))
       ->default_val(o.masks.features.backend);
   run->add_option("--weights", o.masks.features.weights, "DINOv2 model.safetensors");
-  std::string prune = "retain";
-  run->add_option("--mv-prune", prune, "MV-Prune policy: off | reset | retain")
+  std::string prune = "reset";
+  run->add_option("--mv-prune", prune,
+                  "MV-Prune policy: off | reset | retain (measured: reset best, retain collapses)")
       ->check(CLI::IsMember({"off", "reset", "retain"}))
       ->default_val(prune);
   run->add_option("--loss.mv", o.train.train.mv_weight, "L_mv weight (0: off)")

@@ -19,6 +19,7 @@ PipelineOptions PipelineOptions::mvgsr_defaults() {
   o.coarse.train.iterations = 7000;
   o.coarse.train.densify_until = 7000;
   o.coarse.train.mv_weight = 0;  // the coarse model only has to render the static scene
+  o.coarse.train.mv_prune = train::MvPrune::kOff;
   o.coarse.checkpoint_every = 1000;
   o.coarse.snapshot_every = 1000;
   o.coarse.log_every = 50;
@@ -26,7 +27,7 @@ PipelineOptions PipelineOptions::mvgsr_defaults() {
   o.train.stage = "train";
   o.train.masks = TrainMasks::kMvgsrSam;
   o.train.train.iterations = 30000;
-  o.train.train.mv_prune = train::MvPrune::kRetain;
+  o.train.train.mv_prune = train::MvPrune::kReset;
   o.train.checkpoint_every = 2000;
   o.train.snapshot_every = 1000;
   o.train.log_every = 50;

@@ -67,7 +67,7 @@ struct TrainOptions {
   double mv_geometric_weight = 0.0;  ///< PGSR's multi-view geometric loss (PGSR: 0.03; 0: off)
   int mv_from_iteration = 7000;
   MultiViewOptions mv;  ///< patch size, samples, thresholds (threads: taken from `threads`)
-  MvPrune mv_prune = MvPrune::kOff;
+  MvPrune mv_prune = MvPrune::kReset;  // measured: scripts/bench_prune.sh (README)
   double mv_prune_opacity = 0.5;  ///< δ_opacity
   int mv_prune_views = 8;         ///< δ_prune
   /// MV-Prune at iterations from + k·every up to densify_until (between the opacity resets).
