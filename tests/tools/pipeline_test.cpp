@@ -59,6 +59,18 @@ TEST_CASE("tools/pipeline: mvgsr run chains every stage, resumes and reruns what
   CHECK(fs::last_write_time(dir / "run" / "masks" / "manifest.json") == masks_mtime);
   CHECK(fs::last_write_time(dir / "run" / "train" / "manifest.json") != train_mtime);
 
+  // A stage that started but did not finish (killed, failed) is rerun although its old manifest
+  // is still there.
+  {
+    Json rec = Json::parse(read_file_text(dir / "run" / "pipeline.json").value());
+    rec["train"]["finished"] = false;
+    REQUIRE(write_file_atomic(dir / "run" / "pipeline.json", rec.dump(2)));
+    const auto before = fs::last_write_time(dir / "run" / "train" / "manifest.json");
+    REQUIRE(test::run_command(cmd + " --loss.mv 0.1") == 0);
+    CHECK(fs::last_write_time(dir / "run" / "train" / "manifest.json") != before);
+    CHECK(stage_record(dir / "run", "train").at("finished").get<bool>());
+  }
+
   // Bad input: the message names it, and no run dir is created.
   const fs::path missing = dir / "no_such_dataset";
   CHECK(test::run_command((test::bin_dir() / "mvgsr").string() + " run " + missing.string() +

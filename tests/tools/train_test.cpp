@@ -198,7 +198,9 @@ TEST_CASE("train/trainer: the multi-view terms run on the view's neighbours and 
   CHECK_FALSE(train_for(setup, off) == t.model());
 }
 
-TEST_CASE("train/trainer: MV-Prune counts views per Gaussian and removes a near-camera floater") {
+TEST_CASE(
+    "train/trainer: MV-Prune counts views per Gaussian; retain drops a near-camera floater, reset "
+    "lowers the well-seen ones") {
   auto setup = make_setup();
   // A converged-looking surface (opaque flat Gaussians on the GT mesh, large enough to dominate
   // 64×48 pixels) plus a small opaque Gaussian 0.25 units in front of view 0.

@@ -47,16 +47,15 @@ double camera_extent(std::span<const Camera> cameras) {
   double max_dist = 0;
   for (const auto& c : cameras)
     max_dist = std::max(max_dist, (c.center_in_world() - centroid).norm());
-  return 1.1 * max_dist;
+  return max_dist > 0 ? 1.1 * max_dist : 1.0;  // one camera: no spread to measure
 }
 
 Normalization normalization_from_cameras(std::span<const Camera> cameras) {
   const Vec3 centroid = camera_centroid(cameras);
-  const double extent = camera_extent(cameras);
-  const double radius = extent > 0 ? extent : 1.0;
+  const double radius = camera_extent(cameras);
   Normalization n;
   n.normalized_from_world = {1.0 / radius, Mat3::Identity(), -centroid / radius};
-  n.camera_radius = extent / radius;  // = 1.0 by construction
+  n.camera_radius = 1.0;  // the normalisation puts the cameras at this extent by construction
   n.method = "cameras";
   return n;
 }

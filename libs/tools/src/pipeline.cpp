@@ -151,6 +151,10 @@ class Driver {
                  {"near", m.mv.near_threshold},
                  {"votes", m.mv.min_votes},
                  {"stride", m.mv.stride},
+                 {"mv",
+                  {m.mv.absolute_cosine ? 1.0 : 0.0, m.mv.min_alpha, m.mv.max_reprojection_error_px,
+                   m.mv.max_relative_depth_error,
+                   static_cast<double>(static_cast<int>(m.mv.visibility))}},
                  {"segmenter", m.segmenter},
                  {"refine", !m.no_refine},
                  {"points",
@@ -271,7 +275,8 @@ class Driver {
   Result<void> stage(const std::string& name, const std::string& folder, const std::string& key,
                      Body&& body) {
     const bool finished = read_manifest(run_, folder).has_value();
-    if (finished && record_.contains(name) && record_[name].value("key", "") == key) {
+    if (finished && record_.contains(name) && record_[name].value("key", "") == key &&
+        record_[name].value("finished", false)) {
       summary_.stages.push_back(
           {name, record_[name].value("seconds", 0.0), true, record_[name].value("note", "")});
       log::info("{}: {} is up to date (skipped)", ctx_.tool, name);

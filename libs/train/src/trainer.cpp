@@ -306,8 +306,9 @@ Result<IterationStats> Trainer::step() {
     const bool final_stretch = it + std::min(1000, o.iterations / 5) > o.iterations;
     if (it % o.opacity_reset_every == 0 && !final_stretch) reset_opacity(state_);
   }
-  if (o.mv_prune != MvPrune::kOff && it >= o.mv_prune_from && it <= o.densify_until &&
-      (it - o.mv_prune_from) % o.mv_prune_every == 0) {
+  const bool last_stretch = it + std::min(1000, o.iterations / 5) > o.iterations;
+  if (o.mv_prune != MvPrune::kOff && !last_stretch && it >= o.mv_prune_from &&
+      it <= o.densify_until && (it - o.mv_prune_from) % o.mv_prune_every == 0) {
     const auto counts = MVGSR_TRY(multiview_contribution(active_sh_));
     IterationStats::MvPruneReport rep;
     std::vector<std::uint8_t> above(counts.size());
@@ -339,6 +340,7 @@ Result<std::vector<std::uint32_t>> Trainer::multiview_contribution(int sh_degree
   ro.background = options_.background;
   ro.sh_degree = sh_degree;
   ro.threads = options_.threads;
+  ro.geometry = false;  // only the per-Gaussian max weight is needed
   const float thr = static_cast<float>(options_.mv_prune_opacity);
   for (const TrainView& v : views_) {
     MVGSR_TRY_VOID(raster_nb_->forward(state_.params, v.camera, ro, fwd_nb_));
@@ -467,7 +469,8 @@ Result<void> Trainer::load_checkpoint(const std::filesystem::path& path) {
   const std::size_t n = s.params.opacity_logits.size();
   if (s.params.means.size() != 3 * n || s.means.size() != 3 * n || s.denom.size() != n)
     return fail(ErrorCode::kParse, path.string() + ": inconsistent array sizes");
-  if (exposure.size() != exposure_.size() || exposure_adam.size() != exposure.size())
+  if (exposure.size() != exposure_.size() || exposure_adam.m.size() != exposure.size() ||
+      exposure_adam.v.size() != exposure.size() || exposure_adam.steps.size() != exposure.size())
     return fail(ErrorCode::kInconsistent,
                 path.string() + ": checkpoint was written for a different number of views");
   state_ = std::move(s);
