@@ -68,8 +68,8 @@ struct TrainOptions {
   int mv_from_iteration = 7000;
   MultiViewOptions mv;  ///< patch size, samples, thresholds (threads: taken from `threads`)
   MvPrune mv_prune = MvPrune::kReset;  // measured: scripts/bench_prune.sh (README)
-  double mv_prune_opacity = 0.5;  ///< δ_opacity
-  int mv_prune_views = 8;         ///< δ_prune
+  double mv_prune_opacity = 0.5;       ///< δ_opacity
+  int mv_prune_views = 8;              ///< δ_prune
   /// MV-Prune at iterations from + k·every up to densify_until (between the opacity resets).
   int mv_prune_from = 1500;
   int mv_prune_every = 3000;
