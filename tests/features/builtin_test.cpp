@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "mvgsr/io/image_io.h"
+#include "mvgsr/synth/synth.h"
 #include "test_util.h"
 
 using namespace mvgsr;
@@ -100,26 +101,6 @@ double share(const std::vector<float>& v, bool below, float t) {
   return static_cast<double>(n) / static_cast<double>(v.size());
 }
 
-/// HSV (h in [0, 1)) to RGB.
-std::array<float, 3> hsv(float h, float s, float v) {
-  const float f = h * 6 - std::floor(h * 6);
-  const float p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
-  switch (static_cast<int>(h * 6) % 6) {
-    case 0:
-      return {v, t, p};
-    case 1:
-      return {q, v, p};
-    case 2:
-      return {p, v, t};
-    case 3:
-      return {p, q, v};
-    case 4:
-      return {t, p, v};
-    default:
-      return {v, p, q};
-  }
-}
-
 }  // namespace
 
 TEST_CASE("features/builtin: DTU photo vs a shifted, blurred copy with pasted distractors") {
@@ -143,11 +124,11 @@ TEST_CASE("features/builtin: DTU photo vs a shifted, blurred copy with pasted di
     const int side = 100 + static_cast<int>(u01(rng) * 80);
     const int x0 = static_cast<int>(u01(rng) * (800 - side)),
               y0 = static_cast<int>(u01(rng) * (600 - side));
-    const auto col = hsv(u01(rng), 0.5f + 0.5f * u01(rng), 0.3f + 0.7f * u01(rng));
+    const Vec3 col = hsv_to_rgb(u01(rng), 0.5 + 0.5 * u01(rng), 0.3 + 0.7 * u01(rng));
     rects.push_back({x0, y0, x0 + side, y0 + side});
     for (int y = y0; y < y0 + side; ++y)
       for (int x = x0; x < x0 + side; ++x)
-        for (int c = 0; c < 3; ++c) squares.at(x, y, c) = col[c];
+        for (int c = 0; c < 3; ++c) squares.at(x, y, c) = static_cast<float>(col[c]);
   }
   // Case 2: pasted objects — textured patches of the photo itself moved elsewhere (brick and roof
   // over other parts), harder than flat colour.

@@ -41,27 +41,6 @@ Rng stream(std::uint64_t seed, std::uint64_t purpose) {
   return Rng(mix64(seed ^ mix64(purpose)));
 }
 
-Vec3 hsv_to_rgb(double h, double s, double v) {
-  h = (h - std::floor(h)) * 6.0;
-  const int sector = std::min(5, static_cast<int>(h));
-  const double f = h - sector;
-  const double p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
-  switch (sector) {
-    case 0:
-      return {v, t, p};
-    case 1:
-      return {q, v, p};
-    case 2:
-      return {p, v, t};
-    case 3:
-      return {p, q, v};
-    case 4:
-      return {t, p, v};
-    default:
-      return {v, p, q};
-  }
-}
-
 /// Uniformly random rotation (Shoemake's subgroup algorithm from three uniforms).
 Mat3 random_rotation(Rng& rng) {
   const double u1 = rng.uniform(), u2 = rng.uniform(), u3 = rng.uniform();
@@ -394,6 +373,27 @@ std::vector<SynthPoint> sparse_points(const RenderScene& scene, const SynthScene
 }
 
 }  // namespace
+
+Vec3 hsv_to_rgb(double h, double s, double v) {
+  h = (h - std::floor(h)) * 6.0;
+  const int sector = std::min(5, static_cast<int>(h));
+  const double f = h - sector;
+  const double p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
+  switch (sector) {
+    case 0:
+      return {v, t, p};
+    case 1:
+      return {q, v, p};
+    case 2:
+      return {p, v, t};
+    case 3:
+      return {p, q, v};
+    case 4:
+      return {t, p, v};
+    default:
+      return {v, p, q};
+  }
+}
 
 const char* to_string(SynthShape shape) {
   switch (shape) {

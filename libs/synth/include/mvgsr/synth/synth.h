@@ -137,6 +137,9 @@ struct MeshDepthMaps {
 [[nodiscard]] Result<MeshDepthMaps> render_mesh_depth(const TriangleMesh& mesh,
                                                       const Camera& camera, int threads = 0);
 
+/// HSV (h in [0, 1), wrapping; s, v in [0, 1]) to RGB in [0, 1].
+[[nodiscard]] Vec3 hsv_to_rgb(double h, double s, double v);
+
 /// Name of a shape ("bowl", …) as used in SynthObject::name.
 [[nodiscard]] const char* to_string(SynthShape shape);
 
