@@ -21,5 +21,11 @@ foreach(dir ${modules})
     MVGSR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     MVGSR_BINARY_DIR="${PROJECT_BINARY_DIR}"
     MVGSR_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
-  doctest_discover_tests(${target} TEST_PREFIX "" PROPERTIES LABELS ${module})
+  if(module STREQUAL "view")
+    # The viewer's renderer needs OpenGL: these tests run through surfaceless EGL (label gl).
+    target_link_libraries(${target} PRIVATE mvgsr::view)
+    doctest_discover_tests(${target} TEST_PREFIX "" PROPERTIES LABELS "view;gl")
+  else()
+    doctest_discover_tests(${target} TEST_PREFIX "" PROPERTIES LABELS ${module})
+  endif()
 endforeach()

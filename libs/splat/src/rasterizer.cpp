@@ -39,6 +39,20 @@ Result<ForwardOutput> Rasterizer::forward(const GaussianSet& model, const Camera
   return out;
 }
 
+Result<std::vector<std::uint32_t>> count_contributing_views(Rasterizer& rasterizer,
+                                                            const GaussianSet& model,
+                                                            std::span<const Camera> cameras,
+                                                            RenderOptions options, float threshold,
+                                                            ForwardOutput& scratch) {
+  std::vector<std::uint32_t> counts(model.size(), 0);
+  options.geometry = false;  // only the per-Gaussian max weight is needed
+  for (const Camera& c : cameras) {
+    MVGSR_TRY_VOID(rasterizer.forward(model, c, options, scratch));
+    for (std::size_t i = 0; i < counts.size(); ++i) counts[i] += scratch.max_weight[i] > threshold;
+  }
+  return counts;
+}
+
 Result<std::unique_ptr<Rasterizer>> make_rasterizer(Backend backend) {
   switch (backend) {
     case Backend::kCpu:

@@ -25,26 +25,35 @@ Result<void> RenderToolOptions::validate() const {
   return ok();
 }
 
-std::vector<Camera> orbit_cameras(std::span<const Camera> train, int frames) {
+OrbitFrame orbit_frame(std::span<const Camera> train) {
+  OrbitFrame f;
   Vec3 up = Vec3::Zero(), centre_sum = Vec3::Zero();
   for (const auto& c : train) {
     up -= c.cam_from_world.R.row(1).transpose();
     centre_sum += c.center_in_world();
   }
-  up.normalize();
+  f.up = up.norm() > 0 ? Vec3(up.normalized()) : Vec3(0, 0, 1);
+  if (train.empty()) return f;
   const Vec3 mean_centre = centre_sum / static_cast<double>(train.size());
-  const double height = mean_centre.dot(up);
-  double radius = 0;
+  f.height = mean_centre.dot(f.up);
+  f.radius = 0;
   for (const auto& c : train)
-    radius += (c.center_in_world() - c.center_in_world().dot(up) * up).norm() /
-              static_cast<double>(train.size());
+    f.radius += (c.center_in_world() - c.center_in_world().dot(f.up) * f.up).norm() /
+                static_cast<double>(train.size());
+  return f;
+}
+
+Rigid3 OrbitFrame::pose(double angle) const {
   const Vec3 a = up.unitOrthogonal(), b = up.cross(a);
+  const Vec3 eye = height * up + radius * (std::cos(angle) * a + std::sin(angle) * b);
+  return look_at(eye, Vec3::Zero(), up);
+}
+
+std::vector<Camera> orbit_cameras(std::span<const Camera> train, int frames) {
+  const OrbitFrame orbit = orbit_frame(train);
   std::vector<Camera> out;
-  for (int f = 0; f < frames; ++f) {
-    const double t = 2 * std::numbers::pi * f / frames;
-    const Vec3 eye = height * up + radius * (std::cos(t) * a + std::sin(t) * b);
-    out.push_back({train.front().intrinsics, look_at(eye, Vec3::Zero(), up)});
-  }
+  for (int f = 0; f < frames; ++f)
+    out.push_back({train.front().intrinsics, orbit.pose(2 * std::numbers::pi * f / frames)});
   return out;
 }
 

@@ -335,18 +335,15 @@ Result<IterationStats> Trainer::step() {
 }
 
 Result<std::vector<std::uint32_t>> Trainer::multiview_contribution(int sh_degree) {
-  std::vector<std::uint32_t> counts(state_.size(), 0);
   splat::RenderOptions ro;
   ro.background = options_.background;
   ro.sh_degree = sh_degree;
   ro.threads = options_.threads;
-  ro.geometry = false;  // only the per-Gaussian max weight is needed
-  const float thr = static_cast<float>(options_.mv_prune_opacity);
-  for (const TrainView& v : views_) {
-    MVGSR_TRY_VOID(raster_nb_->forward(state_.params, v.camera, ro, fwd_nb_));
-    for (std::size_t i = 0; i < counts.size(); ++i) counts[i] += fwd_nb_.max_weight[i] > thr;
-  }
-  return counts;
+  std::vector<Camera> cameras;
+  cameras.reserve(views_.size());
+  for (const TrainView& v : views_) cameras.push_back(v.camera);
+  return splat::count_contributing_views(*raster_nb_, state_.params, cameras, ro,
+                                         static_cast<float>(options_.mv_prune_opacity), fwd_nb_);
 }
 
 Result<void> Trainer::multiview_terms(const TrainView& view, const splat::RenderOptions& ro,

@@ -28,6 +28,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <vector>
 
 #include "mvgsr/core/image.h"
@@ -173,6 +174,13 @@ class Rasterizer {
   [[nodiscard]] virtual Result<void> backward(const MapGradients& map_grads,
                                               GaussianGradients& out) = 0;
 };
+
+/// MV-Prune's per-Gaussian count: the number of `cameras` in which the Gaussian's largest blend
+/// weight T·α exceeds `threshold` (REFERENCE.md item 8: 0.5). Renders each camera once with
+/// `options` (geometry off) into `scratch`.
+[[nodiscard]] Result<std::vector<std::uint32_t>> count_contributing_views(
+    Rasterizer& rasterizer, const GaussianSet& model, std::span<const Camera> cameras,
+    RenderOptions options, float threshold, ForwardOutput& scratch);
 
 /// Creates a rasterizer for `backend`. Errors: kUnsupported for a backend not built in.
 [[nodiscard]] Result<std::unique_ptr<Rasterizer>> make_rasterizer(Backend backend);

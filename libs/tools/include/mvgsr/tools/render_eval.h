@@ -39,6 +39,17 @@ struct RenderSummary {
 [[nodiscard]] Result<RenderSummary> run_render(const RenderToolOptions& options,
                                                const ToolContext& ctx);
 
+/// The orbit mvgsr-render and mvgsr-view use: around the training cameras' mean up axis through
+/// the origin, at their mean height and mean horizontal radius.
+struct OrbitFrame {
+  Vec3 up = Vec3(0, 0, 1);
+  double height = 0;
+  double radius = 3;
+  /// The look-at pose at `angle` radians around the axis (angle 0 = frame 0 of orbit_cameras).
+  [[nodiscard]] Rigid3 pose(double angle) const;
+};
+[[nodiscard]] OrbitFrame orbit_frame(std::span<const Camera> train_cameras);
+
 /// Cameras on a circle through the training cameras' mean height, looking at the origin, with the
 /// first training view's intrinsics; the up axis is the mean of the training cameras' −y axes.
 [[nodiscard]] std::vector<Camera> orbit_cameras(std::span<const Camera> train_cameras, int frames);

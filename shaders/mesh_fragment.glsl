@@ -1,0 +1,10 @@
+#version 450 core
+// Headlight shading: the camera looks along +z, so |n_z| is the cosine to the light.
+in vec3 v_normal_cam;
+in vec3 v_colour;
+uniform int u_shaded;
+layout(location = 0) out vec4 o_colour;
+void main() {
+  float s = u_shaded != 0 ? 0.25 + 0.75 * abs(normalize(v_normal_cam).z) : 1.0;
+  o_colour = vec4(v_colour * s, 1.0);
+}
