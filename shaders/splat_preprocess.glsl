@@ -136,11 +136,14 @@ void main() {
     float s = max(ls.x, max(ls.y, ls.z)) / log(10.0);
     colour = turbo((s - u_size_range.x) / max(u_size_range.y - u_size_range.x, 1e-6));
   } else if (u_mode == 5) {
+    vec3 dim = 0.35 * max(coeff(i * uint(u_sh_k * 3), 0) * C0 + 0.5, vec3(0.0));
     colour = tg.x < 0.0 ? vec3(0.5)
-                        : turbo(1.0 - min(tg.x, u_contribution_cap) / max(u_contribution_cap, 1.0));
+           : tg.x < 0.5 ? dim
+                        : turbo(1.0 - (min(tg.x, u_contribution_cap) - 1.0) /
+                                          max(u_contribution_cap - 1.0, 1.0));
   } else {
-    vec3 dc = coeff(i * uint(u_sh_k * 3), 0);
-    colour = tg.y > 0.5 ? vec3(1.0, 0.1, 0.1) : 0.35 * max(dc * C0 + 0.5, vec3(0.0));
+    vec3 dim = 0.35 * max(coeff(i * uint(u_sh_k * 3), 0) * C0 + 0.5, vec3(0.0));
+    colour = tg.y > 0.5 ? vec3(1.0, 0.1, 0.1) : dim;
   }
   if (u_show_selection != 0 && tg.z > 0.5) colour = 0.5 * colour + 0.5 * vec3(1.0, 0.55, 0.1);
   splats[3u * i] = vec4(u, v, ex, ey);

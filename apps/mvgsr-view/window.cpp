@@ -200,8 +200,6 @@ Result<void> run_window(const WindowOptions& o) {
   fs.mode.mode = MVGSR_TRY(parse_render_mode(o.mode));
   fs.cpu_threads = o.threads;
   std::tie(fs.mode.size_lo, fs.mode.size_hi) = size_range(*session.model());
-  fs.mode.contribution_cap =
-      std::max(2.f, 0.25f * static_cast<float>(session.train_cameras().size()));
   int path_choice = o.path == "gl" ? 1 : o.path == "cpu" ? 2 : 0;  // 0 auto
   std::optional<PathChoice> measured;
   bool show_cameras = !session.train_cameras().empty();

@@ -12,6 +12,8 @@
 #include "mvgsr/io/mesh_io.h"
 #include "mvgsr/io/npz.h"
 #include "mvgsr/metrics/image_metrics.h"
+#include <Eigen/SVD>
+
 #include "mvgsr/recon/geometry_eval.h"
 #include "mvgsr/splat/rasterizer.h"
 #include "mvgsr/tools/import.h"
@@ -27,26 +29,37 @@ Result<void> RenderToolOptions::validate() const {
 
 OrbitFrame orbit_frame(std::span<const Camera> train) {
   OrbitFrame f;
-  Vec3 up = Vec3::Zero(), centre_sum = Vec3::Zero();
-  for (const auto& c : train) {
-    up -= c.cam_from_world.R.row(1).transpose();
-    centre_sum += c.center_in_world();
-  }
+  Vec3 up = Vec3::Zero();
+  for (const auto& c : train) up -= c.cam_from_world.R.row(1).transpose();
   f.up = up.norm() > 0 ? Vec3(up.normalized()) : Vec3(0, 0, 1);
   if (train.empty()) return f;
-  const Vec3 mean_centre = centre_sum / static_cast<double>(train.size());
-  f.height = mean_centre.dot(f.up);
+  // The point nearest to all optical axes (least squares): what the cameras look at. The
+  // normalised origin is the centroid of the camera centres, which for a hemisphere of views
+  // lies above the object.
+  Mat3 A = Mat3::Zero();
+  Vec3 b = Vec3::Zero();
+  for (const auto& c : train) {
+    const Vec3 d = c.view_dir_in_world();
+    const Mat3 P = Mat3::Identity() - d * d.transpose();
+    A += P;
+    b += P * c.center_in_world();
+  }
+  const Eigen::JacobiSVD<Mat3> svd(A, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  if (svd.singularValues()[2] > 1e-3 * svd.singularValues()[0]) f.target = svd.solve(b);
+  f.height = 0;
   f.radius = 0;
-  for (const auto& c : train)
-    f.radius += (c.center_in_world() - c.center_in_world().dot(f.up) * f.up).norm() /
-                static_cast<double>(train.size());
+  for (const auto& c : train) {
+    const Vec3 rel = c.center_in_world() - f.target;
+    f.height += rel.dot(f.up) / static_cast<double>(train.size());
+    f.radius += (rel - rel.dot(f.up) * f.up).norm() / static_cast<double>(train.size());
+  }
   return f;
 }
 
 Rigid3 OrbitFrame::pose(double angle) const {
   const Vec3 a = up.unitOrthogonal(), b = up.cross(a);
-  const Vec3 eye = height * up + radius * (std::cos(angle) * a + std::sin(angle) * b);
-  return look_at(eye, Vec3::Zero(), up);
+  const Vec3 eye = target + height * up + radius * (std::cos(angle) * a + std::sin(angle) * b);
+  return look_at(eye, target, up);
 }
 
 std::vector<Camera> orbit_cameras(std::span<const Camera> train, int frames) {

@@ -14,6 +14,12 @@ const Eigen::Vector3f kSelectionTint(1.0f, 0.55f, 0.1f);
 const Eigen::Vector3f kFloaterColour(1.0f, 0.1f, 0.1f);
 constexpr float kDim = 0.35f;
 
+/// The DC colour at 35 % (context for the highlighted Gaussians).
+Eigen::Vector3f dimmed(const float* dc) {
+  return {kDim * std::max(dc[0] * kShC0 + 0.5f, 0.f), kDim * std::max(dc[1] * kShC0 + 0.5f, 0.f),
+          kDim * std::max(dc[2] * kShC0 + 0.5f, 0.f)};
+}
+
 float sigmoid(float x) { return 1.f / (1.f + std::exp(-x)); }
 
 /// Camera-space normal of Gaussian i: the axis of its smallest scale, facing the camera (the
@@ -149,20 +155,18 @@ bool mode_model(const GaussianSet& model, const Camera& camera, const ModeParams
         break;
       }
       case RenderMode::kContribution: {
+        // Never dominant anywhere (count 0): the dimmed colour; 1 view: red … cap views: blue.
         const float count = tags.values[4 * i];
-        c = count < 0 ? Eigen::Vector3f(0.5f, 0.5f, 0.5f)
-                      : turbo(1.f - std::min(count, p.contribution_cap) /
-                                        std::max(p.contribution_cap, 1.f));
+        const float* dc = &model.sh[i * src_k * 3];
+        c = count < 0    ? Eigen::Vector3f(0.5f, 0.5f, 0.5f)
+            : count < 0.5f ? dimmed(dc)
+                           : turbo(1.f - (std::min(count, p.contribution_cap) - 1.f) /
+                                             std::max(p.contribution_cap - 1.f, 1.f));
         break;
       }
       case RenderMode::kFloaters:
       default: {
-        const float* dc = &model.sh[i * src_k * 3];
-        c = tags.values[4 * i + 1] > 0.5f
-                ? kFloaterColour
-                : Eigen::Vector3f(kDim * std::max(dc[0] * kShC0 + 0.5f, 0.f),
-                                  kDim * std::max(dc[1] * kShC0 + 0.5f, 0.f),
-                                  kDim * std::max(dc[2] * kShC0 + 0.5f, 0.f));
+        c = tags.values[4 * i + 1] > 0.5f ? kFloaterColour : dimmed(&model.sh[i * src_k * 3]);
         break;
       }
     }

@@ -218,7 +218,6 @@ ViewCamera ViewerSession::default_camera() const {
   if (!train_cameras_.empty()) {
     const tools::OrbitFrame f = tools::orbit_frame(train_cameras_);
     vc.up = f.up;
-    vc.target = Vec3::Zero();
     Camera c;
     c.intrinsics = train_cameras_.front().intrinsics;
     c.cam_from_world = f.pose(0);
@@ -311,7 +310,6 @@ Result<HeadlessSummary> run_headless(const HeadlessOptions& o) {
   fs.mode.mode = o.mode;
   std::tie(fs.mode.depth_near, fs.mode.depth_far) = depth_range(*session.model(), camera);
   std::tie(fs.mode.size_lo, fs.mode.size_hi) = size_range(*session.model());
-  fs.mode.contribution_cap = std::max(2.f, 0.25f * static_cast<float>(session.train_cameras().size()));
   fs.show_mesh = o.show_mesh;
   fs.show_splats = true;
   fs.cpu_threads = o.threads;

@@ -39,10 +39,12 @@ struct RenderSummary {
 [[nodiscard]] Result<RenderSummary> run_render(const RenderToolOptions& options,
                                                const ToolContext& ctx);
 
-/// The orbit mvgsr-render and mvgsr-view use: around the training cameras' mean up axis through
-/// the origin, at their mean height and mean horizontal radius.
+/// The orbit mvgsr-render and mvgsr-view use: around the training cameras' mean up axis (the mean
+/// of their −y axes) through the point nearest to all their optical axes (what they look at; the
+/// origin when the axes are parallel), at their mean height and mean horizontal distance.
 struct OrbitFrame {
   Vec3 up = Vec3(0, 0, 1);
+  Vec3 target = Vec3::Zero();
   double height = 0;
   double radius = 3;
   /// The look-at pose at `angle` radians around the axis (angle 0 = frame 0 of orbit_cameras).
@@ -50,8 +52,7 @@ struct OrbitFrame {
 };
 [[nodiscard]] OrbitFrame orbit_frame(std::span<const Camera> train_cameras);
 
-/// Cameras on a circle through the training cameras' mean height, looking at the origin, with the
-/// first training view's intrinsics; the up axis is the mean of the training cameras' −y axes.
+/// `frames` cameras evenly spaced along orbit_frame(), with the first training view's intrinsics.
 [[nodiscard]] std::vector<Camera> orbit_cameras(std::span<const Camera> train_cameras, int frames);
 
 struct EvalImagesOptions {

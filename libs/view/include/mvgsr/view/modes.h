@@ -24,7 +24,8 @@ enum class RenderMode : int {
   kNormal = 2,        ///< camera-space normal (smallest axis, facing the camera), 0.5·(n + 1)
   kOpacity = 3,       ///< turbo(sigmoid(opacity logit))
   kSize = 4,          ///< turbo of log10(largest scale) between size_lo and size_hi
-  kContribution = 5,  ///< training views where the Gaussian's max T·α > 0.5: red = few views
+  kContribution = 5,  ///< training views where the Gaussian's max T·α > 0.5: 1 view red … cap
+                      ///< views blue; 0 views (never dominant) dimmed RGB
   kFloaters = 6,      ///< Gaussians near a training camera in red, the rest dimmed
 };
 inline constexpr int kRenderModeCount = 7;
@@ -48,7 +49,7 @@ struct ModeParams {
   RenderMode mode = RenderMode::kRgb;
   float depth_near = 0.5f, depth_far = 5.f;
   float size_lo = -3.f, size_hi = -1.f;  ///< log10 of the largest scale
-  float contribution_cap = 10.f;         ///< counts at or above this show as the "many views" end
+  float contribution_cap = 4.f;          ///< counts at or above this show as the "many views" end
   bool show_selection = true;            ///< tint selected Gaussians orange (every mode)
 };
 
