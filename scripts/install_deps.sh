@@ -7,7 +7,7 @@ build_pkgs=(
   build-essential cmake pkg-config ninja-build
   libeigen3-dev libopencv-dev libexpected-dev libcli11-dev doctest-dev nlohmann-json3-dev
   libnanoflann-dev libtinygltf-dev libfmt-dev zlib1g-dev libpng-dev
-  libglfw3-dev libegl-dev libgl-dev libgles-dev libimgui-dev libstb-dev
+  libglfw3-dev libegl-dev libgl-dev libopengl-dev libgles-dev libimgui-dev libstb-dev
   libgl1-mesa-dri libegl-mesa0
 )
 test_pkgs=(

@@ -139,8 +139,8 @@ void main() {
     vec3 dim = 0.35 * max(coeff(i * uint(u_sh_k * 3), 0) * C0 + 0.5, vec3(0.0));
     colour = tg.x < 0.0 ? vec3(0.5)
            : tg.x < 0.5 ? dim
-                        : turbo(1.0 - (min(tg.x, u_contribution_cap) - 1.0) /
-                                          max(u_contribution_cap - 1.0, 1.0));
+                        : turbo(0.9 - 0.8 * (min(tg.x, u_contribution_cap) - 1.0) /
+                                                max(u_contribution_cap - 1.0, 1.0));
   } else {
     vec3 dim = 0.35 * max(coeff(i * uint(u_sh_k * 3), 0) * C0 + 0.5, vec3(0.0));
     colour = tg.y > 0.5 ? vec3(1.0, 0.1, 0.1) : dim;

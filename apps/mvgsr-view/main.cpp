@@ -34,7 +34,7 @@ int main(int argc, char** argv) {
   int view = -1, frames = 0, bench = 0, threads = 0;
   double orbit = 0;
   std::size_t max_gaussians = 0;
-  float floater_radius = 0;
+  float floater_radius = 0, contribution_cap = 2;
   app.add_option("target", target, "A model (.ply, .splat) or a run directory")->required();
   app.add_option("--run", run, "Run directory whose cameras go with a model file");
   app.add_flag("--headless", headless, "Render offscreen through surfaceless EGL (no window)");
@@ -52,6 +52,9 @@ int main(int argc, char** argv) {
   app.add_option("--floater-radius", floater_radius,
                  "floaters mode: distance to a camera centre that flags a Gaussian (0: 0.15 x the "
                  "mean camera distance)");
+  app.add_option("--contribution-cap", contribution_cap,
+                 "contribution mode: view count shown as 'many' (blue); 1 view is red")
+      ->default_val(contribution_cap);
   app.add_option("--crop", crop, "Box minx,miny,minz,maxx,maxy,maxz: keep or delete (--crop-keep)");
   app.add_option("--crop-keep", crop_keep, "inside | outside")
       ->check(CLI::IsMember({"inside", "outside"}));
@@ -94,6 +97,7 @@ int main(int argc, char** argv) {
     o.show_mesh = mesh;
     o.max_gaussians = max_gaussians;
     o.floater_radius = floater_radius;
+    o.contribution_cap = std::max(contribution_cap, 1.f);
     o.threads = threads;
     o.save = save;
     float bg[3];

@@ -160,8 +160,8 @@ bool mode_model(const GaussianSet& model, const Camera& camera, const ModeParams
         const float* dc = &model.sh[i * src_k * 3];
         c = count < 0    ? Eigen::Vector3f(0.5f, 0.5f, 0.5f)
             : count < 0.5f ? dimmed(dc)
-                           : turbo(1.f - (std::min(count, p.contribution_cap) - 1.f) /
-                                             std::max(p.contribution_cap - 1.f, 1.f));
+                           : turbo(0.9f - 0.8f * (std::min(count, p.contribution_cap) - 1.f) /
+                                                     std::max(p.contribution_cap - 1.f, 1.f));
         break;
       }
       case RenderMode::kFloaters:

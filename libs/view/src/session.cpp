@@ -310,6 +310,7 @@ Result<HeadlessSummary> run_headless(const HeadlessOptions& o) {
   fs.mode.mode = o.mode;
   std::tie(fs.mode.depth_near, fs.mode.depth_far) = depth_range(*session.model(), camera);
   std::tie(fs.mode.size_lo, fs.mode.size_hi) = size_range(*session.model());
+  fs.mode.contribution_cap = o.contribution_cap;
   fs.show_mesh = o.show_mesh;
   fs.show_splats = true;
   fs.cpu_threads = o.threads;

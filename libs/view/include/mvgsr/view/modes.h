@@ -49,7 +49,7 @@ struct ModeParams {
   RenderMode mode = RenderMode::kRgb;
   float depth_near = 0.5f, depth_far = 5.f;
   float size_lo = -3.f, size_hi = -1.f;  ///< log10 of the largest scale
-  float contribution_cap = 4.f;          ///< counts at or above this show as the "many views" end
+  float contribution_cap = 2.f;          ///< counts at or above this show as the "many views" end
   bool show_selection = true;            ///< tint selected Gaussians orange (every mode)
 };
 

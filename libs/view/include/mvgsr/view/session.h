@@ -106,6 +106,7 @@ struct HeadlessOptions {
   bool show_mesh = false;
   std::size_t max_gaussians = 0;
   float floater_radius = 0;            ///< 0: 0.15 × scene scale
+  float contribution_cap = 2;          ///< contribution mode: views shown as "many" (blue)
   std::optional<std::pair<Eigen::Vector3f, Eigen::Vector3f>> crop;
   bool crop_keep_inside = true;        ///< with crop + save: keep inside (else delete inside)
   std::filesystem::path save;          ///< edited model to write
