@@ -363,7 +363,7 @@ Result<void> run_window(const WindowOptions& o) {
     ImGui_ImplGlfw_NewFrame();
     ImGui::NewFrame();
     ImGui::SetNextWindowPos(ImVec2(8, 8), ImGuiCond_FirstUseEver);
-    ImGui::SetNextWindowSize(ImVec2(360, 0), ImGuiCond_FirstUseEver);
+    ImGui::SetNextWindowSize(ImVec2(430, 0), ImGuiCond_FirstUseEver);
     ImGui::Begin("mvgsr-view");
     double mean_ms = 0;
     for (double v : frame_ms) mean_ms += v / static_cast<double>(frame_ms.size());
