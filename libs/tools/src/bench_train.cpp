@@ -33,7 +33,7 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
       to.normal_from_iteration = to.iterations + 1;
       to.threads = threads;
       auto trainer = MVGSR_TRY(train::Trainer::create(std::move(views), init, 1.0, to));
-      std::vector<double> total, fwd, bwd;
+      std::vector<double> total, fwd, bwd, upd;
       for (int it = 0; it < to.iterations; ++it) {
         const auto t0 = std::chrono::steady_clock::now();
         const auto st = MVGSR_TRY(trainer.step());
@@ -44,13 +44,14 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
         total.push_back(ms);
         fwd.push_back(st.forward_ms);
         bwd.push_back(st.backward_ms);
+        upd.push_back(st.step_ms);
       }
       const auto median = [](std::vector<double> v) {
         std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
         return v[v.size() / 2];
       };
       TrainBenchRow r{w,           h,          threads, trainer.state().size(), median(total),
-                      median(fwd), median(bwd)};
+                      median(fwd), median(bwd), median(upd)};
       if (w == 256) r.opensplat_ms = 167, r.target_ms = 8;
       if (w == 512) r.opensplat_ms = 543, r.target_ms = 27;
       rows.push_back(r);
@@ -61,14 +62,15 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
 
 std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
   std::string out =
-      "| size | Gaussians | threads | ms/iteration | forward ms | backward ms | OpenSplat --cpu ms "
-      "| speed-up | target ms |\n"
-      "|---|---|---|---|---|---|---|---|---|\n";
+      "| size | Gaussians | threads | ms/iteration | forward ms | loss + backward ms | update ms "
+      "| OpenSplat --cpu ms | speed-up | target ms |\n"
+      "|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : rows) {
     char line[256];
     std::snprintf(
-        line, sizeof line, "| %dx%d | %zu | %d | %.2f | %.2f | %.2f | %s | %s | %s |\n", r.width,
+        line, sizeof line, "| %dx%d | %zu | %d | %.2f | %.2f | %.2f | %.2f | %s | %s | %s |\n", r.width,
         r.height, r.gaussians, r.threads, r.ms_per_iteration, r.forward_ms, r.backward_ms,
+        r.update_ms,
         r.opensplat_ms > 0 ? std::to_string(static_cast<int>(r.opensplat_ms)).c_str() : "-",
         r.opensplat_ms > 0
             ? (std::to_string(r.opensplat_ms / r.ms_per_iteration).substr(0, 5) + "x").c_str()

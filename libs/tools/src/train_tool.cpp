@@ -219,6 +219,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                {"abs_grad_threshold", t.densify.abs_grad_threshold},
                {"max_gaussians", t.densify.max_gaussians},
                {"exposure", t.exposure},
+               {"sparse_adam", t.sparse_adam},
                {"masks", o.masks == TrainMasks::kNone           ? "none"
                          : o.masks == TrainMasks::kIgnore       ? "ignore"
                          : o.masks == TrainMasks::kDistractorGt ? "distractor_gt"

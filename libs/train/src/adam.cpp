@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "mvgsr/core/check.h"
 #include "mvgsr/core/parallel.h"
@@ -11,39 +12,67 @@ namespace mvgsr::train {
 void adam_step(std::span<float> params, std::span<const float> grads, AdamState& state, float lr,
                const AdamOptions& o, std::span<const std::uint8_t> touched, int stride,
                std::span<const float> column_lr_scale, int threads) {
+  MVGSR_CHECK(stride >= 1, "adam: stride");
   MVGSR_CHECK(column_lr_scale.empty() || column_lr_scale.size() == static_cast<std::size_t>(stride),
               "adam: lr scale size");
   MVGSR_CHECK(params.size() == grads.size() && params.size() == state.size(),
               "adam: size mismatch");
+  MVGSR_CHECK(params.size() % static_cast<std::size_t>(stride) == 0, "adam: stride");
   MVGSR_CHECK(touched.empty() || touched.size() * static_cast<std::size_t>(stride) == params.size(),
               "adam: touched size");
-  const std::size_t n = params.size();
-  constexpr std::size_t kChunk = 16384;
-  const auto chunks = static_cast<std::int64_t>((n + kChunk - 1) / kChunk);
+  const auto S = static_cast<std::size_t>(stride);
+  const std::size_t items = params.size() / S;
+  // Per-column rates (lr × scale), so the inner loop is a plain element-wise expression.
+  std::vector<float> rate(S, lr);
+  for (std::size_t k = 0; k < column_lr_scale.size(); ++k) rate[k] = lr * column_lr_scale[k];
+  const std::size_t chunk_items = std::max<std::size_t>(1, 16384 / S);
+  const auto chunks = static_cast<std::int64_t>((items + chunk_items - 1) / chunk_items);
+  const float b1 = o.beta1, b2 = o.beta2, eps = o.eps;
   // Element-wise, so chunks are independent and the result does not depend on the thread count.
   parallel_for(chunks, threads, [&](std::int64_t c) {
     // Bias corrections depend on the element's step count; neighbouring elements almost always
-    // share it (Gaussians created together), so the two pow() calls are memoised.
+    // share it (Gaussians created together and updated together), so the two pow() calls are
+    // memoised per item (the first entry's count; entries of one item whose counts differ are
+    // handled one by one).
     std::uint32_t memo_t = 0;
-    float corr1 = 1, corr2 = 1;
-    const std::size_t begin = static_cast<std::size_t>(c) * kChunk,
-                      end = std::min(n, begin + kChunk);
-    for (std::size_t i = begin; i < end; ++i) {
-      if (!touched.empty() && !touched[i / static_cast<std::size_t>(stride)]) continue;
-      const float g = grads[i];
-      const std::uint32_t t = ++state.steps[i];
+    float inv1 = 1, inv2 = 1;
+    const auto corrections = [&](std::uint32_t t) {
       if (t != memo_t) {
         memo_t = t;
-        corr1 = 1 - std::pow(o.beta1, static_cast<float>(t));
-        corr2 = 1 - std::pow(o.beta2, static_cast<float>(t));
+        inv1 = 1 / (1 - std::pow(b1, static_cast<float>(t)));
+        inv2 = 1 / (1 - std::pow(b2, static_cast<float>(t)));
       }
-      state.m[i] = o.beta1 * state.m[i] + (1 - o.beta1) * g;
-      state.v[i] = o.beta2 * state.v[i] + (1 - o.beta2) * g * g;
-      const float mhat = state.m[i] / corr1;
-      const float vhat = state.v[i] / corr2;
-      const float rate =
-          column_lr_scale.empty() ? lr : lr * column_lr_scale[i % static_cast<std::size_t>(stride)];
-      params[i] -= rate * mhat / (std::sqrt(vhat) + o.eps);
+    };
+    const std::size_t begin = static_cast<std::size_t>(c) * chunk_items,
+                      end = std::min(items, begin + chunk_items);
+    for (std::size_t it = begin; it < end; ++it) {
+      if (!touched.empty() && !touched[it]) continue;
+      const std::size_t base = it * S;
+      float* p = params.data() + base;
+      const float* g = grads.data() + base;
+      float* m = state.m.data() + base;
+      float* v = state.v.data() + base;
+      std::uint32_t* steps = state.steps.data() + base;
+      bool same = true;
+      for (std::size_t k = 1; k < S; ++k) same = same && steps[k] == steps[0];
+      if (same) {
+        const std::uint32_t t = steps[0] + 1;
+        corrections(t);
+        for (std::size_t k = 0; k < S; ++k) {
+          steps[k] = t;
+          m[k] = b1 * m[k] + (1 - b1) * g[k];
+          v[k] = b2 * v[k] + (1 - b2) * g[k] * g[k];
+          p[k] -= rate[k] * (m[k] * inv1) / (std::sqrt(v[k] * inv2) + eps);
+        }
+      } else {
+        for (std::size_t k = 0; k < S; ++k) {
+          const std::uint32_t t = ++steps[k];
+          corrections(t);
+          m[k] = b1 * m[k] + (1 - b1) * g[k];
+          v[k] = b2 * v[k] + (1 - b2) * g[k] * g[k];
+          p[k] -= rate[k] * (m[k] * inv1) / (std::sqrt(v[k] * inv2) + eps);
+        }
+      }
     }
   });
 }

@@ -278,15 +278,25 @@ Result<IterationStats> Trainer::step() {
   // Adam steps with the per-group learning rates.
   const float lr_pos = static_cast<float>(exponential_lr(
       iteration_, o.lr_position_init * extent_, o.lr_position_final * extent_, o.iterations));
-  adam_step(g.means, grads_.means, state_.means, lr_pos, {}, {}, 1, {}, o.threads);
+  // Sparse Adam: the Gaussians with a gradient this step (the view's visible ones, plus the
+  // neighbour's when the geometric term back-propagated through its render).
+  if (nb_backward && o.sparse_adam) {
+    touched_.assign(fwd_.visible.begin(), fwd_.visible.end());
+    for (std::size_t i = 0; i < touched_.size(); ++i) touched_[i] |= fwd_nb_.visible[i];
+  }
+  const std::span<const std::uint8_t> touched =
+      !o.sparse_adam ? std::span<const std::uint8_t>()
+      : nb_backward  ? std::span<const std::uint8_t>(touched_)
+                     : std::span<const std::uint8_t>(fwd_.visible);
+  adam_step(g.means, grads_.means, state_.means, lr_pos, {}, touched, 3, {}, o.threads);
   adam_step(g.log_scales, grads_.log_scales, state_.log_scales, static_cast<float>(o.lr_scaling),
-            {}, {}, 1, {}, o.threads);
-  adam_step(g.quats, grads_.quats, state_.quats, static_cast<float>(o.lr_rotation), {}, {}, 1, {},
-            o.threads);
+            {}, touched, 3, {}, o.threads);
+  adam_step(g.quats, grads_.quats, state_.quats, static_cast<float>(o.lr_rotation), {}, touched, 4,
+            {}, o.threads);
   adam_step(g.opacity_logits, grads_.opacity_logits, state_.opacity,
-            static_cast<float>(o.lr_opacity), {}, {}, 1, {}, o.threads);
+            static_cast<float>(o.lr_opacity), {}, touched, 1, {}, o.threads);
   adam_step(g.sh, grads_.sh, state_.sh, static_cast<float>(std::max(o.lr_sh_dc, o.lr_sh_rest)), {},
-            {}, g.coeffs() * 3, sh_lr_columns_, o.threads);
+            touched, g.coeffs() * 3, sh_lr_columns_, o.threads);
   if (o.exposure) {
     // Only this view's pair has a gradient; the others must not move (Adam's momentum would).
     std::vector<std::uint8_t> touched(views_.size(), 0);

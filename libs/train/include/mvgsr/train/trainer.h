@@ -57,6 +57,10 @@ struct TrainOptions {
   double lr_rotation = 1e-3;
   bool exposure = false;
   double lr_exposure = 1e-3;
+  /// Adam updates only the Gaussians visible in the iteration's view (3DGS's sparse Adam, gsplat's
+  /// visible_adam); each entry's step count then counts its own updates, so bias correction stays
+  /// exact. Off: every Gaussian moves with its momentum every iteration (PGSR).
+  bool sparse_adam = true;
   int sh_increase_every = 1000;  ///< active SH degree +1 every this many iterations
   int max_sh_degree = 3;
   double lambda_dssim = 0.2;
@@ -159,6 +163,7 @@ class Trainer {
   std::unique_ptr<splat::Rasterizer> raster_nb_;  ///< the neighbour's render (multi-view terms)
   splat::ForwardOutput fwd_;
   splat::ForwardOutput fwd_nb_;
+  std::vector<std::uint8_t> touched_;  ///< sparse Adam with the neighbour's backward
   splat::MapGradients map_grads_nb_;
   splat::GaussianGradients grads_nb_;
   splat::MapGradients map_grads_;
