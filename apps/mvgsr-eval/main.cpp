@@ -34,8 +34,24 @@ int main(int argc, char** argv) {
       ->default_val(go.max_distance);
   geometry->add_option("--tau", go.f1_threshold, "F1 threshold")->default_val(go.f1_threshold);
   geometry->add_option("-j,--threads", go.threads, "Threads (0: all cores)");
+  EvalConsistencyOptions co;
+  auto* consistency = app.add_subcommand(
+      "consistency",
+      "Multi-view depth consistency (forward-backward reprojection error between training views "
+      "and their neighbours) -> eval/consistency.json; for scenes without a GT mesh");
+  consistency->add_option("run_dir", co.run_dir, "Run directory")->required();
+  consistency->add_option("--model", co.model,
+                          "Model .ply (default <run>/<model-stage>/point_cloud.ply)");
+  consistency->add_option("--model-stage", co.model_stage, "Stage folder holding point_cloud.ply")
+      ->default_val(co.model_stage);
+  consistency->add_option("--neighbors", co.neighbors, "Neighbours per training view")
+      ->default_val(co.neighbors);
+  consistency->add_flag("--object-masks,!--no-object-masks", co.object_masks,
+                        "Only pixels inside the views' object masks (where they have one)");
+  consistency->add_option("-j,--threads", co.threads, "Threads (0: all cores)");
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     if (images->parsed()) return run_eval_images(io, ctx).map([](auto&&) {});
+    if (consistency->parsed()) return run_eval_consistency(co, ctx).map([](auto&&) {});
     return run_eval_geometry(go, ctx).map([](auto&&) {});
   });
 }

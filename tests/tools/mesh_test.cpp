@@ -8,6 +8,7 @@
 
 #include "mvgsr/core/fs.h"
 #include "mvgsr/core/json.h"
+#include "mvgsr/core/random.h"
 #include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/io/mesh_io.h"
 #include "mvgsr/recon/geometry_eval.h"
@@ -186,4 +187,29 @@ TEST_CASE("tools/eval: depth and normal errors against the GT maps of a syntheti
   const Json j = Json::parse(read_text(run / "eval" / "images.json"));
   CHECK(j.contains("mean_depth_abs_error"));
   CHECK(j["views"][0].contains("normal_angle_deg"));
+}
+
+TEST_CASE("tools/eval: multi-view depth consistency is high for the ideal model, lower when noisy") {
+  const fs::path run = ideal_run();
+  tools::EvalConsistencyOptions o{.run_dir = run, .model_stage = "ideal", .threads = 2};
+  const auto s = tools::run_eval_consistency(o, kQuiet).value();
+  MESSAGE("ideal model: " << s.pairs << " pairs, median " << s.median_error_px << " px, "
+                          << 100 * s.within_1px << " % < 1 px");
+  CHECK(s.pairs > 0);
+  CHECK(s.median_error_px < 0.5);
+  CHECK(s.within_1px > 0.7);
+  auto model = read_gaussian_ply(run / "ideal" / "point_cloud.ply").value();
+  Rng rng(5);
+  for (float& m : model.means) m += static_cast<float>(0.03 * rng.normal());
+  REQUIRE(write_gaussian_ply(run / "noisy" / "point_cloud.ply", model));
+  o.model_stage = "noisy";
+  const auto t = tools::run_eval_consistency(o, kQuiet).value();
+  MESSAGE("noisy model: median " << t.median_error_px << " px, " << 100 * t.within_1px
+                                 << " % < 1 px");
+  CHECK(t.median_error_px > s.median_error_px);
+  CHECK(t.within_1px < s.within_1px);
+  const Json j = Json::parse(read_text(run / "eval" / "consistency.json"));
+  CHECK(j["pairs"].get<std::size_t>() == t.pairs);
+  o.neighbors = 0;
+  CHECK_FALSE(tools::run_eval_consistency(o, kQuiet));
 }

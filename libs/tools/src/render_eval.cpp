@@ -13,9 +13,11 @@
 #include "mvgsr/io/npz.h"
 #include "mvgsr/metrics/image_metrics.h"
 #include <Eigen/SVD>
+#include <map>
 
 #include "mvgsr/recon/geometry_eval.h"
 #include "mvgsr/splat/rasterizer.h"
+#include "mvgsr/train/multiview.h"
 #include "mvgsr/tools/import.h"
 
 namespace mvgsr::tools {
@@ -307,6 +309,100 @@ Result<EvalGeometrySummary> run_eval_geometry(const EvalGeometryOptions& o,
                                  {"f1", s.f1}}));
   log::info("{}: accuracy {:.5f} completeness {:.5f} chamfer {:.5f} F1@{} {:.3f}", ctx.tool,
             s.accuracy, s.completeness, s.chamfer, o.f1_threshold, s.f1);
+  return s;
+}
+
+Result<EvalConsistencySummary> run_eval_consistency(const EvalConsistencyOptions& o,
+                                                    const ToolContext& ctx) {
+  if (o.neighbors < 1)
+    return fail(ErrorCode::kInvalidArgument, "--neighbors must be >= 1");
+  const RunDir run(o.run_dir);
+  const Scene scene = MVGSR_TRY(load_scene(run));
+  const auto neighbors = MVGSR_TRY(load_neighbors(run, scene));
+  const GaussianSet model = MVGSR_TRY(load_model(run, o.model, o.model_stage));
+  auto raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
+  // Planar depth (0 where alpha < 0.5) of every view that is a reference or a neighbour.
+  std::map<std::size_t, ImageF> depth;
+  std::map<std::size_t, ImageF> alpha;
+  const auto render = [&](std::size_t vi) -> Result<void> {
+    if (depth.count(vi)) return ok();
+    splat::ForwardOutput f;
+    MVGSR_TRY_VOID(raster->forward(model, scene.views[vi].camera, {.threads = o.threads}, f));
+    for (std::size_t p = 0; p < f.depth.pixel_count(); ++p)
+      if (f.alpha.data()[p] < 0.5f) f.depth.data()[p] = 0;
+    depth[vi] = std::move(f.depth);
+    alpha[vi] = std::move(f.alpha);
+    return ok();
+  };
+  std::vector<float> errors;
+  std::size_t candidates = 0, failed = 0, pairs = 0;
+  for (const ViewIdx ri : scene.indices(Split::kTrain)) {
+    const std::size_t r = ri.value();
+    const View& v = scene.views[r];
+    std::optional<ImageU8> object;
+    if (o.object_masks && v.has_object_mask)
+      object = MVGSR_TRY(read_mask(run.scene().mask(MaskKind::kObject, v.name)));
+    MVGSR_TRY_VOID(render(r));
+    const auto& nbs = neighbors[r];
+    for (std::size_t k = 0; k < nbs.size() && static_cast<int>(k) < o.neighbors; ++k) {
+      const std::size_t n = nbs[k].value();
+      MVGSR_TRY_VOID(render(n));
+      const ImageF e = MVGSR_TRY(train::reprojection_error_map(
+          v.camera, depth[r], scene.views[n].camera, depth[n], o.threads));
+      ++pairs;
+      for (int y = 0; y < e.height(); ++y)
+        for (int x = 0; x < e.width(); ++x) {
+          if (alpha[r].at(x, y) < 0.5f) continue;
+          if (object && object->at(x, y) == 0) continue;
+          ++candidates;
+          const float ev = e.at(x, y);
+          if (ev < 0) {
+            ++failed;
+            continue;
+          }
+          errors.push_back(ev);
+        }
+    }
+  }
+  if (errors.empty())
+    return fail(ErrorCode::kInconsistent,
+                run.root().string() + ": no training-view pixel could be reprojected into a " +
+                    "neighbour (empty model or no neighbours)");
+  EvalConsistencySummary s;
+  s.pairs = pairs;
+  s.pixels = errors.size();
+  double sum = 0;
+  std::size_t w1 = 0, w05 = 0;
+  for (float e : errors) {
+    sum += std::min(e, 10.f);
+    w1 += e < 1.f;
+    w05 += e < 0.5f;
+  }
+  const auto nn = static_cast<double>(errors.size());
+  s.mean_error_px = sum / nn;
+  s.within_1px = static_cast<double>(w1) / nn;
+  s.within_05px = static_cast<double>(w05) / nn;
+  s.unprojectable = static_cast<double>(failed) / static_cast<double>(candidates);
+  std::nth_element(errors.begin(), errors.begin() + static_cast<std::ptrdiff_t>(errors.size() / 2),
+                   errors.end());
+  s.median_error_px = errors[errors.size() / 2];
+  const Json out{{"model", fs::absolute(model_path(run, o.model, o.model_stage)).string()},
+                 {"pairs", s.pairs},
+                 {"pixels", s.pixels},
+                 {"mean_error_px_clamped_10", s.mean_error_px},
+                 {"median_error_px", s.median_error_px},
+                 {"within_1px", s.within_1px},
+                 {"within_0_5px", s.within_05px},
+                 {"unprojectable", s.unprojectable},
+                 {"neighbors", o.neighbors},
+                 {"object_masks", o.object_masks}};
+  const fs::path dir = run.stage_dir("eval");
+  MVGSR_TRY_VOID(write_json(dir / "consistency.json", out));
+  log::info(
+      "{}: {} view pairs, {} pixels: forward-backward reprojection error mean {:.3f} px (clamped "
+      "at 10), median {:.3f} px, {:.1f} % < 1 px, {:.1f} % unprojectable -> {}",
+      ctx.tool, s.pairs, s.pixels, s.mean_error_px, s.median_error_px, 100 * s.within_1px,
+      100 * s.unprojectable, (dir / "consistency.json").string());
   return s;
 }
 

@@ -99,4 +99,32 @@ struct EvalGeometrySummary {
 [[nodiscard]] Result<EvalGeometrySummary> run_eval_geometry(const EvalGeometryOptions& options,
                                                             const ToolContext& ctx);
 
+/// Multi-view depth consistency of a model's planar depth, for scenes without a GT mesh (DTU
+/// scan24): for every training view and each of its first `neighbors` neighbours, the
+/// forward–backward reprojection error e (pixels; PGSR's check, train/multiview.h) of the
+/// reference pixels with alpha ≥ 0.5 — inside the view's object mask when `object_masks` and the
+/// view has one. Pixels that cannot be reprojected into the neighbour (outside it, nothing rendered
+/// there) are counted apart.
+struct EvalConsistencyOptions {
+  std::filesystem::path run_dir;
+  std::filesystem::path model;
+  std::string model_stage = "train";
+  int neighbors = 2;
+  bool object_masks = true;
+  int threads = 0;
+};
+
+struct EvalConsistencySummary {
+  std::size_t pairs = 0;
+  std::size_t pixels = 0;          ///< reprojectable reference pixels over all pairs
+  double mean_error_px = 0;        ///< mean of min(e, 10 px)
+  double median_error_px = 0;
+  double within_1px = 0;           ///< fraction with e < 1 px
+  double within_05px = 0;          ///< fraction with e < 0.5 px
+  double unprojectable = 0;        ///< fraction of candidate pixels without a reprojection
+};
+
+[[nodiscard]] Result<EvalConsistencySummary> run_eval_consistency(
+    const EvalConsistencyOptions& options, const ToolContext& ctx);
+
 }  // namespace mvgsr::tools
