@@ -30,7 +30,8 @@ int main(int argc, char** argv) {
   add_common_flags(app, flags);
   std::filesystem::path target, run, screenshot, save;
   std::string size, mode = "rgb", path = "auto", background = "0,0,0", crop, crop_keep = "inside";
-  bool headless = false, watch = false, cameras = false, mesh = false;
+  bool headless = false, watch = false, cameras = false, mesh = false, splats = true,
+       mesh_grey = false;
   int view = -1, frames = 0, bench = 0, threads = 0;
   double orbit = 0;
   std::size_t max_gaussians = 0;
@@ -49,6 +50,8 @@ int main(int argc, char** argv) {
   app.add_option("--background", background, "Background colour r,g,b in 0..1");
   app.add_flag("--cameras", cameras, "Draw the training cameras (headless)");
   app.add_flag("--mesh", mesh, "Draw the run's newest mesh (headless)");
+  app.add_flag("--mesh-grey", mesh_grey, "Shade the mesh in grey (judge the geometry)");
+  app.add_flag("--splats,!--no-splats", splats, "Draw the Gaussians (headless; default on)");
   app.add_option("--floater-radius", floater_radius,
                  "floaters mode: distance to a camera centre that flags a Gaussian (0: 0.15 x the "
                  "mean camera distance)");
@@ -95,6 +98,8 @@ int main(int argc, char** argv) {
     o.bench_frames = bench;
     o.show_cameras = cameras;
     o.show_mesh = mesh;
+    o.show_splats = splats;
+    o.mesh_grey = mesh_grey;
     o.max_gaussians = max_gaussians;
     o.floater_radius = floater_radius;
     o.contribution_cap = std::max(contribution_cap, 1.f);

@@ -400,6 +400,8 @@ Result<void> run_window(const WindowOptions& o) {
     if (session.mesh()) {
       ImGui::Checkbox("mesh", &fs.show_mesh);
       ImGui::SameLine();
+      ImGui::Checkbox("colours", &fs.mesh_vertex_colours);
+      ImGui::SameLine();
     }
     ImGui::Checkbox("splats", &fs.show_splats);
     ImGui::SameLine();

@@ -285,6 +285,7 @@ Result<FrameStats> SceneRenderer::render(const Camera& camera, const FrameSettin
     set_matrix4(s.mesh.id(), "u_clip_from_world", clip);
     set_matrix3(s.mesh.id(), "u_R", camera.cam_from_world.R);
     glUniform1i(loc(s.mesh.id(), "u_shaded"), fs.shade_mesh ? 1 : 0);
+    glUniform1i(loc(s.mesh.id(), "u_vertex_colours"), fs.mesh_vertex_colours ? 1 : 0);
     glBindVertexArray(s.mesh_vao.id());
     glDrawElements(GL_TRIANGLES, s.mesh_indices, GL_UNSIGNED_INT, nullptr);
   }

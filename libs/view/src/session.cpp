@@ -312,7 +312,8 @@ Result<HeadlessSummary> run_headless(const HeadlessOptions& o) {
   std::tie(fs.mode.size_lo, fs.mode.size_hi) = size_range(*session.model());
   fs.mode.contribution_cap = o.contribution_cap;
   fs.show_mesh = o.show_mesh;
-  fs.show_splats = true;
+  fs.show_splats = o.show_splats;
+  fs.mesh_vertex_colours = !o.mesh_grey;
   fs.cpu_threads = o.threads;
   if (o.bench_frames > 0 || o.path == "auto") {
     const PathChoice pc = MVGSR_TRY(choose_path(renderer, camera, fs, std::max(o.bench_frames, 2)));

@@ -39,6 +39,7 @@ struct FrameSettings {
   bool show_splats = true;
   bool show_mesh = false;
   bool shade_mesh = true;
+  bool mesh_vertex_colours = true;  ///< false: light grey (judge the geometry)
   bool show_lines = true;
   float near_plane = 0.2f;  ///< Gaussians at or below this camera z are culled (rasterizer rule)
   float far_plane = 1000.f;

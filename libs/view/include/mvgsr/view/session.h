@@ -104,6 +104,8 @@ struct HeadlessOptions {
   Eigen::Vector3f background = Eigen::Vector3f::Zero();
   bool show_cameras = false;
   bool show_mesh = false;
+  bool show_splats = true;
+  bool mesh_grey = false;              ///< shade the mesh in grey instead of its vertex colours
   std::size_t max_gaussians = 0;
   float floater_radius = 0;            ///< 0: 0.15 × scene scale
   float contribution_cap = 2;          ///< contribution mode: views shown as "many" (blue)
