@@ -79,7 +79,7 @@ vec3 sh_colour(uint i, vec3 mean) {
       }
     }
   }
-  return max(c + 0.5, vec3(0.0));
+  return c + 0.5;  // unclamped: the selection tint blends before the clamp (modes.cpp)
 }
 
 void main() {
@@ -119,8 +119,11 @@ void main() {
   float opacity = 1.0 / (1.0 + exp(-opacity_logits[i]));
   vec4 tg = tags[i];
   vec3 colour;
+  bool selected = u_show_selection != 0 && tg.z > 0.5;
   if (u_mode == 0) {
     colour = sh_colour(i, mean);
+    colour = max(selected ? 0.5 * colour + 0.5 * vec3(1.0, 0.55, 0.1) : colour, vec3(0.0));
+    selected = false;  // tinted already
   } else if (u_mode == 1) {
     colour = turbo((t.z - u_depth_range.x) / max(u_depth_range.y - u_depth_range.x, 1e-6));
   } else if (u_mode == 2) {
@@ -145,7 +148,7 @@ void main() {
     vec3 dim = 0.35 * max(coeff(i * uint(u_sh_k * 3), 0) * C0 + 0.5, vec3(0.0));
     colour = tg.y > 0.5 ? vec3(1.0, 0.1, 0.1) : dim;
   }
-  if (u_show_selection != 0 && tg.z > 0.5) colour = 0.5 * colour + 0.5 * vec3(1.0, 0.55, 0.1);
+  if (selected) colour = 0.5 * colour + 0.5 * vec3(1.0, 0.55, 0.1);
   splats[3u * i] = vec4(u, v, ex, ey);
   splats[3u * i + 1u] = vec4(C / det, -B / det, A / det, opacity);
   splats[3u * i + 2u] = vec4(colour, t.z);

@@ -45,7 +45,9 @@ int main(int argc, char** argv) {
   app.add_option("--orbit", orbit, "Camera: degrees along mvgsr-render's orbit (headless)");
   app.add_option("--mode", mode,
                  "rgb | depth | normal | opacity | size | contribution | floaters");
-  app.add_option("--path", path, "Splat path: auto (measure, take the faster) | gl | cpu")
+  app.add_option("--path", path,
+                 "Splat path: auto (window and --bench: measure, take the faster; headless "
+                 "screenshots: cpu, the rasterizer's exact image) | gl | cpu")
       ->check(CLI::IsMember({"auto", "gl", "cpu"}));
   app.add_option("--background", background, "Background colour r,g,b in 0..1");
   app.add_flag("--cameras", cameras, "Draw the training cameras (headless)");
@@ -123,7 +125,7 @@ int main(int argc, char** argv) {
                   "--headless needs --screenshot, --bench or --save (nothing to do)");
     const view::HeadlessSummary s = MVGSR_TRY(view::run_headless(o));
     if (o.crop) log::info("crop removed {} Gaussians", s.removed);
-    if (bench > 0)
+    if (bench > 0 && s.gl_ms && s.cpu_ms)
       fmt::print("{}x{}, {} Gaussians, {}: gl {:.1f} ms/frame ({:.1f} fps), cpu {:.1f} ms/frame "
                  "({:.1f} fps) -> {}\n",
                  s.width, s.height, s.gaussians, s.renderer, *s.gl_ms, 1000.0 / *s.gl_ms,

@@ -225,8 +225,15 @@ Result<void> run_window(const WindowOptions& o) {
   std::deque<double> frame_ms;
   MouseState mouse;
   FrameStats last{};
+  std::optional<RenderTarget> target;
   auto prev = Clock::now();
 
+  // After a reload or an undo: the crop selection and the size range refer to the new model.
+  const auto refresh_model_state = [&] {
+    std::tie(fs.mode.size_lo, fs.mode.size_hi) = size_range(*session.model());
+    selected = crop_on ? session.select_box(crop_lo, crop_hi) : 0;
+    tags_dirty = true;
+  };
   const auto refresh_mode_tags = [&]() -> Result<void> {
     if (fs.mode.mode == RenderMode::kContribution && !session.has_contribution() &&
         !session.train_cameras().empty()) {
@@ -258,7 +265,7 @@ Result<void> run_window(const WindowOptions& o) {
       if (MVGSR_TRY(session.reload_if_changed())) {
         renderer.set_model(session.model());
         ++reloads;
-        tags_dirty = true;
+        refresh_model_state();
         MVGSR_TRY_VOID(refresh_mode_tags());
       }
       progress.poll();
@@ -271,7 +278,10 @@ Result<void> run_window(const WindowOptions& o) {
     int win_w = 0, win_h = 0, fb_w = 0, fb_h = 0;
     glfwGetWindowSize(window.get(), &win_w, &win_h);
     glfwGetFramebufferSize(window.get(), &fb_w, &fb_h);
-    if (fb_w <= 0 || fb_h <= 0) continue;
+    if (fb_w <= 0 || fb_h <= 0) {  // minimised: sleep until something happens
+      glfwWaitEvents();
+      continue;
+    }
     const double px_scale = static_cast<double>(fb_w) / std::max(win_w, 1);
     const Camera view_cam = cam.camera(fb_w, fb_h);
     if (!io.WantCaptureMouse) {
@@ -344,8 +354,12 @@ Result<void> run_window(const WindowOptions& o) {
       renderer.set_lines(lines);
       lines_dirty = false;
     }
+    // Splats blend into a float target (as headless and the CPU rasterizer do), then the frame
+    // is blitted to the window's 8-bit back buffer and the UI drawn over it.
+    if (!target || target->width() != fb_w || target->height() != fb_h)
+      target = MVGSR_TRY(RenderTarget::create(fb_w, fb_h));
     if (path_choice == 0 && (!measured || frame == 1)) {
-      glBindFramebuffer(GL_FRAMEBUFFER, 0);
+      target->bind();
       measured = MVGSR_TRY(choose_path(renderer, frame_cam, fs));
       status = fmt::format("auto path: gl {:.1f} ms, cpu {:.1f} ms -> {}", measured->gl_ms,
                            measured->cpu_ms, to_string(measured->path));
@@ -353,8 +367,12 @@ Result<void> run_window(const WindowOptions& o) {
     fs.path = path_choice == 1 ? RenderPath::kGl
               : path_choice == 2 ? RenderPath::kCpu
                                  : measured->path;
-    glBindFramebuffer(GL_FRAMEBUFFER, 0);
+    target->bind();
     last = MVGSR_TRY(renderer.render(frame_cam, fs));
+    glBindFramebuffer(GL_FRAMEBUFFER, 0);
+    glViewport(0, 0, fb_w, fb_h);
+    glBlitNamedFramebuffer(target->framebuffer(), 0, 0, 0, fb_w, fb_h, 0, 0, fb_w, fb_h,
+                           GL_COLOR_BUFFER_BIT, GL_NEAREST);
     frame_ms.push_back(1000.0 * dt);
     if (frame_ms.size() > 60) frame_ms.pop_front();
 
@@ -443,7 +461,7 @@ Result<void> run_window(const WindowOptions& o) {
       ImGui::SameLine();
       if (ImGui::Button("undo") && session.undo()) {
         renderer.set_model(session.model());
-        tags_dirty = true;
+        refresh_model_state();
         MVGSR_TRY_VOID(refresh_mode_tags());
       }
       ImGui::InputText("##save", save_path.data(), save_path.size());

@@ -175,6 +175,46 @@ TEST_CASE("view: GL splats match the CPU rasterizer in every mode (EGL)") {
   }
 }
 
+TEST_CASE("view: per-Gaussian mode colours agree between GLSL and C++ (separate splats, EGL)") {
+  // Well-separated, nearly opaque splats: each pixel shows one Gaussian's colour, so a colour rule
+  // that differs for a single Gaussian shows up in the maximum difference (a PSNR would hide it).
+  const Camera cam = test::test_camera(128, 96);
+  Rng rng(7);
+  GaussianSet g;
+  g.sh_degree = 3;
+  for (int gy = 0; gy < 6; ++gy)
+    for (int gx = 0; gx < 8; ++gx) {
+      test::GaussianSpec s;
+      s.p_cam = test::cam_point(cam, 8 + 16 * gx, 8 + 16 * gy, rng.uniform(2.0, 4.0));
+      s.log_scale = test::distinct_log_scales(rng, -3.7, -3.5, 0.2);
+      s.rotation = test::random_rotation(rng);
+      s.opacity = 0.97;
+      test::add_gaussian(g, cam, s, rng, 0.4);  // strong view dependence, some negative colours
+    }
+  const auto model = std::make_shared<const GaussianSet>(g);
+  GlFixture gl = make_gl(128, 96);
+  gl.renderer.set_model(model);
+  GaussianTags tags = pattern_tags(model->size());
+  for (std::size_t i = 0; i < tags.size(); i += 3) tags.values[4 * i + 2] = 1.f;  // selected
+  gl.renderer.set_tags(tags);
+  for (int m = 0; m < kRenderModeCount; ++m) {
+    FrameSettings fs;
+    fs.mode.mode = static_cast<RenderMode>(m);
+    std::tie(fs.mode.depth_near, fs.mode.depth_far) = depth_range(*model, cam);
+    std::tie(fs.mode.size_lo, fs.mode.size_hi) = size_range(*model);
+    fs.mode.contribution_cap = 4;
+    fs.path = RenderPath::kGl;
+    const ImageF a = render_to_image(gl, cam, fs);
+    fs.path = RenderPath::kCpu;
+    const ImageF b = render_to_image(gl, cam, fs);
+    float worst = 0;
+    for (std::size_t i = 0; i < a.data().size(); ++i)
+      worst = std::max(worst, std::abs(a.data()[i] - b.data()[i]));
+    INFO("mode " << to_string(fs.mode.mode) << ": max |GL - CPU| " << worst);
+    CHECK(worst <= 2.f / 255.f);
+  }
+}
+
 TEST_CASE("view: the GL path equals the independent reference renderer (EGL)") {
   const Camera cam = test::test_camera(96, 72);
   const auto model = std::make_shared<const GaussianSet>(view_scene(cam));
@@ -288,7 +328,18 @@ TEST_CASE("view: mvgsr-view --headless writes screenshots, crops and rejects bad
                           bad.string() + " -q 2>/dev/null") != 0);
   CHECK(test::run_command(bin + " " + ply.string() + " --headless --view 3 --screenshot " +
                           bad.string() + " -q 2>/dev/null") != 0);
+  // A later failure (training view out of range) must not leave the --save file either, and a
+  // crop box with min > max is refused.
+  const fs::path unsaved = dir / "unsaved.ply";
+  CHECK(test::run_command(bin + " " + ply.string() + " --headless --view 3 --screenshot " +
+                          bad.string() + " --save " + unsaved.string() + " -q 2>/dev/null") != 0);
+  CHECK(test::run_command(bin + " " + ply.string() + " --headless --crop 1,1,1,0,0,0 --save " +
+                          unsaved.string() + " -q 2>/dev/null") != 0);
+  CHECK(test::run_command(bin + " " + ply.string() + " --headless --save " +
+                          (dir / "x.splat").string() + " -q 2>/dev/null") != 0);
   CHECK_FALSE(fs::exists(bad));
+  CHECK_FALSE(fs::exists(unsaved));
+  CHECK_FALSE(fs::exists(dir / "x.splat"));
 }
 
 TEST_CASE("view: the window starts under xvfb-run, renders frames and takes a screenshot") {

@@ -1,3 +1,4 @@
+#include <chrono>
 #include "mvgsr/tools/pipeline.h"
 
 #include <cstdio>
@@ -293,7 +294,11 @@ class Driver {
     const Stopwatch sw;
     const std::string note = MVGSR_TRY_CTX(body(), "stage " + name);
     const double s = sw.seconds();
-    record_[name] = Json{{"key", key}, {"finished", true}, {"seconds", s}, {"note", note}};
+    const double unix_s = std::chrono::duration<double>(
+                              std::chrono::system_clock::now().time_since_epoch())
+                              .count();
+    record_[name] = Json{{"key", key},   {"finished", true},         {"seconds", s},
+                         {"note", note}, {"finished_unix", unix_s}};
     MVGSR_TRY_VOID(save_record());
     summary_.stages.push_back({name, s, false, note});
     return ok();

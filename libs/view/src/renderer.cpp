@@ -1,5 +1,7 @@
 #include "mvgsr/view/renderer.h"
 
+#include <fmt/core.h>
+
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -107,6 +109,8 @@ struct SceneRenderer::State {
   int tex_w = 0, tex_h = 0;
 
   std::shared_ptr<const GaussianSet> model;
+  GLint64 max_ssbo_bytes = 0;
+  bool gl_ok = true;
   GaussianTags tags;
   splat::CpuRasterizer raster;
   splat::ForwardOutput fwd;
@@ -168,6 +172,7 @@ Result<SceneRenderer> SceneRenderer::create() {
     glVertexArrayAttribFormat(s.line_vao.id(), a, 3, GL_FLOAT, GL_FALSE, 3 * a * sizeof(float));
     glVertexArrayAttribBinding(s.line_vao.id(), a, 0);
   }
+  glGetInteger64v(GL_MAX_SHADER_STORAGE_BLOCK_SIZE, &s.max_ssbo_bytes);
   MVGSR_TRY_VOID(check_gl("creating the renderer"));
   return r;
 }
@@ -176,6 +181,9 @@ void SceneRenderer::set_model(std::shared_ptr<const GaussianSet> model) {
   State& s = *s_;
   s.model = std::move(model);
   const GaussianSet& m = *s.model;
+  const auto largest = static_cast<GLint64>(
+      sizeof(float) * std::max({m.sh.size(), 12 * m.size(), m.quats.size()}));
+  s.gl_ok = largest <= s.max_ssbo_bytes;
   upload(s.buffers[kMeans], std::span<const float>(m.means), s.capacity[kMeans]);
   upload(s.buffers[kScales], std::span<const float>(m.log_scales), s.capacity[kScales]);
   upload(s.buffers[kQuats], std::span<const float>(m.quats), s.capacity[kQuats]);
@@ -189,6 +197,7 @@ void SceneRenderer::set_model(std::shared_ptr<const GaussianSet> model) {
 }
 
 const GaussianSet* SceneRenderer::model() const { return s_->model.get(); }
+bool SceneRenderer::gl_path_available() const { return s_->gl_ok; }
 
 void SceneRenderer::set_tags(const GaussianTags& tags) {
   State& s = *s_;
@@ -297,6 +306,11 @@ Result<FrameStats> SceneRenderer::render(const Camera& camera, const FrameSettin
   }
 
   if (splats && fs.path == RenderPath::kGl) {
+    if (!s.gl_ok)
+      return fail(ErrorCode::kUnsupported,
+                  fmt::format("the GL path cannot hold {} Gaussians at SH degree {} (shader "
+                              "storage blocks are limited to {} MB here); use the CPU path",
+                              model->size(), model->sh_degree, s.max_ssbo_bytes >> 20));
     const auto ts = Clock::now();
     const auto n = static_cast<GLuint>(model->size());
     const GLuint p = s.preprocess.id();

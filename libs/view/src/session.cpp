@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "mvgsr/core/log.h"
@@ -106,7 +107,7 @@ void ViewerSession::set_model(GaussianSet model) {
 }
 
 Result<bool> ViewerSession::reload_if_changed() {
-  if (target_.run) {
+  if (target_.follow_newest) {
     auto newest = newest_model(*target_.run);
     if (newest) watch_.retarget(*newest);
   }
@@ -114,6 +115,7 @@ Result<bool> ViewerSession::reload_if_changed() {
   auto model = read_model(watch_.path());
   if (!model) {
     log::warn("keeping the previous model: {}", model.error().what());
+    watch_.forget();  // try again at the next poll
     return false;
   }
   undo_.reset();
@@ -251,6 +253,13 @@ Camera ViewerSession::orbit_camera(double degrees, int width, int height) const 
 Result<PathChoice> choose_path(SceneRenderer& renderer, const Camera& camera,
                                FrameSettings settings, int frames) {
   PathChoice c;
+  if (!renderer.gl_path_available()) {
+    c.gl_ms = std::numeric_limits<double>::infinity();
+    settings.path = RenderPath::kCpu;
+    const FrameStats st = MVGSR_TRY(renderer.render(camera, settings));
+    c.cpu_ms = st.total_ms;
+    return c;
+  }
   for (RenderPath p : {RenderPath::kGl, RenderPath::kCpu}) {
     settings.path = p;
     std::vector<double> t;
@@ -266,63 +275,87 @@ Result<PathChoice> choose_path(SceneRenderer& renderer, const Camera& camera,
 }
 
 Result<HeadlessSummary> run_headless(const HeadlessOptions& o) {
+  // Everything is checked before anything is written: a bad input leaves no file behind.
   if ((o.width > 0) != (o.height > 0))
     return fail(ErrorCode::kInvalidArgument, "--size needs both width and height");
+  std::optional<RenderPath> forced;
+  if (o.path != "auto") forced = MVGSR_TRY(parse_render_path(o.path));
+  if (o.crop) {
+    const auto& [lo, hi] = *o.crop;
+    if (!lo.allFinite() || !hi.allFinite() || (lo.array() > hi.array()).any())
+      return fail(ErrorCode::kInvalidArgument,
+                  "--crop needs finite minx,miny,minz,maxx,maxy,maxz with min <= max on each axis");
+  }
+  if (!o.save.empty() && o.save.extension() != ".ply")
+    return fail(ErrorCode::kInvalidArgument,
+                o.save.string() + ": --save writes a standard 3DGS .ply (use mvgsr-convert for .splat)");
+  if (!o.save.empty() && o.max_gaussians > 0)
+    return fail(ErrorCode::kInvalidArgument,
+                "--save with --max-gaussians would save the subset; drop one of them");
+  const bool render = !o.screenshot.empty() || o.bench_frames > 0;
   ViewerSession session = MVGSR_TRY(ViewerSession::open(o.target, o.scene_run, o.max_gaussians));
   HeadlessSummary sum;
   if (o.crop) {
     session.select_box(o.crop->first, o.crop->second);
     sum.removed = session.delete_selection(!o.crop_keep_inside);
+    if (session.model()->size() == 0)
+      return fail(ErrorCode::kInvalidArgument, "--crop keeps no Gaussians (check the box)");
+  }
+  sum.gaussians = session.model()->size();
+  if (render) {
+    const Camera camera = o.view >= 0 ? MVGSR_TRY(session.train_camera(o.view, o.width, o.height))
+                                      : session.orbit_camera(o.orbit_degrees, o.width, o.height);
+    if (o.mode == RenderMode::kContribution)
+      MVGSR_TRY_VOID(session.compute_contribution(0.5f, o.threads));
+    if (o.mode == RenderMode::kFloaters)
+      session.tag_near(o.floater_radius > 0 ? o.floater_radius
+                                            : static_cast<float>(0.15 * session.scene_scale()));
+
+    EglContext context = MVGSR_TRY(EglContext::create());
+    SceneRenderer renderer = MVGSR_TRY(SceneRenderer::create());
+    sum.renderer = gl_renderer_string();
+    renderer.set_model(session.model());
+    renderer.set_tags(session.tags());
+    if (session.mesh()) renderer.set_mesh(*session.mesh());
+    std::vector<LineVertex> lines;
+    if (o.show_cameras)
+      lines = frustum_lines(session.train_cameras(),
+                            static_cast<float>(0.08 * session.scene_scale()), o.view);
+    if (o.crop) append_box_lines(o.crop->first, o.crop->second, {1.f, 0.55f, 0.1f}, lines);
+    renderer.set_lines(lines);
+
+    const int W = camera.intrinsics.width, H = camera.intrinsics.height;
+    RenderTarget target = MVGSR_TRY(RenderTarget::create(W, H));
+    target.bind();
+    FrameSettings fs;
+    fs.background = o.background;
+    fs.mode.mode = o.mode;
+    std::tie(fs.mode.depth_near, fs.mode.depth_far) = depth_range(*session.model(), camera);
+    std::tie(fs.mode.size_lo, fs.mode.size_hi) = size_range(*session.model());
+    fs.mode.contribution_cap = o.contribution_cap;
+    fs.show_mesh = o.show_mesh;
+    fs.show_splats = o.show_splats;
+    fs.mesh_vertex_colours = !o.mesh_grey;
+    fs.cpu_threads = o.threads;
+    // Screenshots default to the CPU path: the rasterizer's exact image, on every machine.
+    sum.path = RenderPath::kCpu;
+    if (o.bench_frames > 0) {
+      const PathChoice pc = MVGSR_TRY(choose_path(renderer, camera, fs, o.bench_frames));
+      sum.gl_ms = pc.gl_ms;
+      sum.cpu_ms = pc.cpu_ms;
+      sum.path = pc.path;
+    }
+    if (forced) sum.path = *forced;
+    fs.path = sum.path;
+    target.bind();
+    const FrameStats st = MVGSR_TRY(renderer.render(camera, fs));
+    if (!sum.gl_ms && sum.path == RenderPath::kGl) sum.gl_ms = st.total_ms;
+    if (!sum.cpu_ms && sum.path == RenderPath::kCpu) sum.cpu_ms = st.total_ms;
+    sum.width = W;
+    sum.height = H;
+    if (!o.screenshot.empty()) MVGSR_TRY_VOID(write_image(o.screenshot, target.read(3)));
   }
   if (!o.save.empty()) MVGSR_TRY_VOID(session.save(o.save));
-  const Camera camera = o.view >= 0 ? MVGSR_TRY(session.train_camera(o.view, o.width, o.height))
-                                    : session.orbit_camera(o.orbit_degrees, o.width, o.height);
-  if (o.mode == RenderMode::kContribution) MVGSR_TRY_VOID(session.compute_contribution(0.5f, o.threads));
-  if (o.mode == RenderMode::kFloaters)
-    session.tag_near(o.floater_radius > 0 ? o.floater_radius
-                                          : static_cast<float>(0.15 * session.scene_scale()));
-
-  EglContext context = MVGSR_TRY(EglContext::create());
-  SceneRenderer renderer = MVGSR_TRY(SceneRenderer::create());
-  sum.renderer = gl_renderer_string();
-  renderer.set_model(session.model());
-  renderer.set_tags(session.tags());
-  if (session.mesh()) renderer.set_mesh(*session.mesh());
-  std::vector<LineVertex> lines;
-  if (o.show_cameras)
-    lines = frustum_lines(session.train_cameras(), static_cast<float>(0.08 * session.scene_scale()),
-                          o.view);
-  if (o.crop) append_box_lines(o.crop->first, o.crop->second, {1.f, 0.55f, 0.1f}, lines);
-  renderer.set_lines(lines);
-
-  const int W = camera.intrinsics.width, H = camera.intrinsics.height;
-  RenderTarget target = MVGSR_TRY(RenderTarget::create(W, H));
-  target.bind();
-  FrameSettings fs;
-  fs.background = o.background;
-  fs.mode.mode = o.mode;
-  std::tie(fs.mode.depth_near, fs.mode.depth_far) = depth_range(*session.model(), camera);
-  std::tie(fs.mode.size_lo, fs.mode.size_hi) = size_range(*session.model());
-  fs.mode.contribution_cap = o.contribution_cap;
-  fs.show_mesh = o.show_mesh;
-  fs.show_splats = o.show_splats;
-  fs.mesh_vertex_colours = !o.mesh_grey;
-  fs.cpu_threads = o.threads;
-  if (o.bench_frames > 0 || o.path == "auto") {
-    const PathChoice pc = MVGSR_TRY(choose_path(renderer, camera, fs, std::max(o.bench_frames, 2)));
-    sum.gl_ms = pc.gl_ms;
-    sum.cpu_ms = pc.cpu_ms;
-    sum.path = pc.path;
-  }
-  if (o.path != "auto") sum.path = MVGSR_TRY(parse_render_path(o.path));
-  fs.path = sum.path;
-  const FrameStats st = MVGSR_TRY(renderer.render(camera, fs));
-  if (!sum.gl_ms && sum.path == RenderPath::kGl) sum.gl_ms = st.total_ms;
-  if (!sum.cpu_ms && sum.path == RenderPath::kCpu) sum.cpu_ms = st.total_ms;
-  sum.width = W;
-  sum.height = H;
-  sum.gaussians = session.model()->size();
-  if (!o.screenshot.empty()) MVGSR_TRY_VOID(write_image(o.screenshot, target.read(3)));
   return sum;
 }
 

@@ -53,6 +53,7 @@ Result<ViewerTarget> resolve_target(const fs::path& target, const fs::path& scen
   fs::path run = scene_run;
   if (fs::is_directory(target, ec)) {
     run = target;
+    t.follow_newest = true;
     t.model = MVGSR_TRY(newest_model(target));
   } else {
     t.model = target;
@@ -77,6 +78,8 @@ bool FileWatch::changed() {
   size_ = size;
   return true;
 }
+
+void FileWatch::forget() { time_.reset(); }
 
 void FileWatch::retarget(fs::path path) {
   if (path == path_) return;
@@ -109,15 +112,17 @@ bool ProgressReader::poll() {
     auto j = parse_json(line, path_.string());
     if (!j || !j->is_object()) continue;
     const Json& o = *j;
-    if (o.contains("stage") && o["stage"].is_string()) {
-      const std::string stage = o["stage"].get<std::string>();
-      if (stage != curves_.stage && !curves_.stage.empty() && o.contains("iteration")) {
-        // A new stage restarts its iteration count: start new curves.
+    const std::string stage =
+        o.contains("stage") && o["stage"].is_string() ? o["stage"].get<std::string>() : curves_.stage;
+    if (o.contains("iteration") && o.contains("loss")) {
+      // A new stage, or the same stage run again, restarts its iteration count: new curves.
+      const float iteration = o.value("iteration", 0.f);
+      if (stage != curves_stage_ || (!curves_.iteration.empty() && iteration < curves_.iteration.back()))
         curves_.iteration.clear(), curves_.loss.clear(), curves_.psnr.clear(),
             curves_.gaussians.clear();
-      }
-      curves_.stage = stage;
+      curves_stage_ = stage;
     }
+    curves_.stage = stage;
     curves_.done = o.value("done", curves_.done);
     curves_.total = o.value("total", curves_.total);
     curves_.it_per_s = o.value("it_per_s", curves_.it_per_s);
@@ -137,10 +142,12 @@ std::string pipeline_stage(const fs::path& run) {
   auto j = read_json(run / "pipeline.json");
   if (!j || !j->is_object()) return {};
   std::string last_done;
+  double last_time = -1;
   for (const auto& [name, st] : j->items()) {
     if (!st.is_object()) continue;
     if (!st.value("finished", false)) return name;
-    last_done = name;
+    const double t = st.value("finished_unix", 0.0);
+    if (t >= last_time) last_done = name, last_time = t;
   }
   return last_done.empty() ? std::string() : last_done + " (done)";
 }

@@ -89,6 +89,7 @@ class RenderTarget {
   [[nodiscard]] int width() const { return width_; }
   [[nodiscard]] int height() const { return height_; }
   void bind() const;
+  [[nodiscard]] GLuint framebuffer() const { return fbo_.id(); }
   /// Reads the colour attachment back: RGB (3 channels) or RGBA (4), rows top to bottom.
   [[nodiscard]] ImageF read(int channels = 3) const;
 

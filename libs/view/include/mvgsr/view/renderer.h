@@ -69,6 +69,9 @@ class SceneRenderer {
   /// Uploads a model (replacing the previous one) and resets its tags.
   void set_model(std::shared_ptr<const GaussianSet> model);
   [[nodiscard]] const GaussianSet* model() const;
+  /// False when a buffer of the current model exceeds GL_MAX_SHADER_STORAGE_BLOCK_SIZE (the GL
+  /// path cannot draw it; render() with kGl then fails and choose_path() takes the CPU path).
+  [[nodiscard]] bool gl_path_available() const;
   /// Per-Gaussian tags (modes.h); size must match the model.
   void set_tags(const GaussianTags& tags);
   void set_mesh(const TriangleMesh& mesh);

@@ -24,6 +24,7 @@ struct ViewerTarget {
   std::optional<std::filesystem::path> run;  ///< run directory, when given one
   std::optional<Scene> scene;                ///< the run's scene (cameras, images, masks)
   std::optional<std::filesystem::path> mesh; ///< the newest <stage>/mesh.ply of the run
+  bool follow_newest = false;  ///< the target was a run: watch mode follows its newest model
 };
 
 /// The newest model of a run: among <run>/<stage>/{point_cloud,latest}.ply, the most recently
@@ -43,6 +44,8 @@ class FileWatch {
   [[nodiscard]] bool changed();
   [[nodiscard]] const std::filesystem::path& path() const { return path_; }
   void retarget(std::filesystem::path path);
+  /// Forgets the last seen state, so the next changed() reports the file again (a failed load).
+  void forget();
 
  private:
   std::filesystem::path path_;
@@ -70,6 +73,7 @@ class ProgressReader {
   std::filesystem::path path_;
   std::uintmax_t offset_ = 0;
   std::string partial_;
+  std::string curves_stage_;  ///< stage of the current curves
   ProgressCurves curves_;
 };
 
