@@ -95,8 +95,9 @@ int main(int argc, char** argv) {
   app.add_option("--mv-prune.every", t.mv_prune_every, "MV-Prune interval")
       ->default_val(t.mv_prune_every);
   app.add_flag("--sparse-adam,!--dense-adam", t.sparse_adam,
-               "Adam updates only the Gaussians visible in the step's view (default; 3DGS sparse "
-               "Adam) or all of them every step (--dense-adam, PGSR)");
+               "Adam updates only the Gaussians visible in the step's view (3DGS sparse Adam; "
+               "0.5 dB lower on the sample) or all of them every step (--dense-adam, the default, "
+               "PGSR)");
   app.add_flag("--exposure", t.exposure,
                "Optimise a per-image exposure exp(a)·I + b (PGSR); test views render without it");
   app.add_option("--lr.exposure", t.lr_exposure, "Exposure learning rate")

@@ -59,8 +59,9 @@ struct TrainOptions {
   double lr_exposure = 1e-3;
   /// Adam updates only the Gaussians visible in the iteration's view (3DGS's sparse Adam, gsplat's
   /// visible_adam); each entry's step count then counts its own updates, so bias correction stays
-  /// exact. Off: every Gaussian moves with its momentum every iteration (PGSR).
-  bool sparse_adam = true;
+  /// exact. Off (default, PGSR): every Gaussian moves with its momentum every iteration. Measured
+  /// on the sample, 3k iterations (scripts/bench_adam.sh): sparse 30.74 dB vs dense 31.21 dB.
+  bool sparse_adam = false;
   int sh_increase_every = 1000;  ///< active SH degree +1 every this many iterations
   int max_sh_degree = 3;
   double lambda_dssim = 0.2;
