@@ -264,13 +264,16 @@ Result<IterationStats> Trainer::step() {
   }
 
   // Densification statistics in 3DGS's NDC units.
-  const double half_w = 0.5 * fwd_.rgb.width(), half_h = 0.5 * fwd_.rgb.height();
+  // (sqrt of the sum of squares, not std::hypot: the values are far from overflow and hypot's
+  // care costs ~20 ns per call, 15+ ms per iteration at 400k Gaussians.)
+  const float half_w = 0.5f * static_cast<float>(fwd_.rgb.width()),
+              half_h = 0.5f * static_cast<float>(fwd_.rgb.height());
+  const auto norm2 = [](float a, float b) { return std::sqrt(a * a + b * b); };
   for (std::size_t i = 0; i < n; ++i) {
     if (!fwd_.visible[i]) continue;
-    state_.grad_accum[i] += static_cast<float>(
-        std::hypot(grads_.mean2d[2 * i] * half_w, grads_.mean2d[2 * i + 1] * half_h));
-    state_.abs_grad_accum[i] += static_cast<float>(
-        std::hypot(grads_.mean2d_abs[2 * i] * half_w, grads_.mean2d_abs[2 * i + 1] * half_h));
+    state_.grad_accum[i] += norm2(grads_.mean2d[2 * i] * half_w, grads_.mean2d[2 * i + 1] * half_h);
+    state_.abs_grad_accum[i] +=
+        norm2(grads_.mean2d_abs[2 * i] * half_w, grads_.mean2d_abs[2 * i + 1] * half_h);
     state_.denom[i] += 1;
     state_.max_radius[i] = std::max(state_.max_radius[i], fwd_.radius[i]);
   }
