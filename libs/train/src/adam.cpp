@@ -45,24 +45,28 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
     };
     const std::size_t begin = static_cast<std::size_t>(c) * chunk_items,
                       end = std::min(items, begin + chunk_items);
+    const float* __restrict rates = rate.data();
     for (std::size_t it = begin; it < end; ++it) {
       if (!touched.empty() && !touched[it]) continue;
       const std::size_t base = it * S;
-      float* p = params.data() + base;
-      const float* g = grads.data() + base;
-      float* m = state.m.data() + base;
-      float* v = state.v.data() + base;
-      std::uint32_t* steps = state.steps.data() + base;
+      float* __restrict p = params.data() + base;
+      const float* __restrict g = grads.data() + base;
+      float* __restrict m = state.m.data() + base;
+      float* __restrict v = state.v.data() + base;
+      std::uint32_t* __restrict steps = state.steps.data() + base;
       bool same = true;
       for (std::size_t k = 1; k < S; ++k) same = same && steps[k] == steps[0];
       if (same) {
         const std::uint32_t t = steps[0] + 1;
         corrections(t);
-        for (std::size_t k = 0; k < S; ++k) {
+        const float c1 = inv1, c2 = inv2;
+        for (std::size_t k = 0; k < S; ++k) {  // vectorised: no aliasing, no branches
           steps[k] = t;
-          m[k] = b1 * m[k] + (1 - b1) * g[k];
-          v[k] = b2 * v[k] + (1 - b2) * g[k] * g[k];
-          p[k] -= rate[k] * (m[k] * inv1) / (std::sqrt(v[k] * inv2) + eps);
+          const float mk = b1 * m[k] + (1 - b1) * g[k];
+          const float vk = b2 * v[k] + (1 - b2) * g[k] * g[k];
+          m[k] = mk;
+          v[k] = vk;
+          p[k] -= rates[k] * (mk * c1) / (std::sqrt(vk * c2) + eps);
         }
       } else {
         for (std::size_t k = 0; k < S; ++k) {
@@ -70,7 +74,7 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
           corrections(t);
           m[k] = b1 * m[k] + (1 - b1) * g[k];
           v[k] = b2 * v[k] + (1 - b2) * g[k] * g[k];
-          p[k] -= rate[k] * (m[k] * inv1) / (std::sqrt(v[k] * inv2) + eps);
+          p[k] -= rates[k] * (m[k] * inv1) / (std::sqrt(v[k] * inv2) + eps);
         }
       }
     }
