@@ -4,6 +4,7 @@
 #include <doctest/doctest.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <fstream>
 
 #include "mvgsr/core/fs.h"
@@ -187,6 +188,11 @@ TEST_CASE("tools/eval: depth and normal errors against the GT maps of a syntheti
   const Json j = Json::parse(read_text(run / "eval" / "images.json"));
   CHECK(j.contains("mean_depth_abs_error"));
   CHECK(j["views"][0].contains("normal_angle_deg"));
+  // Synthetic scenes have object masks: PSNR over them is reported too.
+  REQUIRE(t.mean_psnr_object);
+  CHECK(std::isfinite(*t.mean_psnr_object));
+  CHECK(j.contains("mean_psnr_object"));
+  CHECK(j["views"][0].contains("psnr_object"));
 }
 
 TEST_CASE("tools/eval: multi-view depth consistency is high for the ideal model, lower when noisy") {

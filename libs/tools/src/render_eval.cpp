@@ -198,8 +198,8 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
   auto raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
   EvalImagesSummary s;
   splat::ForwardOutput f;
-  double depth_sum = 0, normal_sum = 0;
-  std::size_t geometry_views = 0;
+  double depth_sum = 0, normal_sum = 0, object_sum = 0;
+  std::size_t geometry_views = 0, object_views = 0;
   for (const auto idx : test) {
     const View& v = scene.view(idx);
     const ImageF gt = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
@@ -208,8 +208,14 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
     MVGSR_TRY_VOID(raster->forward(
         model, v.camera, {.background = o.background, .threads = o.threads, .geometry = has_maps},
         f));
-    ViewScore score{
-        v.name, psnr(f.rgb, gt, nullptr, o.threads), ssim(f.rgb, gt, o.threads), {}, {}};
+    ViewScore score{v.name, psnr(f.rgb, gt, nullptr, o.threads), ssim(f.rgb, gt, o.threads),
+                    {}, {}, {}};
+    if (v.has_object_mask) {
+      const ImageU8 object = MVGSR_TRY(read_mask(run.scene().mask(MaskKind::kObject, v.name)));
+      score.psnr_object = psnr(f.rgb, gt, &object, o.threads);
+      object_sum += *score.psnr_object;
+      ++object_views;
+    }
     if (has_maps) {
       const auto maps = MVGSR_TRY(read_npz(gt_maps));
       const auto d = maps.find("depth"), n = maps.find("normal");
@@ -248,6 +254,7 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
     s.mean_ssim += score.ssim / static_cast<double>(test.size());
     s.views.push_back(score);
   }
+  if (object_views > 0) s.mean_psnr_object = object_sum / static_cast<double>(object_views);
   if (geometry_views > 0) {
     s.mean_depth_abs_error = depth_sum / static_cast<double>(geometry_views);
     s.mean_normal_angle_deg = normal_sum / static_cast<double>(geometry_views);
@@ -259,6 +266,7 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
     std::snprintf(line, sizeof line, "%s,%.4f,%.5f\n", v.name.c_str(), v.psnr, v.ssim);
     csv += line;
     Json jv{{"view", v.name}, {"psnr", v.psnr}, {"ssim", v.ssim}};
+    if (v.psnr_object) jv["psnr_object"] = *v.psnr_object;
     if (v.depth_abs_error) jv["depth_abs_error"] = *v.depth_abs_error;
     if (v.normal_angle_deg) jv["normal_angle_deg"] = *v.normal_angle_deg;
     per_view.push_back(jv);
@@ -273,6 +281,11 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
            {"mean_ssim", s.mean_ssim},
            {"views", per_view},
            {"ssim_convention", "scikit-image gaussian_weights sigma 1.5, no sample covariance"}};
+  if (s.mean_psnr_object) {
+    out["mean_psnr_object"] = *s.mean_psnr_object;
+    log::info("{}: PSNR inside the object masks {:.2f} dB ({} views)", ctx.tool,
+              *s.mean_psnr_object, object_views);
+  }
   if (s.mean_depth_abs_error) {
     out["mean_depth_abs_error"] = *s.mean_depth_abs_error;
     out["mean_normal_angle_deg"] = *s.mean_normal_angle_deg;

@@ -70,12 +70,16 @@ struct EvalImagesOptions {
 struct ViewScore {
   std::string name;
   double psnr = 0, ssim = 0;
+  /// PSNR over the view's object mask (DTU's masks), where the view has one: the object alone,
+  /// without the background the captures also show.
+  std::optional<double> psnr_object;
   std::optional<double> depth_abs_error, normal_angle_deg;
 };
 
 struct EvalImagesSummary {
   std::vector<ViewScore> views;
   double mean_psnr = 0, mean_ssim = 0;
+  std::optional<double> mean_psnr_object;  ///< over the test views with object masks
   std::optional<double> mean_depth_abs_error, mean_normal_angle_deg;
 };
 
