@@ -166,6 +166,17 @@ struct MouseState {
   bool moved = false;
 };
 
+/// Training camera `c` fitted into a (w, h) framebuffer without changing its pose, principal point
+/// or aspect: uniformly scaled and centred (letterboxed), so the render lines up with the photo.
+Camera fit_camera(const Camera& c, int w, int h) {
+  const auto& k = c.intrinsics;
+  const double s = std::min(static_cast<double>(w) / k.width, static_cast<double>(h) / k.height);
+  Camera out = c;
+  out.intrinsics = {w, h, k.fx * s, k.fy * s, k.cx * s + 0.5 * (w - k.width * s),
+                    k.cy * s + 0.5 * (h - k.height * s)};
+  return out;
+}
+
 constexpr std::array<const char*, kRenderModeCount> kModeLabels = {
     "RGB", "Depth", "Normal", "Opacity", "Gaussian size", "Multi-view contribution",
     "Floaters (near cameras)"};
@@ -196,6 +207,8 @@ Result<void> run_window(const WindowOptions& o) {
     const Camera c = MVGSR_TRY(session.train_camera(o.view));
     cam.set_from(c, session.scene_scale());
   }
+  // The training view the camera is locked to (exact intrinsics) until the user moves it.
+  std::optional<int> locked = o.view >= 0 ? std::optional<int>(o.view) : std::nullopt;
   FrameSettings fs;
   fs.mode.mode = MVGSR_TRY(parse_render_mode(o.mode));
   fs.cpu_threads = o.threads;
@@ -283,7 +296,12 @@ Result<void> run_window(const WindowOptions& o) {
       continue;
     }
     const double px_scale = static_cast<double>(fb_w) / std::max(win_w, 1);
-    const Camera view_cam = cam.camera(fb_w, fb_h);
+    const auto current_camera = [&] {
+      return locked ? fit_camera(session.train_cameras()[static_cast<std::size_t>(*locked)], fb_w,
+                                 fb_h)
+                    : cam.camera(fb_w, fb_h);
+    };
+    const Camera view_cam = current_camera();
     if (!io.WantCaptureMouse) {
       const bool l = glfwGetMouseButton(window.get(), GLFW_MOUSE_BUTTON_LEFT) == GLFW_PRESS;
       const bool r = glfwGetMouseButton(window.get(), GLFW_MOUSE_BUTTON_RIGHT) == GLFW_PRESS;
@@ -295,6 +313,9 @@ Result<void> run_window(const WindowOptions& o) {
       }
       const double dx = mx - mouse.last_x, dy = my - mouse.last_y;
       if (std::hypot(mx - mouse.press_x, my - mouse.press_y) > 3) mouse.moved = true;
+      if (((l && mouse.left) || (r && mouse.right) || (m && mouse.middle)) && (dx != 0 || dy != 0))
+        locked.reset();  // the user moves the camera: leave the exact training view
+      if (io.MouseWheel != 0) locked.reset();
       if (l && mouse.left) {
         if (fly)
           cam.look(0.005 * dx, 0.005 * dy);
@@ -310,6 +331,7 @@ Result<void> run_window(const WindowOptions& o) {
           cam.set_from(session.train_cameras()[static_cast<std::size_t>(*hit)],
                        session.scene_scale());
           highlight = *hit;
+          locked = *hit;
           panel = load_view_panel(session, *hit);
           lines_dirty = true;
         }
@@ -326,6 +348,9 @@ Result<void> run_window(const WindowOptions& o) {
     if (!io.WantCaptureKeyboard) {
       const auto key = [&](int k) { return glfwGetKey(window.get(), k) == GLFW_PRESS; };
       const double speed = 0.5 * session.scene_scale() * dt * (key(GLFW_KEY_LEFT_SHIFT) ? 4 : 1);
+      if (key(GLFW_KEY_W) || key(GLFW_KEY_S) || key(GLFW_KEY_A) || key(GLFW_KEY_D) ||
+          key(GLFW_KEY_Q) || key(GLFW_KEY_E))
+        locked.reset();
       if (fly || key(GLFW_KEY_W) || key(GLFW_KEY_S) || key(GLFW_KEY_A) || key(GLFW_KEY_D))
         cam.fly(speed * (key(GLFW_KEY_W) - key(GLFW_KEY_S)),
                 speed * (key(GLFW_KEY_D) - key(GLFW_KEY_A)),
@@ -338,7 +363,7 @@ Result<void> run_window(const WindowOptions& o) {
     }
 
     // The frame.
-    const Camera frame_cam = cam.camera(fb_w, fb_h);
+    const Camera frame_cam = current_camera();
     if (fs.mode.mode == RenderMode::kDepth)
       std::tie(fs.mode.depth_near, fs.mode.depth_far) = depth_range(*session.model(), frame_cam);
     if (tags_dirty) {
@@ -390,6 +415,8 @@ Result<void> run_window(const WindowOptions& o) {
     ImGui::Text("%zu Gaussians, %zu drawn, %dx%d, %s path", session.model()->size(), last.drawn,
                 fb_w, fb_h, std::string(to_string(fs.path)).c_str());
     ImGui::TextWrapped("%s", session.model_path().string().c_str());
+    if (locked)
+      ImGui::Text("camera: training view %d (exact; drag to leave)", *locked);
     if (!status.empty()) ImGui::TextWrapped("%s", status.c_str());
     ImGui::Separator();
     const char* paths[] = {"auto (faster)", "GL splats", "CPU rasterizer"};
@@ -424,13 +451,14 @@ Result<void> run_window(const WindowOptions& o) {
     ImGui::Checkbox("splats", &fs.show_splats);
     ImGui::SameLine();
     ImGui::Checkbox("fly (WASD/QE)", &fly);
-    if (ImGui::Button("reset camera")) cam = session.default_camera();
+    if (ImGui::Button("reset camera")) cam = session.default_camera(), locked.reset();
     if (!session.train_cameras().empty()) {
       ImGui::SameLine();
       int v = std::max(highlight, 0);
       if (ImGui::InputInt("view", &v) || ImGui::IsItemDeactivatedAfterEdit()) {
         v = std::clamp(v, 0, static_cast<int>(session.train_cameras().size()) - 1);
         highlight = v;
+        locked = v;
         cam.set_from(session.train_cameras()[static_cast<std::size_t>(v)], session.scene_scale());
         panel = load_view_panel(session, v);
         lines_dirty = true;

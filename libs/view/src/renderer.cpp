@@ -115,6 +115,13 @@ struct SceneRenderer::State {
   splat::CpuRasterizer raster;
   splat::ForwardOutput fwd;
   GaussianSet mode_scratch;
+  // What mode_scratch was built for: rebuilding it copies the whole model, so it is reused while
+  // the model, tags, mode parameters and (for the camera-dependent modes) the pose are unchanged.
+  std::uint64_t tags_generation = 0, scratch_generation = ~0ull;
+  const GaussianSet* scratch_model = nullptr;
+  ModeParams scratch_params;
+  Rigid3 scratch_pose;
+  bool scratch_used = false;
   std::vector<std::uint32_t> keys, order, tmp_keys, tmp_order;
 };
 
@@ -180,6 +187,7 @@ Result<SceneRenderer> SceneRenderer::create() {
 void SceneRenderer::set_model(std::shared_ptr<const GaussianSet> model) {
   State& s = *s_;
   s.model = std::move(model);
+  s.scratch_model = nullptr;  // a new model (possibly at the old address)
   const GaussianSet& m = *s.model;
   const auto largest = static_cast<GLint64>(
       sizeof(float) * std::max({m.sh.size(), 12 * m.size(), m.quats.size()}));
@@ -202,6 +210,7 @@ bool SceneRenderer::gl_path_available() const { return s_->gl_ok; }
 void SceneRenderer::set_tags(const GaussianTags& tags) {
   State& s = *s_;
   s.tags = tags;
+  ++s.tags_generation;
   std::vector<float> padded = tags.values;
   if (padded.empty()) padded.assign(4, 0.f);
   upload(s.buffers[kTags], std::span<const float>(padded), s.capacity[kTags]);
@@ -261,7 +270,26 @@ Result<FrameStats> SceneRenderer::render(const Camera& camera, const FrameSettin
     ro.near_plane = fs.near_plane;
     ro.threads = fs.cpu_threads;
     ro.geometry = false;
-    const bool modified = mode_model(*model, camera, fs.mode, s.tags, s.mode_scratch);
+    const bool camera_dependent =
+        fs.mode.mode == RenderMode::kDepth || fs.mode.mode == RenderMode::kNormal;
+    const auto same_params = [](const ModeParams& a, const ModeParams& b) {
+      return a.mode == b.mode && a.depth_near == b.depth_near && a.depth_far == b.depth_far &&
+             a.size_lo == b.size_lo && a.size_hi == b.size_hi &&
+             a.contribution_cap == b.contribution_cap && a.show_selection == b.show_selection;
+    };
+    const bool cached =
+        s.scratch_model == model && s.scratch_generation == s.tags_generation &&
+        same_params(s.scratch_params, fs.mode) &&
+        (!camera_dependent || (s.scratch_pose.R == camera.cam_from_world.R &&
+                               s.scratch_pose.t == camera.cam_from_world.t));
+    if (!cached) {
+      s.scratch_used = mode_model(*model, camera, fs.mode, s.tags, s.mode_scratch);
+      s.scratch_model = model;
+      s.scratch_generation = s.tags_generation;
+      s.scratch_params = fs.mode;
+      s.scratch_pose = camera.cam_from_world;
+    }
+    const bool modified = s.scratch_used;
     ro.sh_degree = modified ? std::min(degree, s.mode_scratch.sh_degree) : degree;
     MVGSR_TRY_VOID(s.raster.forward(modified ? s.mode_scratch : *model, camera, ro, s.fwd));
     stats.drawn = s.fwd.counters.visible;
