@@ -40,11 +40,11 @@ int main(int argc, char** argv) {
   app.add_option("--run", run, "Run directory whose cameras go with a model file");
   app.add_flag("--headless", headless, "Render offscreen through surfaceless EGL (no window)");
   app.add_option("--screenshot", screenshot, "Write the frame as PNG (headless, or with --frames)");
-  app.add_option("--size", size, "WIDTHxHEIGHT (headless default: the view's size; window 1280x720)");
+  app.add_option("--size", size,
+                 "WIDTHxHEIGHT (headless default: the view's size; window 1280x720)");
   app.add_option("--view", view, "Camera: training-view index (default: the orbit)");
   app.add_option("--orbit", orbit, "Camera: degrees along mvgsr-render's orbit (headless)");
-  app.add_option("--mode", mode,
-                 "rgb | depth | normal | opacity | size | contribution | floaters");
+  app.add_option("--mode", mode, "rgb | depth | normal | opacity | size | contribution | floaters");
   app.add_option("--path", path,
                  "Splat path: auto (window and --bench: measure, take the faster; headless "
                  "screenshots: cpu, the rasterizer's exact image) | gl | cpu")
@@ -109,7 +109,8 @@ int main(int argc, char** argv) {
     o.save = save;
     float bg[3];
     if (std::sscanf(background.c_str(), "%f,%f,%f", &bg[0], &bg[1], &bg[2]) != 3)
-      return fail(ErrorCode::kInvalidArgument, "--background must be r,g,b, got '" + background + "'");
+      return fail(ErrorCode::kInvalidArgument,
+                  "--background must be r,g,b, got '" + background + "'");
     o.background = {bg[0], bg[1], bg[2]};
     if (!crop.empty()) {
       float c[6];
@@ -126,10 +127,11 @@ int main(int argc, char** argv) {
     const view::HeadlessSummary s = MVGSR_TRY(view::run_headless(o));
     if (o.crop) log::info("crop removed {} Gaussians", s.removed);
     if (bench > 0 && s.gl_ms && s.cpu_ms)
-      fmt::print("{}x{}, {} Gaussians, {}: gl {:.1f} ms/frame ({:.1f} fps), cpu {:.1f} ms/frame "
-                 "({:.1f} fps) -> {}\n",
-                 s.width, s.height, s.gaussians, s.renderer, *s.gl_ms, 1000.0 / *s.gl_ms,
-                 *s.cpu_ms, 1000.0 / *s.cpu_ms, view::to_string(s.path));
+      fmt::print(
+          "{}x{}, {} Gaussians, {}: gl {:.1f} ms/frame ({:.1f} fps), cpu {:.1f} ms/frame "
+          "({:.1f} fps) -> {}\n",
+          s.width, s.height, s.gaussians, s.renderer, *s.gl_ms, 1000.0 / *s.gl_ms, *s.cpu_ms,
+          1000.0 / *s.cpu_ms, view::to_string(s.path));
     if (!screenshot.empty())
       log::info("{} path, {}x{}, {} Gaussians -> {}", to_string(s.path), s.width, s.height,
                 s.gaussians, screenshot.string());

@@ -5,9 +5,9 @@
 #include "mvgsr/view/gl.h"
 #define GLFW_INCLUDE_NONE
 #include <GLFW/glfw3.h>
-#include <imgui.h>
 #include <backends/imgui_impl_glfw.h>
 #include <backends/imgui_impl_opengl3.h>
+#include <imgui.h>
 
 #include <algorithm>
 #include <array>
@@ -88,8 +88,8 @@ ImageTexture upload_rgb(const ImageF& rgb, const ImageU8* overlay = nullptr) {
   for (int y = 0; y < rgb.height(); ++y)
     for (int x = 0; x < rgb.width(); ++x) {
       const std::size_t o = (static_cast<std::size_t>(y) * rgb.width() + x) * 4;
-      const bool m = overlay && overlay->width() == rgb.width() && overlay->height() == rgb.height() &&
-                     overlay->at(x, y) > 127;
+      const bool m = overlay && overlay->width() == rgb.width() &&
+                     overlay->height() == rgb.height() && overlay->at(x, y) > 127;
       for (int c = 0; c < 3; ++c) {
         float v = std::clamp(rgb.at(x, y, c), 0.f, 1.f);
         if (m) v = 0.45f * v + 0.55f * (c == 0 ? 1.f : 0.1f);
@@ -172,14 +172,22 @@ Camera fit_camera(const Camera& c, int w, int h) {
   const auto& k = c.intrinsics;
   const double s = std::min(static_cast<double>(w) / k.width, static_cast<double>(h) / k.height);
   Camera out = c;
-  out.intrinsics = {w, h, k.fx * s, k.fy * s, k.cx * s + 0.5 * (w - k.width * s),
+  out.intrinsics = {w,
+                    h,
+                    k.fx * s,
+                    k.fy * s,
+                    k.cx * s + 0.5 * (w - k.width * s),
                     k.cy * s + 0.5 * (h - k.height * s)};
   return out;
 }
 
-constexpr std::array<const char*, kRenderModeCount> kModeLabels = {
-    "RGB", "Depth", "Normal", "Opacity", "Gaussian size", "Multi-view contribution",
-    "Floaters (near cameras)"};
+constexpr std::array<const char*, kRenderModeCount> kModeLabels = {"RGB",
+                                                                   "Depth",
+                                                                   "Normal",
+                                                                   "Opacity",
+                                                                   "Gaussian size",
+                                                                   "Multi-view contribution",
+                                                                   "Floaters (near cameras)"};
 }  // namespace
 
 Result<void> run_window(const WindowOptions& o) {
@@ -252,9 +260,9 @@ Result<void> run_window(const WindowOptions& o) {
         !session.train_cameras().empty()) {
       const auto t0 = Clock::now();
       MVGSR_TRY_VOID(session.compute_contribution(0.5f, o.threads));
-      status = fmt::format(
-          "contribution counted over {} training views in {:.1f} s", session.train_cameras().size(),
-          std::chrono::duration<double>(Clock::now() - t0).count());
+      status = fmt::format("contribution counted over {} training views in {:.1f} s",
+                           session.train_cameras().size(),
+                           std::chrono::duration<double>(Clock::now() - t0).count());
       tags_dirty = true;
     }
     if (fs.mode.mode == RenderMode::kFloaters) {
@@ -389,7 +397,7 @@ Result<void> run_window(const WindowOptions& o) {
       status = fmt::format("auto path: gl {:.1f} ms, cpu {:.1f} ms -> {}", measured->gl_ms,
                            measured->cpu_ms, to_string(measured->path));
     }
-    fs.path = path_choice == 1 ? RenderPath::kGl
+    fs.path = path_choice == 1   ? RenderPath::kGl
               : path_choice == 2 ? RenderPath::kCpu
                                  : measured->path;
     target->bind();
@@ -415,8 +423,7 @@ Result<void> run_window(const WindowOptions& o) {
     ImGui::Text("%zu Gaussians, %zu drawn, %dx%d, %s path", session.model()->size(), last.drawn,
                 fb_w, fb_h, std::string(to_string(fs.path)).c_str());
     ImGui::TextWrapped("%s", session.model_path().string().c_str());
-    if (locked)
-      ImGui::Text("camera: training view %d (exact; drag to leave)", *locked);
+    if (locked) ImGui::Text("camera: training view %d (exact; drag to leave)", *locked);
     if (!status.empty()) ImGui::TextWrapped("%s", status.c_str());
     ImGui::Separator();
     const char* paths[] = {"auto (faster)", "GL splats", "CPU rasterizer"};
@@ -496,9 +503,9 @@ Result<void> run_window(const WindowOptions& o) {
       ImGui::SameLine();
       if (ImGui::Button("save .ply")) {
         const auto r = session.save(fs::path(save_path.data()));
-        status = r ? fmt::format("saved {} Gaussians to {}", session.model()->size(),
-                                 save_path.data())
-                   : r.error().what();
+        status =
+            r ? fmt::format("saved {} Gaussians to {}", session.model()->size(), save_path.data())
+              : r.error().what();
       }
     }
     if (o.watch && ImGui::CollapsingHeader("Watch", ImGuiTreeNodeFlags_DefaultOpen)) {

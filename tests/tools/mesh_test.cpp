@@ -195,7 +195,8 @@ TEST_CASE("tools/eval: depth and normal errors against the GT maps of a syntheti
   CHECK(j["views"][0].contains("psnr_object"));
 }
 
-TEST_CASE("tools/eval: multi-view depth consistency is high for the ideal model, lower when noisy") {
+TEST_CASE(
+    "tools/eval: multi-view depth consistency is high for the ideal model, lower when noisy") {
   const fs::path run = ideal_run();
   tools::EvalConsistencyOptions o{.run_dir = run, .model_stage = "ideal", .threads = 2};
   const auto s = tools::run_eval_consistency(o, kQuiet).value();

@@ -3,9 +3,9 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
-#include <numbers>
 #include <cstdlib>
 #include <fstream>
+#include <numbers>
 #include <thread>
 
 #include "mvgsr/io/gaussian_ply.h"
@@ -247,7 +247,8 @@ TEST_CASE("view: golden images (EGL; MVGSR_UPDATE_GOLDEN=1 rewrites them)") {
   check_golden("gl_contribution", render_to_image(gl, cam, fs));
   // Meshes and lines with depth testing: a quad behind half of the splats and a box.
   TriangleMesh quad;
-  for (const auto& [u, v] : std::vector<std::pair<double, double>>{{20, 20}, {140, 20}, {140, 100}, {20, 100}})
+  for (const auto& [u, v] :
+       std::vector<std::pair<double, double>>{{20, 20}, {140, 20}, {140, 100}, {20, 100}})
     quad.vertices.push_back(test::world_of(cam, test::cam_point(cam, u, v, 3.0)).cast<float>());
   quad.faces = {{0, 1, 2}, {0, 2, 3}};
   gl.renderer.set_mesh(quad);
@@ -322,8 +323,8 @@ TEST_CASE("view: mvgsr-view --headless writes screenshots, crops and rejects bad
   CHECK(back->size() == expect);
   // Bad input: non-zero exit, nothing written.
   const fs::path bad = dir / "bad.png";
-  CHECK(test::run_command(bin + " " + (dir / "missing.ply").string() +
-                          " --headless --screenshot " + bad.string() + " -q 2>/dev/null") != 0);
+  CHECK(test::run_command(bin + " " + (dir / "missing.ply").string() + " --headless --screenshot " +
+                          bad.string() + " -q 2>/dev/null") != 0);
   CHECK(test::run_command(bin + " " + ply.string() + " --headless --size 0x5 --screenshot " +
                           bad.string() + " -q 2>/dev/null") != 0);
   CHECK(test::run_command(bin + " " + ply.string() + " --headless --view 3 --screenshot " +
@@ -378,7 +379,8 @@ TEST_CASE("view: progress.jsonl is read incrementally, partial lines wait, trunc
   CHECK(reader.curves().loss.size() == 1);
   {
     std::ofstream f(p, std::ios::app);
-    f << R"(,"gaussians":1100})" << "\nnot json\n";
+    f << R"(,"gaussians":1100})"
+      << "\nnot json\n";
   }
   CHECK(reader.poll());
   REQUIRE(reader.curves().loss.size() == 2);
@@ -387,7 +389,8 @@ TEST_CASE("view: progress.jsonl is read incrementally, partial lines wait, trunc
   CHECK(reader.curves().stage == "train");
   {
     std::ofstream f(p, std::ios::trunc);
-    f << R"({"stage":"coarse","iteration":10,"loss":0.9,"psnr":12,"gaussians":10})" << "\n";
+    f << R"({"stage":"coarse","iteration":10,"loss":0.9,"psnr":12,"gaussians":10})"
+      << "\n";
   }
   CHECK(reader.poll());
   CHECK(reader.curves().loss.size() == 1);
@@ -423,8 +426,8 @@ TEST_CASE("view: orbit frame looks at the point the cameras look at; picking and
     const double a = 2 * std::numbers::pi * i / 8;
     Camera c;
     c.intrinsics = {64, 48, 60, 60, 32, 24};
-    c.cam_from_world = look_at(focus + Vec3(2 * std::cos(a), 2 * std::sin(a), 1.0), focus,
-                               Vec3(0, 0, 1));
+    c.cam_from_world =
+        look_at(focus + Vec3(2 * std::cos(a), 2 * std::sin(a), 1.0), focus, Vec3(0, 0, 1));
     cams.push_back(c);
   }
   const tools::OrbitFrame f = tools::orbit_frame(cams);

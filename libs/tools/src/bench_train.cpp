@@ -50,7 +50,7 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
         std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
         return v[v.size() / 2];
       };
-      TrainBenchRow r{w,           h,          threads, trainer.state().size(), median(total),
+      TrainBenchRow r{w,           h,           threads,    trainer.state().size(), median(total),
                       median(fwd), median(bwd), median(upd)};
       if (w == 256) r.opensplat_ms = 167, r.target_ms = 8;
       if (w == 512) r.opensplat_ms = 543, r.target_ms = 27;
@@ -68,8 +68,8 @@ std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
   for (const auto& r : rows) {
     char line[256];
     std::snprintf(
-        line, sizeof line, "| %dx%d | %zu | %d | %.2f | %.2f | %.2f | %.2f | %s | %s | %s |\n", r.width,
-        r.height, r.gaussians, r.threads, r.ms_per_iteration, r.forward_ms, r.backward_ms,
+        line, sizeof line, "| %dx%d | %zu | %d | %.2f | %.2f | %.2f | %.2f | %s | %s | %s |\n",
+        r.width, r.height, r.gaussians, r.threads, r.ms_per_iteration, r.forward_ms, r.backward_ms,
         r.update_ms,
         r.opensplat_ms > 0 ? std::to_string(static_cast<int>(r.opensplat_ms)).c_str() : "-",
         r.opensplat_ms > 0

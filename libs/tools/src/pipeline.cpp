@@ -1,6 +1,6 @@
-#include <chrono>
 #include "mvgsr/tools/pipeline.h"
 
+#include <chrono>
 #include <cstdio>
 #include <optional>
 
@@ -294,11 +294,13 @@ class Driver {
     const Stopwatch sw;
     const std::string note = MVGSR_TRY_CTX(body(), "stage " + name);
     const double s = sw.seconds();
-    const double unix_s = std::chrono::duration<double>(
-                              std::chrono::system_clock::now().time_since_epoch())
-                              .count();
-    record_[name] = Json{{"key", key},   {"finished", true},         {"seconds", s},
-                         {"note", note}, {"finished_unix", unix_s}};
+    const double unix_s =
+        std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+    record_[name] = Json{{"key", key},
+                         {"finished", true},
+                         {"seconds", s},
+                         {"note", note},
+                         {"finished_unix", unix_s}};
     MVGSR_TRY_VOID(save_record());
     summary_.stages.push_back({name, s, false, note});
     return ok();

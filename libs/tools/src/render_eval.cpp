@@ -1,6 +1,8 @@
 #include "mvgsr/tools/render_eval.h"
 
+#include <Eigen/SVD>
 #include <cmath>
+#include <map>
 #include <numbers>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -12,13 +14,10 @@
 #include "mvgsr/io/mesh_io.h"
 #include "mvgsr/io/npz.h"
 #include "mvgsr/metrics/image_metrics.h"
-#include <Eigen/SVD>
-#include <map>
-
 #include "mvgsr/recon/geometry_eval.h"
 #include "mvgsr/splat/rasterizer.h"
-#include "mvgsr/train/multiview.h"
 #include "mvgsr/tools/import.h"
+#include "mvgsr/train/multiview.h"
 
 namespace mvgsr::tools {
 
@@ -208,8 +207,8 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
     MVGSR_TRY_VOID(raster->forward(
         model, v.camera, {.background = o.background, .threads = o.threads, .geometry = has_maps},
         f));
-    ViewScore score{v.name, psnr(f.rgb, gt, nullptr, o.threads), ssim(f.rgb, gt, o.threads),
-                    {}, {}, {}};
+    ViewScore score{v.name, psnr(f.rgb, gt, nullptr, o.threads), ssim(f.rgb, gt, o.threads), {}, {},
+                    {}};
     if (v.has_object_mask) {
       const ImageU8 object = MVGSR_TRY(read_mask(run.scene().mask(MaskKind::kObject, v.name)));
       score.psnr_object = psnr(f.rgb, gt, &object, o.threads);
@@ -327,8 +326,7 @@ Result<EvalGeometrySummary> run_eval_geometry(const EvalGeometryOptions& o,
 
 Result<EvalConsistencySummary> run_eval_consistency(const EvalConsistencyOptions& o,
                                                     const ToolContext& ctx) {
-  if (o.neighbors < 1)
-    return fail(ErrorCode::kInvalidArgument, "--neighbors must be >= 1");
+  if (o.neighbors < 1) return fail(ErrorCode::kInvalidArgument, "--neighbors must be >= 1");
   const RunDir run(o.run_dir);
   const Scene scene = MVGSR_TRY(load_scene(run));
   const auto neighbors = MVGSR_TRY(load_neighbors(run, scene));

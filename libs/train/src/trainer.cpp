@@ -287,10 +287,10 @@ Result<IterationStats> Trainer::step() {
     touched_.assign(fwd_.visible.begin(), fwd_.visible.end());
     for (std::size_t i = 0; i < touched_.size(); ++i) touched_[i] |= fwd_nb_.visible[i];
   }
-  const std::span<const std::uint8_t> touched =
-      !o.sparse_adam ? std::span<const std::uint8_t>()
-      : nb_backward  ? std::span<const std::uint8_t>(touched_)
-                     : std::span<const std::uint8_t>(fwd_.visible);
+  const std::span<const std::uint8_t> touched = !o.sparse_adam ? std::span<const std::uint8_t>()
+                                                : nb_backward
+                                                    ? std::span<const std::uint8_t>(touched_)
+                                                    : std::span<const std::uint8_t>(fwd_.visible);
   adam_step(g.means, grads_.means, state_.means, lr_pos, {}, touched, 3, {}, o.threads);
   adam_step(g.log_scales, grads_.log_scales, state_.log_scales, static_cast<float>(o.lr_scaling),
             {}, touched, 3, {}, o.threads);

@@ -33,19 +33,28 @@ Result<EglContext> EglContext::create() {
   const auto get_platform_display = reinterpret_cast<PFNEGLGETPLATFORMDISPLAYEXTPROC>(
       eglGetProcAddress("eglGetPlatformDisplayEXT"));
   if (!get_platform_display)
-    return fail(ErrorCode::kUnsupported, std::string("EGL has no eglGetPlatformDisplayEXT") + kHint);
+    return fail(ErrorCode::kUnsupported,
+                std::string("EGL has no eglGetPlatformDisplayEXT") + kHint);
   s.display = get_platform_display(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY, nullptr);
   EGLint major = 0, minor = 0;
   if (s.display == EGL_NO_DISPLAY || !eglInitialize(s.display, &major, &minor)) {
     s.display = EGL_NO_DISPLAY;
-    return fail(ErrorCode::kUnsupported,
-                fmt::format("cannot open the surfaceless EGL display (0x{:x}){}", eglGetError(),
-                            kHint));
+    return fail(
+        ErrorCode::kUnsupported,
+        fmt::format("cannot open the surfaceless EGL display (0x{:x}){}", eglGetError(), kHint));
   }
-  const EGLint config_attribs[] = {EGL_SURFACE_TYPE,    EGL_PBUFFER_BIT, EGL_RENDERABLE_TYPE,
-                                   EGL_OPENGL_BIT,      EGL_RED_SIZE,    8,
-                                   EGL_GREEN_SIZE,      8,               EGL_BLUE_SIZE,
-                                   8,                   EGL_ALPHA_SIZE,  8,
+  const EGLint config_attribs[] = {EGL_SURFACE_TYPE,
+                                   EGL_PBUFFER_BIT,
+                                   EGL_RENDERABLE_TYPE,
+                                   EGL_OPENGL_BIT,
+                                   EGL_RED_SIZE,
+                                   8,
+                                   EGL_GREEN_SIZE,
+                                   8,
+                                   EGL_BLUE_SIZE,
+                                   8,
+                                   EGL_ALPHA_SIZE,
+                                   8,
                                    EGL_NONE};
   EGLConfig config = nullptr;
   EGLint n = 0;
@@ -62,13 +71,13 @@ Result<EglContext> EglContext::create() {
                                     EGL_NONE};
   s.context = eglCreateContext(s.display, config, EGL_NO_CONTEXT, context_attribs);
   if (s.context == EGL_NO_CONTEXT)
-    return fail(ErrorCode::kUnsupported,
-                fmt::format("no OpenGL 4.5 core context (EGL error 0x{:x}){}", eglGetError(),
-                            kHint));
+    return fail(
+        ErrorCode::kUnsupported,
+        fmt::format("no OpenGL 4.5 core context (EGL error 0x{:x}){}", eglGetError(), kHint));
   if (!eglMakeCurrent(s.display, EGL_NO_SURFACE, EGL_NO_SURFACE, s.context))
-    return fail(ErrorCode::kUnsupported,
-                fmt::format("eglMakeCurrent without a surface failed (0x{:x}){}", eglGetError(),
-                            kHint));
+    return fail(
+        ErrorCode::kUnsupported,
+        fmt::format("eglMakeCurrent without a surface failed (0x{:x}){}", eglGetError(), kHint));
   return ctx;
 }
 

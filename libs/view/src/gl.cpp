@@ -7,11 +7,21 @@
 namespace mvgsr::view {
 
 namespace detail {
-void delete_buffer(GLuint id) { glDeleteBuffers(1, &id); }
-void delete_texture(GLuint id) { glDeleteTextures(1, &id); }
-void delete_vertex_array(GLuint id) { glDeleteVertexArrays(1, &id); }
-void delete_framebuffer(GLuint id) { glDeleteFramebuffers(1, &id); }
-void delete_program(GLuint id) { glDeleteProgram(id); }
+void delete_buffer(GLuint id) {
+  glDeleteBuffers(1, &id);
+}
+void delete_texture(GLuint id) {
+  glDeleteTextures(1, &id);
+}
+void delete_vertex_array(GLuint id) {
+  glDeleteVertexArrays(1, &id);
+}
+void delete_framebuffer(GLuint id) {
+  glDeleteFramebuffers(1, &id);
+}
+void delete_program(GLuint id) {
+  glDeleteProgram(id);
+}
 }  // namespace detail
 
 Buffer make_buffer() {
@@ -140,7 +150,9 @@ ImageF RenderTarget::read(int channels) const {
   return read_rows_flipped(width_, height_, channels);
 }
 
-ImageF read_framebuffer(int width, int height) { return read_rows_flipped(width, height, 3); }
+ImageF read_framebuffer(int width, int height) {
+  return read_rows_flipped(width, height, 3);
+}
 
 Result<void> check_gl(std::string_view where) {
   GLenum e = glGetError();

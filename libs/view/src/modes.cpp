@@ -20,7 +20,9 @@ Eigen::Vector3f dimmed(const float* dc) {
           kDim * std::max(dc[2] * kShC0 + 0.5f, 0.f)};
 }
 
-float sigmoid(float x) { return 1.f / (1.f + std::exp(-x)); }
+float sigmoid(float x) {
+  return 1.f / (1.f + std::exp(-x));
+}
 
 /// Camera-space normal of Gaussian i: the axis of its smallest scale, facing the camera (the
 /// rasterizer's rule: n·t < 0).
@@ -48,7 +50,9 @@ std::pair<float, float> percentiles(std::vector<float> v, std::pair<float, float
 }
 }  // namespace
 
-std::string_view to_string(RenderMode mode) { return kModeNames[static_cast<std::size_t>(mode)]; }
+std::string_view to_string(RenderMode mode) {
+  return kModeNames[static_cast<std::size_t>(mode)];
+}
 
 Result<RenderMode> parse_render_mode(std::string_view name) {
   for (std::size_t i = 0; i < kModeNames.size(); ++i)
@@ -158,10 +162,10 @@ bool mode_model(const GaussianSet& model, const Camera& camera, const ModeParams
         // Never dominant anywhere (count 0): the dimmed colour; 1 view: red … cap views: blue.
         const float count = tags.values[4 * i];
         const float* dc = &model.sh[i * src_k * 3];
-        c = count < 0    ? Eigen::Vector3f(0.5f, 0.5f, 0.5f)
+        c = count < 0      ? Eigen::Vector3f(0.5f, 0.5f, 0.5f)
             : count < 0.5f ? dimmed(dc)
                            : turbo(0.9f - 0.8f * (std::min(count, p.contribution_cap) - 1.f) /
-                                                     std::max(p.contribution_cap - 1.f, 1.f));
+                                              std::max(p.contribution_cap - 1.f, 1.f));
         break;
       }
       case RenderMode::kFloaters:
@@ -196,7 +200,8 @@ std::size_t tag_in_box(const GaussianSet& model, const Eigen::Vector3f& lo,
   std::size_t count = 0;
   for (std::size_t i = 0; i < model.size(); ++i) {
     bool in = true;
-    for (int k = 0; k < 3; ++k) in = in && model.means[3 * i + k] >= lo[k] && model.means[3 * i + k] <= hi[k];
+    for (int k = 0; k < 3; ++k)
+      in = in && model.means[3 * i + k] >= lo[k] && model.means[3 * i + k] <= hi[k];
     tags.values[4 * i + 2] = in ? 1.f : 0.f;
     count += in;
   }

@@ -58,21 +58,27 @@ void radix_sort(std::vector<std::uint32_t>& keys, std::vector<std::uint32_t>& id
 void set_matrix3(GLuint program, const char* name, const Mat3& m) {
   std::array<float, 9> v{};
   for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) v[static_cast<std::size_t>(3 * r + c)] = static_cast<float>(m(r, c));
+    for (int c = 0; c < 3; ++c)
+      v[static_cast<std::size_t>(3 * r + c)] = static_cast<float>(m(r, c));
   glProgramUniformMatrix3fv(program, glGetUniformLocation(program, name), 1, GL_TRUE, v.data());
 }
 void set_matrix4(GLuint program, const char* name, const Eigen::Matrix4f& m) {
   glProgramUniformMatrix4fv(program, glGetUniformLocation(program, name), 1, GL_FALSE, m.data());
 }
-GLint loc(GLuint program, const char* name) { return glGetUniformLocation(program, name); }
+GLint loc(GLuint program, const char* name) {
+  return glGetUniformLocation(program, name);
+}
 }  // namespace
 
-std::string_view to_string(RenderPath path) { return path == RenderPath::kGl ? "gl" : "cpu"; }
+std::string_view to_string(RenderPath path) {
+  return path == RenderPath::kGl ? "gl" : "cpu";
+}
 
 Result<RenderPath> parse_render_path(std::string_view name) {
   if (name == "gl") return RenderPath::kGl;
   if (name == "cpu") return RenderPath::kCpu;
-  return fail(ErrorCode::kInvalidArgument, "unknown render path '" + std::string(name) + "' (gl, cpu)");
+  return fail(ErrorCode::kInvalidArgument,
+              "unknown render path '" + std::string(name) + "' (gl, cpu)");
 }
 
 Eigen::Matrix4f clip_from_world(const Camera& camera, float n, float f) {
@@ -138,23 +144,23 @@ Result<SceneRenderer> SceneRenderer::create() {
     s.preprocess = MVGSR_TRY(link_program("splat_preprocess", st));
   }
   {
-    const std::array<ShaderSource, 2> st{{{GL_VERTEX_SHADER, shaders::kSplatVertex},
-                                          {GL_FRAGMENT_SHADER, shaders::kSplatFragment}}};
+    const std::array<ShaderSource, 2> st{
+        {{GL_VERTEX_SHADER, shaders::kSplatVertex}, {GL_FRAGMENT_SHADER, shaders::kSplatFragment}}};
     s.splat = MVGSR_TRY(link_program("splat", st));
   }
   {
-    const std::array<ShaderSource, 2> st{{{GL_VERTEX_SHADER, shaders::kMeshVertex},
-                                          {GL_FRAGMENT_SHADER, shaders::kMeshFragment}}};
+    const std::array<ShaderSource, 2> st{
+        {{GL_VERTEX_SHADER, shaders::kMeshVertex}, {GL_FRAGMENT_SHADER, shaders::kMeshFragment}}};
     s.mesh = MVGSR_TRY(link_program("mesh", st));
   }
   {
-    const std::array<ShaderSource, 2> st{{{GL_VERTEX_SHADER, shaders::kLineVertex},
-                                          {GL_FRAGMENT_SHADER, shaders::kLineFragment}}};
+    const std::array<ShaderSource, 2> st{
+        {{GL_VERTEX_SHADER, shaders::kLineVertex}, {GL_FRAGMENT_SHADER, shaders::kLineFragment}}};
     s.line = MVGSR_TRY(link_program("line", st));
   }
   {
-    const std::array<ShaderSource, 2> st{{{GL_VERTEX_SHADER, shaders::kImageVertex},
-                                          {GL_FRAGMENT_SHADER, shaders::kImageFragment}}};
+    const std::array<ShaderSource, 2> st{
+        {{GL_VERTEX_SHADER, shaders::kImageVertex}, {GL_FRAGMENT_SHADER, shaders::kImageFragment}}};
     s.image = MVGSR_TRY(link_program("image", st));
   }
   for (auto& b : s.buffers) b = make_buffer();
@@ -189,8 +195,8 @@ void SceneRenderer::set_model(std::shared_ptr<const GaussianSet> model) {
   s.model = std::move(model);
   s.scratch_model = nullptr;  // a new model (possibly at the old address)
   const GaussianSet& m = *s.model;
-  const auto largest = static_cast<GLint64>(
-      sizeof(float) * std::max({m.sh.size(), 12 * m.size(), m.quats.size()}));
+  const auto largest =
+      static_cast<GLint64>(sizeof(float) * std::max({m.sh.size(), 12 * m.size(), m.quats.size()}));
   s.gl_ok = largest <= s.max_ssbo_bytes;
   upload(s.buffers[kMeans], std::span<const float>(m.means), s.capacity[kMeans]);
   upload(s.buffers[kScales], std::span<const float>(m.log_scales), s.capacity[kScales]);
@@ -204,8 +210,12 @@ void SceneRenderer::set_model(std::shared_ptr<const GaussianSet> model) {
   set_tags(tags);
 }
 
-const GaussianSet* SceneRenderer::model() const { return s_->model.get(); }
-bool SceneRenderer::gl_path_available() const { return s_->gl_ok; }
+const GaussianSet* SceneRenderer::model() const {
+  return s_->model.get();
+}
+bool SceneRenderer::gl_path_available() const {
+  return s_->gl_ok;
+}
 
 void SceneRenderer::set_tags(const GaussianTags& tags) {
   State& s = *s_;
@@ -237,7 +247,9 @@ void SceneRenderer::set_mesh(const TriangleMesh& mesh) {
   s.mesh_indices = static_cast<GLsizei>(idx.size());
 }
 
-void SceneRenderer::clear_mesh() { s_->mesh_indices = 0; }
+void SceneRenderer::clear_mesh() {
+  s_->mesh_indices = 0;
+}
 
 void SceneRenderer::set_lines(std::span<const LineVertex> segments) {
   State& s = *s_;
@@ -277,11 +289,10 @@ Result<FrameStats> SceneRenderer::render(const Camera& camera, const FrameSettin
              a.size_lo == b.size_lo && a.size_hi == b.size_hi &&
              a.contribution_cap == b.contribution_cap && a.show_selection == b.show_selection;
     };
-    const bool cached =
-        s.scratch_model == model && s.scratch_generation == s.tags_generation &&
-        same_params(s.scratch_params, fs.mode) &&
-        (!camera_dependent || (s.scratch_pose.R == camera.cam_from_world.R &&
-                               s.scratch_pose.t == camera.cam_from_world.t));
+    const bool cached = s.scratch_model == model && s.scratch_generation == s.tags_generation &&
+                        same_params(s.scratch_params, fs.mode) &&
+                        (!camera_dependent || (s.scratch_pose.R == camera.cam_from_world.R &&
+                                               s.scratch_pose.t == camera.cam_from_world.t));
     if (!cached) {
       s.scratch_used = mode_model(*model, camera, fs.mode, s.tags, s.mode_scratch);
       s.scratch_model = model;

@@ -56,7 +56,8 @@ void ensure_normals(TriangleMesh& m) {
         (m.vertices[f[1]] - m.vertices[f[0]]).cross(m.vertices[f[2]] - m.vertices[f[0]]);
     for (int k = 0; k < 3; ++k) m.normals[f[k]] += n;
   }
-  for (auto& n : m.normals) n = n.norm() > 0 ? Eigen::Vector3f(n.normalized()) : Eigen::Vector3f(0, 0, 1);
+  for (auto& n : m.normals)
+    n = n.norm() > 0 ? Eigen::Vector3f(n.normalized()) : Eigen::Vector3f(0, 0, 1);
 }
 
 GaussianSet keep_where(const GaussianSet& g, const std::vector<std::uint8_t>& keep) {
@@ -133,7 +134,8 @@ Result<void> ViewerSession::compute_contribution(float threshold, int threads) {
   ro.threads = threads;
   const auto counts = MVGSR_TRY(
       splat::count_contributing_views(raster, *model_, train_cameras_, ro, threshold, scratch));
-  for (std::size_t i = 0; i < counts.size(); ++i) tags_.values[4 * i] = static_cast<float>(counts[i]);
+  for (std::size_t i = 0; i < counts.size(); ++i)
+    tags_.values[4 * i] = static_cast<float>(counts[i]);
   has_contribution_ = true;
   return ok();
 }
@@ -287,8 +289,9 @@ Result<HeadlessSummary> run_headless(const HeadlessOptions& o) {
                   "--crop needs finite minx,miny,minz,maxx,maxy,maxz with min <= max on each axis");
   }
   if (!o.save.empty() && o.save.extension() != ".ply")
-    return fail(ErrorCode::kInvalidArgument,
-                o.save.string() + ": --save writes a standard 3DGS .ply (use mvgsr-convert for .splat)");
+    return fail(
+        ErrorCode::kInvalidArgument,
+        o.save.string() + ": --save writes a standard 3DGS .ply (use mvgsr-convert for .splat)");
   if (!o.save.empty() && o.max_gaussians > 0)
     return fail(ErrorCode::kInvalidArgument,
                 "--save with --max-gaussians would save the subset; drop one of them");

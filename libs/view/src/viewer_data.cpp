@@ -79,7 +79,9 @@ bool FileWatch::changed() {
   return true;
 }
 
-void FileWatch::forget() { time_.reset(); }
+void FileWatch::forget() {
+  time_.reset();
+}
 
 void FileWatch::retarget(fs::path path) {
   if (path == path_) return;
@@ -112,12 +114,14 @@ bool ProgressReader::poll() {
     auto j = parse_json(line, path_.string());
     if (!j || !j->is_object()) continue;
     const Json& o = *j;
-    const std::string stage =
-        o.contains("stage") && o["stage"].is_string() ? o["stage"].get<std::string>() : curves_.stage;
+    const std::string stage = o.contains("stage") && o["stage"].is_string()
+                                  ? o["stage"].get<std::string>()
+                                  : curves_.stage;
     if (o.contains("iteration") && o.contains("loss")) {
       // A new stage, or the same stage run again, restarts its iteration count: new curves.
       const float iteration = o.value("iteration", 0.f);
-      if (stage != curves_stage_ || (!curves_.iteration.empty() && iteration < curves_.iteration.back()))
+      if (stage != curves_stage_ ||
+          (!curves_.iteration.empty() && iteration < curves_.iteration.back()))
         curves_.iteration.clear(), curves_.loss.clear(), curves_.psnr.clear(),
             curves_.gaussians.clear();
       curves_stage_ = stage;
@@ -159,7 +163,9 @@ Eigen::Vector3d ViewCamera::eye() const {
   return target + distance * dir;
 }
 
-Rigid3 ViewCamera::pose() const { return look_at(eye(), target, up); }
+Rigid3 ViewCamera::pose() const {
+  return look_at(eye(), target, up);
+}
 
 Camera ViewCamera::camera(int width, int height) const {
   Camera c;
@@ -186,7 +192,9 @@ void ViewCamera::pan(double dx, double dy) {
   target += distance * (-dx * right - dy * down);
 }
 
-void ViewCamera::zoom(double factor) { distance = std::clamp(distance * factor, 1e-3, 1e4); }
+void ViewCamera::zoom(double factor) {
+  distance = std::clamp(distance * factor, 1e-3, 1e4);
+}
 
 void ViewCamera::fly(double forward, double right, double upward) {
   const Rigid3 p = pose();
@@ -205,8 +213,7 @@ void ViewCamera::set_from(const Camera& cam, double dist) {
   fov_y = 2 * std::atan(0.5 * cam.intrinsics.height / cam.intrinsics.fy);
 }
 
-std::vector<LineVertex> frustum_lines(std::span<const Camera> cameras, float scale,
-                                      int highlight) {
+std::vector<LineVertex> frustum_lines(std::span<const Camera> cameras, float scale, int highlight) {
   std::vector<LineVertex> out;
   for (std::size_t i = 0; i < cameras.size(); ++i) {
     const Camera& c = cameras[i];

@@ -24,7 +24,7 @@ struct TrainBenchRow {
   std::size_t gaussians = 0;
   double ms_per_iteration = 0;  ///< median
   double forward_ms = 0, backward_ms = 0;
-  double update_ms = 0;  ///< regularisers, densification statistics, Adam
+  double update_ms = 0;     ///< regularisers, densification statistics, Adam
   double opensplat_ms = 0;  ///< reference figure for this size (0 when none)
   double target_ms = 0;
 };

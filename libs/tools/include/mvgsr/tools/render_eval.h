@@ -120,12 +120,12 @@ struct EvalConsistencyOptions {
 
 struct EvalConsistencySummary {
   std::size_t pairs = 0;
-  std::size_t pixels = 0;          ///< reprojectable reference pixels over all pairs
-  double mean_error_px = 0;        ///< mean of min(e, 10 px)
+  std::size_t pixels = 0;    ///< reprojectable reference pixels over all pairs
+  double mean_error_px = 0;  ///< mean of min(e, 10 px)
   double median_error_px = 0;
-  double within_1px = 0;           ///< fraction with e < 1 px
-  double within_05px = 0;          ///< fraction with e < 0.5 px
-  double unprojectable = 0;        ///< fraction of candidate pixels without a reprojection
+  double within_1px = 0;     ///< fraction with e < 1 px
+  double within_05px = 0;    ///< fraction with e < 0.5 px
+  double unprojectable = 0;  ///< fraction of candidate pixels without a reprojection
 };
 
 [[nodiscard]] Result<EvalConsistencySummary> run_eval_consistency(

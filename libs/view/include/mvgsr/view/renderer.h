@@ -47,8 +47,8 @@ struct FrameSettings {
 };
 
 struct FrameStats {
-  double total_ms = 0;   ///< CPU wall time of render() including glFinish
-  double splat_ms = 0;   ///< GL: preprocess + sort + draw; CPU: rasterizer forward + upload
+  double total_ms = 0;    ///< CPU wall time of render() including glFinish
+  double splat_ms = 0;    ///< GL: preprocess + sort + draw; CPU: rasterizer forward + upload
   std::size_t drawn = 0;  ///< Gaussians drawn (GL: sorted visible; CPU: rasterizer's visible)
 };
 

@@ -94,24 +94,24 @@ struct PathChoice {
 struct HeadlessOptions {
   std::filesystem::path target;
   std::filesystem::path scene_run;
-  std::filesystem::path screenshot;    ///< PNG to write (empty: none)
-  int width = 0, height = 0;           ///< 0: the training view's size (else 800×600)
-  int view = -1;                       ///< training-view index; −1: orbit
+  std::filesystem::path screenshot;  ///< PNG to write (empty: none)
+  int width = 0, height = 0;         ///< 0: the training view's size (else 800×600)
+  int view = -1;                     ///< training-view index; −1: orbit
   double orbit_degrees = 0;
   RenderMode mode = RenderMode::kRgb;
-  std::string path = "auto";           ///< auto | gl | cpu
-  int bench_frames = 0;                ///< > 0: time this many frames per path and print
+  std::string path = "auto";  ///< auto | gl | cpu
+  int bench_frames = 0;       ///< > 0: time this many frames per path and print
   Eigen::Vector3f background = Eigen::Vector3f::Zero();
   bool show_cameras = false;
   bool show_mesh = false;
   bool show_splats = true;
-  bool mesh_grey = false;              ///< shade the mesh in grey instead of its vertex colours
+  bool mesh_grey = false;  ///< shade the mesh in grey instead of its vertex colours
   std::size_t max_gaussians = 0;
-  float floater_radius = 0;            ///< 0: 0.15 × scene scale
-  float contribution_cap = 2;          ///< contribution mode: views shown as "many" (blue)
+  float floater_radius = 0;    ///< 0: 0.15 × scene scale
+  float contribution_cap = 2;  ///< contribution mode: views shown as "many" (blue)
   std::optional<std::pair<Eigen::Vector3f, Eigen::Vector3f>> crop;
-  bool crop_keep_inside = true;        ///< with crop + save: keep inside (else delete inside)
-  std::filesystem::path save;          ///< edited model to write
+  bool crop_keep_inside = true;  ///< with crop + save: keep inside (else delete inside)
+  std::filesystem::path save;    ///< edited model to write
   int threads = 0;
 };
 

@@ -20,10 +20,10 @@ namespace mvgsr::view {
 
 /// A resolved target: the model to show and, for a run directory, its scene and mesh.
 struct ViewerTarget {
-  std::filesystem::path model;               ///< .ply (or .splat)
-  std::optional<std::filesystem::path> run;  ///< run directory, when given one
-  std::optional<Scene> scene;                ///< the run's scene (cameras, images, masks)
-  std::optional<std::filesystem::path> mesh; ///< the newest <stage>/mesh.ply of the run
+  std::filesystem::path model;                ///< .ply (or .splat)
+  std::optional<std::filesystem::path> run;   ///< run directory, when given one
+  std::optional<Scene> scene;                 ///< the run's scene (cameras, images, masks)
+  std::optional<std::filesystem::path> mesh;  ///< the newest <stage>/mesh.ply of the run
   bool follow_newest = false;  ///< the target was a run: watch mode follows its newest model
 };
 
@@ -56,7 +56,7 @@ class FileWatch {
 /// Curves from progress.jsonl, read incrementally (only new complete lines each poll).
 struct ProgressCurves {
   std::vector<float> iteration, loss, psnr, gaussians;
-  std::string stage;          ///< "stage" of the last line
+  std::string stage;  ///< "stage" of the last line
   long long done = 0, total = 0;
   double it_per_s = 0;
 };
@@ -87,7 +87,7 @@ struct ViewCamera {
   Eigen::Vector3d up = Eigen::Vector3d(0, 0, 1);
   double yaw = 0, pitch = 0.3;  ///< radians: eye direction from the target
   double distance = 3;
-  double fov_y = 0.8;           ///< radians
+  double fov_y = 0.8;  ///< radians
   /// Pose looking from eye = target + distance·dir(yaw, pitch) at the target.
   [[nodiscard]] Rigid3 pose() const;
   [[nodiscard]] Camera camera(int width, int height) const;
