@@ -2,6 +2,7 @@
 // forward and backward on Gaussians sampled on the mvgsr-synth ground-truth mesh.
 #include <algorithm>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include "mvgsr/core/fs.h"
@@ -54,6 +55,9 @@ int main(int argc, char** argv) {
   raster->add_option("--scene.view", view, "mvgsr-synth view used as the camera")
       ->default_val(view);
   raster->add_option("-o,--output", output, "Also write the tables to this Markdown file");
+  bool kernel_reference = true;
+  raster->add_flag("!--no-kernel-reference", kernel_reference,
+                   "Skip measuring the blend micro-kernel reference");
   CLI::App* train =
       app.add_subcommand("train", "ms per training iteration at OpenSplat's benchmark sizes");
   TrainBenchOptions to;
@@ -82,9 +86,19 @@ int main(int argc, char** argv) {
                                               .sparse_points = 0}));
     log::info("synth mesh: {} triangles; camera view {}; blend kernel {}", scene.mesh.faces.size(),
               view, splat::CpuRasterizer::kernel_isa());
+    std::optional<splat::KernelReference> kernel;
+    if (kernel_reference) {
+      splat::KernelReferenceOptions ko;
+      ko.threads = *std::max_element(o.threads.begin(), o.threads.end());
+      kernel = MVGSR_TRY(splat::run_kernel_reference(ko));
+      log::info(
+          "blend micro-kernel reference ({} threads, {} Gaussians per tile, in cache): "
+          "{:.2f} G pairs/s forward, {:.2f} G pairs/s forward+backward",
+          ko.threads, ko.entries, kernel->forward_rate, kernel->forward_backward_rate);
+    }
     const auto rows = MVGSR_TRY(
         splat::run_raster_bench(scene.mesh, scene.cameras[static_cast<std::size_t>(view)], o));
-    const std::string tables = splat::format_raster_bench(rows, o);
+    const std::string tables = splat::format_raster_bench(rows, o, kernel ? &*kernel : nullptr);
     std::printf("%s", tables.c_str());
     if (!output.empty()) {
       std::ostringstream doc;
@@ -99,9 +113,7 @@ int main(int argc, char** argv) {
           << "expected depth) rendered and differentiated, \"rgb+α\" = RGB and alpha only. Random "
              "loss gradients on every "
           << "rendered map. Times are medians of " << o.repeats << " runs after " << o.warmup
-          << " warm-up. Ratios are to " << o.reference_forward << " G eval/s forward and "
-          << o.reference_forward_backward
-          << " G eval/s forward+backward (hand-tuned AVX-512 blend micro-kernel, 2 threads).\n\n"
+          << " warm-up.\n\n"
           << tables;
       MVGSR_TRY_VOID(write_file_atomic(output, doc.str()));
       log::info("wrote {}", output.string());

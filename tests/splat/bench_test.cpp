@@ -3,6 +3,8 @@
 
 #include <doctest/doctest.h>
 
+#include <cmath>
+
 #include "splat/scenes.h"
 
 using namespace mvgsr;
@@ -34,8 +36,31 @@ TEST_CASE("splat/bench: runs every configuration and formats a table") {
   }
   // Same scene, different thread counts: the same work.
   CHECK(rows[0].evaluations == rows[1].evaluations);
-  const std::string table = format_raster_bench(rows, o);
+  const std::string table = format_raster_bench(rows, o, nullptr);
   CHECK(table.find("| 1500 | 64×48 | all | 2 |") != std::string::npos);
+  KernelReference k;
+  k.forward_rate = 4;
+  k.forward_backward_rate = 1;
+  CHECK(format_raster_bench(rows, o, &k).find("measured kernel") != std::string::npos);
   o.repeats = 0;
   CHECK(!run_raster_bench(mesh, cam, o));
+}
+
+TEST_CASE("splat/bench: the blend micro-kernel reference walks every pair until it stops") {
+  KernelReferenceOptions o;
+  o.threads = 2;
+  o.entries = 64;
+  o.tiles = 2;
+  o.repeats = 2;
+  const KernelReference k = run_kernel_reference(o).value();
+  // At most every pixel walks every entry; with opacities ≤ 0.25 most pixels never stop early.
+  const std::uint64_t all = 2ull * 2 * 2 * 256 * 64;
+  CHECK(k.walked <= all);
+  CHECK(k.walked > all / 2);
+  CHECK(k.forward_rate > 0);
+  CHECK(k.forward_backward_rate > 0);
+  CHECK(k.forward_backward_rate < k.forward_rate);
+  CHECK(std::isfinite(k.checksum));
+  o.entries = 4;
+  CHECK(!run_kernel_reference(o));
 }

@@ -63,12 +63,16 @@ Result<void> RasterBenchOptions::validate() const {
 }
 
 double RasterBenchRow::forward_rate() const {
-  return forward_ms > 0 ? static_cast<double>(evaluations) / (forward_ms * 1e6) : 0.0;
+  return forward_ms > 0 ? static_cast<double>(traversed) / (forward_ms * 1e6) : 0.0;
 }
 
 double RasterBenchRow::forward_backward_rate() const {
   const double t = forward_ms + backward_ms;
-  return t > 0 ? static_cast<double>(evaluations) / (t * 1e6) : 0.0;
+  return t > 0 ? static_cast<double>(traversed) / (t * 1e6) : 0.0;
+}
+
+double RasterBenchRow::forward_evaluation_rate() const {
+  return forward_ms > 0 ? static_cast<double>(evaluations) / (forward_ms * 1e6) : 0.0;
 }
 
 Result<std::vector<RasterBenchRow>> run_raster_bench(const TriangleMesh& mesh, const Camera& camera,
@@ -152,30 +156,46 @@ Result<std::vector<RasterBenchRow>> run_raster_bench(const TriangleMesh& mesh, c
 }
 
 std::string format_raster_bench(const std::vector<RasterBenchRow>& rows,
-                                const RasterBenchOptions& o) {
+                                const RasterBenchOptions& o, const KernelReference* measured) {
   std::string s;
-  s += "| Gaussians | image | maps | threads | visible | tile pairs | evaluations (M) | forward ms "
-       "| backward ms | fwd G eval/s | fwd ratio | fwd+bwd G eval/s | fwd+bwd ratio |\n";
-  s += "|---:|---:|:--|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+  s += "| Gaussians | image | maps | threads | visible | tile pairs | pairs (M) | forward ms | "
+       "backward ms | fwd G pairs/s | fwd ratio | fwd+bwd G pairs/s | fwd+bwd ratio |";
+  if (measured) s += " fwd / measured kernel | fwd+bwd / measured kernel |";
+  s += "\n|---:|---:|:--|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|";
+  if (measured) s += "---:|---:|";
+  s += "\n";
   for (const auto& r : rows) {
     s += "| " + count_label(r.gaussians) + " | " + std::to_string(r.width) + "×" +
          std::to_string(r.height) + " | " + maps_label(r) + " | " + std::to_string(r.threads) +
          " | " + std::to_string(r.visible) + " | " + std::to_string(r.tile_pairs) + " | " +
-         fmt("%.1f", static_cast<double>(r.evaluations) * 1e-6) + " | " +
-         fmt("%.2f", r.forward_ms) + " | " + fmt("%.2f", r.backward_ms) + " | " +
-         fmt("%.2f", r.forward_rate()) + " | " +
+         fmt("%.1f", static_cast<double>(r.traversed) * 1e-6) + " | " + fmt("%.2f", r.forward_ms) +
+         " | " + fmt("%.2f", r.backward_ms) + " | " + fmt("%.2f", r.forward_rate()) + " | " +
          fmt("%.2f", r.forward_rate() / o.reference_forward) + " | " +
          fmt("%.2f", r.forward_backward_rate()) + " | " +
-         fmt("%.2f", r.forward_backward_rate() / o.reference_forward_backward) + " |\n";
+         fmt("%.2f", r.forward_backward_rate() / o.reference_forward_backward) + " |";
+    if (measured)
+      s += " " + fmt("%.2f", r.forward_rate() / measured->forward_rate) + " | " +
+           fmt("%.2f", r.forward_backward_rate() / measured->forward_backward_rate) + " |";
+    s += "\n";
   }
-  s += "\nStage medians (ms): forward = preprocess + binning + blend + per-Gaussian max weight; "
-       "backward = reverse blend + per-Gaussian reduction and chain rule. Traversed = (pixel, "
-       "Gaussian) pairs a plain 3DGS tile loop walks (every pixel of a tile visits the tile's list "
-       "until it stops); the kernel skips the tile rows outside each Gaussian's 3σ y-extent, so it "
-       "evaluates fewer. The last column divides them by the forward time, for comparison with "
-       "kernels that evaluate every traversed pair.\n\n";
+  s +=
+      "\nPairs = (pixel, Gaussian) pairs a plain 3DGS tile loop walks (every pixel of a tile "
+      "visits "
+      "the tile's list front to back until it stops), the count a blend micro-kernel's rate is in. "
+      "Ratios: to " +
+      fmt("%.1f", o.reference_forward) + " G/s forward and " +
+      fmt("%.2f", o.reference_forward_backward) +
+      " G/s forward+backward (the issue's hand-tuned AVX-512 micro-kernel, 2 threads)";
+  if (measured)
+    s += ", and to the micro-kernel measured in this run (`run_kernel_reference`: " +
+         fmt("%.2f", measured->forward_rate) + " G/s forward, " +
+         fmt("%.2f", measured->forward_backward_rate) + " G/s forward+backward)";
+  s += ". The kernel skips the tile rows outside each Gaussian's 3σ y-extent, so it computes "
+       "fewer exponents than it walks: \"evaluated\" below counts those it computes.\n\n"
+       "Stage medians (ms): forward = preprocess + binning + blend + per-Gaussian max weight; "
+       "backward = reverse blend + per-Gaussian reduction and chain rule.\n\n";
   s += "| Gaussians | image | maps | threads | preprocess | binning | blend | max weight | bwd "
-       "blend | bwd reduce | traversed (M) | traversed/s fwd (G) |\n";
+       "blend | bwd reduce | evaluated (M) | evaluated/s fwd (G) |\n";
   s += "|---:|---:|:--|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   for (const auto& r : rows) {
     s += "| " + count_label(r.gaussians) + " | " + std::to_string(r.width) + "×" +
@@ -183,8 +203,8 @@ std::string format_raster_bench(const std::vector<RasterBenchRow>& rows,
          " | " + fmt("%.2f", r.preprocess_ms) + " | " + fmt("%.2f", r.binning_ms) + " | " +
          fmt("%.2f", r.blend_ms) + " | " + fmt("%.2f", r.finish_ms) + " | " +
          fmt("%.2f", r.backward_blend_ms) + " | " + fmt("%.2f", r.backward_reduce_ms) + " | " +
-         fmt("%.1f", static_cast<double>(r.traversed) * 1e-6) + " | " +
-         fmt("%.2f", static_cast<double>(r.traversed) / (r.forward_ms * 1e6)) + " |\n";
+         fmt("%.1f", static_cast<double>(r.evaluations) * 1e-6) + " | " +
+         fmt("%.2f", r.forward_evaluation_rate()) + " |\n";
   }
   return s;
 }

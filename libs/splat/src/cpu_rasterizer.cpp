@@ -118,41 +118,49 @@ std::size_t chunk_begin(std::size_t n, int chunks, int c) {
   return n * static_cast<std::size_t>(c) / static_cast<std::size_t>(chunks);
 }
 
-/// Stable LSD radix sort of (key, value) by 32-bit key, 3 passes of 11 bits, parallel over
-/// chunks (per-chunk histograms, offsets in digit-major / chunk-minor order). A stable sort has
-/// one result, so the chunk count never changes the output.
+/// Stable LSD radix sort of (key, value) by 32-bit key, parallel over chunks (per-chunk
+/// histograms, offsets in digit-major / chunk-minor order). Only the bits in which the keys differ
+/// are sorted: the keys are offset by their minimum, and `range` (max − min) decides the passes
+/// (1 × ≤ 12 bits, 2 × ≤ 12 bits, or 3 × 11 bits). Camera depths of one view share their top bits,
+/// so a frame usually needs 2 passes, not 3. A stable sort has one result, so neither the chunk
+/// count nor the pass split changes the output.
 void radix_sort(std::vector<std::uint32_t>& keys, std::vector<std::uint32_t>& vals,
                 std::vector<std::uint32_t>& tmp_keys, std::vector<std::uint32_t>& tmp_vals,
-                std::vector<std::uint32_t>& hist, int threads) {
+                std::vector<std::uint32_t>& hist, std::uint32_t min_key, std::uint32_t range,
+                int threads) {
   const std::size_t n = keys.size();
+  if (n < 2 || range == 0) return;
   tmp_keys.resize(n);
   tmp_vals.resize(n);
-  constexpr int kBits = 11;
-  constexpr int kBuckets = 1 << kBits;
+  const int bits = 32 - __builtin_clz(range);
+  const int passes = bits <= 12 ? 1 : bits <= 24 ? 2 : 3;
+  const int digit = (bits + passes - 1) / passes;
+  const std::uint32_t buckets = 1u << digit;
   const int chunks = n < 8192 ? 1 : 2 * threads;
-  hist.resize(static_cast<std::size_t>(chunks) * kBuckets);
-  for (int pass = 0; pass < 3; ++pass) {
-    const int shift = pass * kBits;
+  hist.resize(static_cast<std::size_t>(chunks) * buckets);
+  for (int pass = 0; pass < passes; ++pass) {
+    const int shift = pass * digit;
+    const std::uint32_t mask = buckets - 1;
     parallel_for(chunks, threads, [&](std::int64_t c) {
-      std::uint32_t* h = &hist[static_cast<std::size_t>(c) * kBuckets];
-      std::fill(h, h + kBuckets, 0u);
+      std::uint32_t* h = &hist[static_cast<std::size_t>(c) * buckets];
+      std::fill(h, h + buckets, 0u);
       const std::size_t e = chunk_begin(n, chunks, static_cast<int>(c) + 1);
       for (std::size_t i = chunk_begin(n, chunks, static_cast<int>(c)); i < e; ++i)
-        ++h[(keys[i] >> shift) & (kBuckets - 1)];
+        ++h[((keys[i] - min_key) >> shift) & mask];
     });
     std::uint32_t sum = 0;
-    for (int d = 0; d < kBuckets; ++d)
+    for (std::uint32_t d = 0; d < buckets; ++d)
       for (int c = 0; c < chunks; ++c) {
-        std::uint32_t& h = hist[static_cast<std::size_t>(c) * kBuckets + d];
+        std::uint32_t& h = hist[static_cast<std::size_t>(c) * buckets + d];
         const std::uint32_t t = h;
         h = sum;
         sum += t;
       }
     parallel_for(chunks, threads, [&](std::int64_t c) {
-      std::uint32_t* h = &hist[static_cast<std::size_t>(c) * kBuckets];
+      std::uint32_t* h = &hist[static_cast<std::size_t>(c) * buckets];
       const std::size_t e = chunk_begin(n, chunks, static_cast<int>(c) + 1);
       for (std::size_t i = chunk_begin(n, chunks, static_cast<int>(c)); i < e; ++i) {
-        const std::uint32_t pos = h[(keys[i] >> shift) & (kBuckets - 1)]++;
+        const std::uint32_t pos = h[((keys[i] - min_key) >> shift) & mask]++;
         tmp_keys[pos] = keys[i];
         tmp_vals[pos] = vals[i];
       }
@@ -571,11 +579,14 @@ struct CpuRasterizer::Workspace {
   // Per visible Gaussian, in depth order.
   std::vector<std::uint32_t> sort_keys, sort_vals, tmp_keys, tmp_vals;
   // Tiles and pairs.
-  std::vector<std::uint32_t> tile_start;    // tiles + 1
-  std::vector<std::uint32_t> hist;          // radix sort: chunks × 2048
-  std::vector<std::uint32_t> tile_hist;     // chunks × tiles: counts, then write cursors
-  std::vector<std::uint64_t> chunk_counts;  // 2 × (chunks + 1): visible and pair prefix sums
-  std::vector<std::uint32_t> tile_list;     // pairs: Gaussian index, per tile front to back
+  std::vector<Rect> sorted_rects;              // per visible Gaussian, depth order
+  std::vector<std::uint32_t> sorted_q;         // per visible Gaussian, depth order: its first pair
+  std::vector<std::uint32_t> tile_start;       // tiles + 1
+  std::vector<std::uint32_t> hist;             // radix sort: chunks × buckets
+  std::vector<std::uint32_t> tile_hist;        // chunks × tiles: counts, then write cursors
+  std::vector<std::uint64_t> chunk_counts;     // 2 × (chunks + 1): visible and pair prefix sums
+  std::vector<std::uint32_t> chunk_key_range;  // 2 × chunks: min and max depth key
+  std::vector<std::uint32_t> tile_list;        // pairs: Gaussian index, per tile front to back
   // Pairs are numbered in Gaussian order (Gaussian g owns [pair_offset[g], pair_offset[g + 1]),
   // its tiles row-major), so per-Gaussian sums read them sequentially in a fixed order.
   std::vector<std::uint32_t> pair_q;  // pairs, tile_list order: the pair's Gaussian-order index
@@ -785,21 +796,32 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
   // chunked for threads; every array they produce is independent of the chunk count.
   const int chunks = n < 8192 ? 1 : 2 * threads;
   ws.chunk_counts.assign(2 * static_cast<std::size_t>(chunks) + 2, 0);
+  ws.chunk_key_range.assign(2 * static_cast<std::size_t>(chunks), 0);
   parallel_for(chunks, threads, [&](std::int64_t c) {
     std::uint64_t vis = 0, pr = 0;
+    std::uint32_t kmin = std::numeric_limits<std::uint32_t>::max(), kmax = 0;
     const std::size_t e = chunk_begin(n, chunks, static_cast<int>(c) + 1);
     for (std::size_t i = chunk_begin(n, chunks, static_cast<int>(c)); i < e; ++i) {
-      vis += ws.tile_counts[i] != 0;
-      pr += ws.tile_counts[i];
+      const std::uint32_t tc = ws.tile_counts[i];
+      vis += tc != 0;
+      pr += tc;
+      const std::uint32_t k = ws.depth_keys[i];
+      kmin = tc != 0 ? std::min(kmin, k) : kmin;
+      kmax = tc != 0 ? std::max(kmax, k) : kmax;
     }
     ws.chunk_counts[2 * static_cast<std::size_t>(c) + 2] = vis;
     ws.chunk_counts[2 * static_cast<std::size_t>(c) + 3] = pr;
+    ws.chunk_key_range[2 * static_cast<std::size_t>(c)] = kmin;
+    ws.chunk_key_range[2 * static_cast<std::size_t>(c) + 1] = kmax;
   });
+  std::uint32_t key_min = std::numeric_limits<std::uint32_t>::max(), key_max = 0;
   for (int c = 0; c < chunks; ++c) {
     ws.chunk_counts[2 * static_cast<std::size_t>(c) + 2] +=
         ws.chunk_counts[2 * static_cast<std::size_t>(c)];
     ws.chunk_counts[2 * static_cast<std::size_t>(c) + 3] +=
         ws.chunk_counts[2 * static_cast<std::size_t>(c) + 1];
+    key_min = std::min(key_min, ws.chunk_key_range[2 * static_cast<std::size_t>(c)]);
+    key_max = std::max(key_max, ws.chunk_key_range[2 * static_cast<std::size_t>(c) + 1]);
   }
   const std::size_t visible = ws.chunk_counts[2 * static_cast<std::size_t>(chunks)];
   const std::uint64_t pairs = ws.chunk_counts[2 * static_cast<std::size_t>(chunks) + 1];
@@ -824,7 +846,10 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
   out.counters.tile_pairs = pairs;
   out.counters.visible = static_cast<std::uint32_t>(visible);
   // (b) Front-to-back order (stable: equal depths keep model order).
-  radix_sort(ws.sort_keys, ws.sort_vals, ws.tmp_keys, ws.tmp_vals, ws.hist, threads);
+  radix_sort(ws.sort_keys, ws.sort_vals, ws.tmp_keys, ws.tmp_vals, ws.hist, key_min,
+             visible == 0 ? 0 : key_max - key_min, threads);
+  ws.sorted_rects.resize(visible);
+  ws.sorted_q.resize(visible);
   // (c) Per-chunk tile histograms of the sorted sequence, then each chunk's write cursors.
   const int tchunks = visible < 8192 ? 1 : 2 * threads;
   const std::size_t T = static_cast<std::size_t>(num_tiles);
@@ -833,8 +858,14 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
     std::uint32_t* h = &ws.tile_hist[static_cast<std::size_t>(c) * T];
     const std::size_t e = chunk_begin(visible, tchunks, static_cast<int>(c) + 1);
     for (std::size_t j = chunk_begin(visible, tchunks, static_cast<int>(c)); j < e; ++j) {
-      if (j + 16 < e) __builtin_prefetch(&ws.rects[ws.sort_vals[j + 16]]);
-      const Rect rc = ws.rects[ws.sort_vals[j]];
+      if (j + 16 < e) {
+        __builtin_prefetch(&ws.rects[ws.sort_vals[j + 16]]);
+        __builtin_prefetch(&ws.pair_offset[ws.sort_vals[j + 16]]);
+      }
+      const std::uint32_t g = ws.sort_vals[j];
+      const Rect rc = ws.rects[g];
+      ws.sorted_rects[j] = rc;
+      ws.sorted_q[j] = ws.pair_offset[g];
       for (int ty = rc.y0; ty <= rc.y1; ++ty)
         for (int tx = rc.x0; tx <= rc.x1; ++tx) ++h[static_cast<std::size_t>(ty * tiles_x + tx)];
     }
@@ -851,20 +882,17 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
     }
   }
   ws.tile_start[T] = sum;
-  // (d) Scatter into the tile lists, front to back within each tile.
+  // (d) Scatter into the tile lists, front to back within each tile; a Gaussian's pairs are
+  // numbered over its rectangle, row-major.
   ws.tile_list.resize(pairs);
   ws.pair_q.resize(pairs);
   parallel_for(tchunks, threads, [&](std::int64_t c) {
     std::uint32_t* cursor = &ws.tile_hist[static_cast<std::size_t>(c) * T];
     const std::size_t e = chunk_begin(visible, tchunks, static_cast<int>(c) + 1);
     for (std::size_t j = chunk_begin(visible, tchunks, static_cast<int>(c)); j < e; ++j) {
-      if (j + 16 < e) {
-        __builtin_prefetch(&ws.rects[ws.sort_vals[j + 16]]);
-        __builtin_prefetch(&ws.pair_offset[ws.sort_vals[j + 16]]);
-      }
       const std::uint32_t g = ws.sort_vals[j];
-      const Rect rc = ws.rects[g];
-      std::uint32_t q = ws.pair_offset[g];
+      const Rect rc = ws.sorted_rects[j];
+      std::uint32_t q = ws.sorted_q[j];
       for (int ty = rc.y0; ty <= rc.y1; ++ty)
         for (int tx = rc.x0; tx <= rc.x1; ++tx) {
           const std::uint32_t pos = cursor[static_cast<std::size_t>(ty * tiles_x + tx)]++;
@@ -877,8 +905,8 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
 
   // 3. Blend.
   t0 = Clock::now();
-  ws.pair_weight.resize(pairs);
   const std::size_t state_size = static_cast<std::size_t>(num_tiles) * kTilePixels;
+  ws.pair_weight.resize(pairs);
   ws.final_T.resize(state_size);
   ws.last.resize(state_size);
   if (geom) {

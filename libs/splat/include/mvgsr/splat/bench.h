@@ -3,10 +3,16 @@
 /// throughput for surface-distributed Gaussians (sample_surface_gaussians on a mesh), over image
 /// sizes, Gaussian counts and thread counts.
 ///
-/// Throughput is in G evaluations/s, an evaluation being a (pixel, Gaussian) pair whose exponent
-/// the blend kernel computes (ForwardCounters::evaluations); the forward+backward rate divides the
-/// forward's evaluations by the forward+backward time. Ratios are to reference figures of a
-/// hand-tuned AVX-512 blend micro-kernel (tile data in cache, no projection or sort) on 2 threads.
+/// Throughput is in G pairs/s, a pair being a (pixel, Gaussian) pair a plain 3DGS tile loop walks
+/// (every pixel of a tile visits the tile's list front to back until it stops:
+/// ForwardCounters::traversed). That is how a blend micro-kernel (tile data in cache, no
+/// projection or sort, every pair evaluated) counts its work, so the rate says how close the whole
+/// rasterizer comes to the kernel's ceiling on the same frame. The forward+backward rate divides
+/// the same count by the forward+backward time. Ratios are to the reference figures (a
+/// hand-tuned AVX-512 micro-kernel on 2 threads of this machine) and to the micro-kernel measured
+/// here (run_kernel_reference). Our kernel skips the tile rows outside each Gaussian's 3σ
+/// y-extent, so it computes fewer exponents than it walks (ForwardCounters::evaluations, also
+/// printed).
 
 #include <cstddef>
 #include <cstdint>
@@ -49,17 +55,41 @@ struct RasterBenchRow {
   // Median stage times of the forward and backward.
   double preprocess_ms = 0, binning_ms = 0, blend_ms = 0, finish_ms = 0;
   double backward_blend_ms = 0, backward_reduce_ms = 0;
-  [[nodiscard]] double forward_rate() const;           ///< G evaluations/s
-  [[nodiscard]] double forward_backward_rate() const;  ///< G evaluations/s
+  [[nodiscard]] double forward_rate() const;             ///< G traversed pairs/s
+  [[nodiscard]] double forward_backward_rate() const;    ///< G traversed pairs/s
+  [[nodiscard]] double forward_evaluation_rate() const;  ///< G computed exponents/s
 };
+
+/// The blend micro-kernel reference: a plain 3DGS tile loop over `entries` random Gaussians per
+/// 16×16 tile, forward (RGB, alpha) and a Gaussian-major backward, on `tiles` tiles per thread
+/// that stay in cache, `repeats` passes, median of 5 trials.
+struct KernelReferenceOptions {
+  int threads = 2;
+  int entries = 256;  ///< Gaussians per tile (the 300k 800×600 scene has ~260)
+  int tiles = 8;
+  int repeats = 40;
+  std::uint64_t seed = 1;
+};
+
+struct KernelReference {
+  std::uint64_t walked = 0;  ///< (pixel, Gaussian) pairs per trial
+  double forward_ms = 0, backward_ms = 0;
+  double forward_rate = 0, forward_backward_rate = 0;  ///< G pairs/s
+  double checksum = 0;                                 ///< keeps the backward's results alive
+};
+
+/// Errors: kInvalidArgument.
+[[nodiscard]] Result<KernelReference> run_kernel_reference(const KernelReferenceOptions& options);
 
 /// Runs every (count, width, map set, threads) combination with `camera` resized to each width.
 /// Errors: kInvalidArgument (options, camera), those of sample_surface_gaussians.
 [[nodiscard]] Result<std::vector<RasterBenchRow>> run_raster_bench(
     const TriangleMesh& mesh, const Camera& camera, const RasterBenchOptions& options);
 
-/// Markdown tables (throughput with ratios, stage breakdown).
+/// Markdown tables (throughput with ratios, stage breakdown). `measured` (may be null) adds the
+/// ratios to the micro-kernel measured on this machine.
 [[nodiscard]] std::string format_raster_bench(const std::vector<RasterBenchRow>& rows,
-                                              const RasterBenchOptions& options);
+                                              const RasterBenchOptions& options,
+                                              const KernelReference* measured);
 
 }  // namespace mvgsr::splat
