@@ -3,6 +3,8 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <span>
+#include <vector>
 
 #include "mvgsr/train/adam.h"
 #include "mvgsr/train/init.h"
@@ -39,6 +41,40 @@ TEST_CASE("train/adam: matches the closed form of the first steps and minimises 
   CHECK(q[0] == 1.f);
   CHECK(s3.steps[1] == 0);
   CHECK(q[2] == doctest::Approx(1.9f));
+}
+
+TEST_CASE("train/adam: the flat dense path gives the per-item path's bits") {
+  // 3000 items × stride 48 spans several 16k-element chunks; one chunk gets mixed step counts
+  // (the per-item path), the others share theirs (the flat path). touched = all ones forces the
+  // per-item path everywhere: both runs must agree bit for bit, with and without column rates.
+  for (const bool columns : {false, true}) {
+    const std::size_t items = 3000, S = 48, n = items * S;
+    std::vector<float> p(n), g(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      p[i] = std::sin(0.37f * static_cast<float>(i));
+      g[i] = std::cos(0.11f * static_cast<float>(i)) * (i % 7 == 0 ? 1e-6f : 1.f);
+    }
+    AdamState a;
+    a.resize(n);
+    for (std::size_t i = 0; i < n; ++i) a.steps[i] = i >= 20000 && i < 20100 ? 3 : 5;
+    a.m.assign(n, 0.01f);
+    a.v.assign(n, 0.02f);
+    AdamState b = a;
+    std::vector<float> pa = p, pb = p;
+    std::vector<float> scale(S, 1.f);
+    scale[0] = scale[1] = scale[2] = 20.f;
+    const std::span<const float> cols =
+        columns ? std::span<const float>(scale) : std::span<const float>();
+    const std::vector<std::uint8_t> all(items, 1);
+    for (int rep = 0; rep < 3; ++rep) {
+      adam_step(pa, g, a, 0.01f, {}, {}, static_cast<int>(S), cols, 2);
+      adam_step(pb, g, b, 0.01f, {}, all, static_cast<int>(S), cols, 2);
+    }
+    CHECK(pa == pb);
+    CHECK(a == b);
+    CHECK(a.steps[0] == 8);
+    CHECK(a.steps[20050] == 6);
+  }
 }
 
 TEST_CASE("train/schedule: exponential learning rate hits both ends log-linearly") {

@@ -20,16 +20,25 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
   MVGSR_CHECK(params.size() % static_cast<std::size_t>(stride) == 0, "adam: stride");
   MVGSR_CHECK(touched.empty() || touched.size() * static_cast<std::size_t>(stride) == params.size(),
               "adam: touched size");
-  const auto S = static_cast<std::size_t>(stride);
-  const std::size_t items = params.size() / S;
+  const auto stride_sz = static_cast<std::size_t>(stride);
+  const std::size_t items = params.size() / stride_sz;
   // Per-column rates (lr × scale), so the inner loop is a plain element-wise expression.
-  std::vector<float> rate(S, lr);
+  std::vector<float> rate(stride_sz, lr);
   for (std::size_t k = 0; k < column_lr_scale.size(); ++k) rate[k] = lr * column_lr_scale[k];
-  const std::size_t chunk_items = std::max<std::size_t>(1, 16384 / S);
+  const std::size_t chunk_items = std::max<std::size_t>(1, 16384 / stride_sz);
+  // The per-column rates repeated over a chunk, for the flat loop below.
+  std::vector<float> rate_full;
+  if (!column_lr_scale.empty()) {
+    rate_full.resize(chunk_items * stride_sz);
+    for (std::size_t e = 0; e < rate_full.size(); ++e) rate_full[e] = rate[e % stride_sz];
+  }
   const auto chunks = static_cast<std::int64_t>((items + chunk_items - 1) / chunk_items);
-  const float b1 = o.beta1, b2 = o.beta2, eps = o.eps;
   // Element-wise, so chunks are independent and the result does not depend on the thread count.
   parallel_for(chunks, threads, [&](std::int64_t c) {
+    // Local copies: loads through the lambda's captured references would have to be repeated
+    // after every store (possible aliasing), which stops the loops from vectorising.
+    const float b1 = o.beta1, b2 = o.beta2, eps = o.eps;
+    const std::size_t S = stride_sz;
     // Bias corrections depend on the element's step count; neighbouring elements almost always
     // share it (Gaussians created together and updated together), so the two pow() calls are
     // memoised per item (the first entry's count; entries of one item whose counts differ are
@@ -46,6 +55,48 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
     const std::size_t begin = static_cast<std::size_t>(c) * chunk_items,
                       end = std::min(items, begin + chunk_items);
     const float* __restrict rates = rate.data();
+    // Dense steps over a chunk whose elements all share one step count (the usual case: the
+    // chunk's Gaussians were created together): one flat loop over the chunk's elements, with the
+    // same expressions as below, so the same bits.
+    if (touched.empty()) {
+      const std::uint32_t* st = state.steps.data() + begin * S;
+      const std::size_t count = (end - begin) * S;
+      const std::uint32_t t0 = st[0];
+      std::uint32_t diff = 0;
+      for (std::size_t k = 0; k < count; ++k) diff |= st[k] ^ t0;
+      if (diff == 0) {
+        const std::uint32_t t = t0 + 1;
+        corrections(t);
+        const float c1 = inv1, c2 = inv2;
+        float* __restrict p = params.data() + begin * S;
+        const float* __restrict g = grads.data() + begin * S;
+        float* __restrict m = state.m.data() + begin * S;
+        float* __restrict v = state.v.data() + begin * S;
+        std::uint32_t* __restrict steps = state.steps.data() + begin * S;
+        if (column_lr_scale.empty()) {
+          const float r = lr;
+          for (std::size_t k = 0; k < count; ++k) {
+            steps[k] = t;
+            const float mk = b1 * m[k] + (1 - b1) * g[k];
+            const float vk = b2 * v[k] + (1 - b2) * g[k] * g[k];
+            m[k] = mk;
+            v[k] = vk;
+            p[k] -= r * (mk * c1) / (std::sqrt(vk * c2) + eps);
+          }
+        } else {
+          const float* __restrict rf = rate_full.data();  // per element of a chunk
+          for (std::size_t k = 0; k < count; ++k) {
+            steps[k] = t;
+            const float mk = b1 * m[k] + (1 - b1) * g[k];
+            const float vk = b2 * v[k] + (1 - b2) * g[k] * g[k];
+            m[k] = mk;
+            v[k] = vk;
+            p[k] -= rf[k] * (mk * c1) / (std::sqrt(vk * c2) + eps);
+          }
+        }
+        return;
+      }
+    }
     for (std::size_t it = begin; it < end; ++it) {
       if (!touched.empty() && !touched[it]) continue;
       const std::size_t base = it * S;
