@@ -72,9 +72,29 @@ int main(int argc, char** argv) {
   app.add_option("--refine.max-growth", rf.max_growth,
                  "Reject a refinement larger than this x its Mask_mv component")
       ->default_val(rf.max_growth);
+  app.add_option("--refine.max-roi-expansions", rf.max_roi_expansions,
+                 "Redo a refinement that reaches its region's border with the margin doubled, "
+                 "at most this many times")
+      ->default_val(rf.max_roi_expansions);
+  bool no_empty = false;
+  app.add_flag("--no-empty", no_empty,
+               "Skip Mask_empty (photo content where the coarse model renders empty space)");
+  app.add_option("--empty.max-alpha", o.empty.max_alpha,
+                 "Mask_empty: render alpha below this is empty space")
+      ->default_val(o.empty.max_alpha);
+  app.add_option("--empty.min-residual", o.empty.min_residual,
+                 "Mask_empty: largest per-channel |photo - render| above this flags")
+      ->default_val(o.empty.min_residual);
+  app.add_option("--empty.min-component", o.empty.min_component_px,
+                 "Mask_empty: flagged regions smaller than this (pixels) are dropped")
+      ->default_val(o.empty.min_component_px);
   app.add_option("--seed", rf.seed, "Seed of the prompt point sampling")->default_val(rf.seed);
   app.add_option("--grabcut.iterations", o.grabcut.iterations, "GrabCut iterations")
       ->default_val(o.grabcut.iterations);
+  app.add_option("--grabcut.box-margin", o.grabcut.box_margin,
+                 "GrabCut box: the component's box grown by this x its larger side (outside: "
+                 "background)")
+      ->default_val(o.grabcut.box_margin);
   app.add_option("--grabcut.point-radius", o.grabcut.point_radius,
                  "Radius of the sure-foreground/background disks at prompt points (pixels)")
       ->default_val(o.grabcut.point_radius);
@@ -82,6 +102,7 @@ int main(int argc, char** argv) {
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     mv.visibility = visibility == "depth" ? Visibility::kDepth : Visibility::kReprojection;
     mv.absolute_cosine = !signed_cosine;
+    o.empty.enabled = !no_empty;
     const auto s = MVGSR_TRY(run_mask(o, ctx));
     if (!flags.quiet) std::fputs(format_mask_table(s).c_str(), stdout);
     log::info(

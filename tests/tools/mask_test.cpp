@@ -373,6 +373,78 @@ std::string bin(const char* tool) {
 
 }  // namespace
 
+TEST_CASE("tools/mask: a small seed grows to its whole distractor (box margin, ROI expansion)") {
+  constexpr int kW = 128, kH = 96;
+  Rng rng(5);
+  ImageF img(kW, kH, 3);
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x) {
+      const float g = static_cast<float>(0.1 * rng.uniform());
+      img.at(x, y, 0) = 0.2f + g, img.at(x, y, 1) = 0.5f + g, img.at(x, y, 2) = 0.3f + g;
+    }
+  // A 60×50 magenta distractor; Mask_mv found only a 40×34 patch of it.
+  const ImageU8 gt = box_mask(kW, kH, 30, 20, 90, 70);
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x)
+      if (gt.at(x, y)) {
+        const float g = static_cast<float>(0.08 * rng.uniform());
+        img.at(x, y, 0) = 0.85f - g, img.at(x, y, 1) = 0.15f + g, img.at(x, y, 2) = 0.8f - g;
+      }
+  const ImageU8 seed = box_mask(kW, kH, 40, 28, 80, 62);
+  auto seg = tools::make_grabcut_segmenter().value();
+  const auto iou_with = [&](double box_margin, int expansions) {
+    tools::GrabCutOptions go;
+    go.box_margin = box_margin;
+    auto s = tools::make_grabcut_segmenter(go).value();
+    tools::RefineOptions ro;
+    ro.seed = 1;
+    ro.max_roi_expansions = expansions;
+    ro.max_growth = 40;
+    return tools::score_mask(tools::refine_mask(img, seed, *s, ro).value().mask, gt).iou().value();
+  };
+  const double narrow = iou_with(0.05, 0), wide = iou_with(1.0, 0), grown = iou_with(1.0, 3);
+  MESSAGE("IoU: box margin 0.05 " << narrow << ", 1.0 " << wide << ", + ROI expansions " << grown);
+  CHECK(narrow < 0.6);  // the GrabCut box (seed box + 5 %) cannot hold the distractor
+  CHECK(grown > 0.9);
+  CHECK(grown >= wide);
+}
+
+TEST_CASE("tools/mask: Mask_empty flags photo content where the model renders empty space") {
+  constexpr int kW = 64, kH = 48;
+  ImageF photo(kW, kH, 3), render(kW, kH, 3), alpha(kW, kH, 1);
+  // The model: a surface on the left half (alpha 1, rendered as the photo shows it), empty space
+  // on the right (alpha 0, black background).
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW / 2; ++x) {
+      alpha.at(x, y) = 1.f;
+      for (int c = 0; c < 3; ++c) photo.at(x, y, c) = render.at(x, y, c) = 0.5f;
+    }
+  // A distractor over empty space, one over the surface (Mask_mv's job, not this one's), and a
+  // 2×2 speck of noise over empty space.
+  for (int y = 10; y < 30; ++y)
+    for (int x = 40; x < 56; ++x) photo.at(x, y, 0) = 0.9f;
+  for (int y = 10; y < 20; ++y)
+    for (int x = 5; x < 15; ++x) photo.at(x, y, 1) = 0.95f;
+  for (int y = 40; y < 42; ++y)
+    for (int x = 60; x < 62; ++x) photo.at(x, y, 2) = 1.f;
+  const ImageU8 m = tools::empty_space_mask(photo, render, alpha).value();
+  const tools::MaskScore s = tools::score_mask(m, box_mask(kW, kH, 40, 10, 56, 30));
+  CHECK(s.iou().value() == doctest::Approx(1.0));
+  CHECK(m.at(10, 15) == 0);
+  CHECK(m.at(60, 40) == 0);
+  // A faint difference is not content; disabled gives an empty mask; bad input is refused.
+  tools::EmptySpaceOptions strict;
+  strict.min_residual = 0.95;
+  CHECK(tools::score_mask(tools::empty_space_mask(photo, render, alpha, strict).value(), m)
+            .predicted == 0);
+  strict.enabled = false;
+  strict.min_residual = 0.15;
+  CHECK(tools::score_mask(tools::empty_space_mask(photo, render, alpha, strict).value(), m)
+            .predicted == 0);
+  CHECK_FALSE(tools::empty_space_mask(photo, render, ImageF(kW, kH, 3)));
+  CHECK_FALSE(tools::empty_space_mask(photo, render, alpha, {.min_residual = 0}));
+}
+
 TEST_CASE("tools/mask: the stage end to end on a robustified sample scene") {
   const fs::path run = robust_run();
   ColourExtractor ex;

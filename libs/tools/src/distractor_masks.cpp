@@ -37,6 +37,8 @@ Result<void> RefineOptions::validate() const {
     return fail(ErrorCode::kInvalidArgument, "min component size must be >= 1 px");
   if (!(max_growth >= 1) || !std::isfinite(max_growth))
     return fail(ErrorCode::kInvalidArgument, "max growth must be >= 1");
+  if (max_roi_expansions < 0)
+    return fail(ErrorCode::kInvalidArgument, "max ROI expansions must be >= 0");
   return ok();
 }
 
@@ -212,7 +214,6 @@ Result<RefineResult> refine_mask(const ImageF& photo, const ImageU8& mask_mv,
   RefineResult out;
   out.mask = ImageU8(w, h, 1);
   out.components = static_cast<std::size_t>(std::max(0, n - 1));
-  Rng rng(o.seed);
   const auto label_at = [&](int x, int y) { return labels.at<int>(y, x); };
   for (int c = 1; c < n; ++c) {
     const int area = stats.at<int>(c, cv::CC_STAT_AREA);
@@ -223,91 +224,116 @@ Result<RefineResult> refine_mask(const ImageF& photo, const ImageU8& mask_mv,
     const int bx = stats.at<int>(c, cv::CC_STAT_LEFT), by = stats.at<int>(c, cv::CC_STAT_TOP);
     const int bwid = stats.at<int>(c, cv::CC_STAT_WIDTH),
               bhgt = stats.at<int>(c, cv::CC_STAT_HEIGHT);
-    const int margin = std::max(8, std::max(bwid, bhgt) / 2);
-    const int rx0 = std::max(0, bx - margin), ry0 = std::max(0, by - margin);
-    const int rx1 = std::min(w, bx + bwid + margin), ry1 = std::min(h, by + bhgt + margin);
-    const PixelRect roi{rx0, ry0, rx1 - rx0, ry1 - ry0};
     ImageU8 prior(w, h, 1);
     for (int y = by; y < by + bhgt; ++y)
       for (int x = bx; x < bx + bwid; ++x)
         if (label_at(x, y) == c) prior.at(x, y) = 255;
-
-    // Positive points from the 1-px-eroded interior, negative points in the ring around it.
-    cv::Mat comp(roi.height, roi.width, CV_8UC1);
-    for (int y = 0; y < roi.height; ++y)
-      for (int x = 0; x < roi.width; ++x) comp.at<std::uint8_t>(y, x) = prior.at(rx0 + x, ry0 + y);
-    cv::Mat interior, grown;
-    cv::erode(comp, interior, cv::Mat(), cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, 0);
-    const int ring = std::max(2, margin / 2);
-    cv::dilate(comp, grown,
-               cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * ring + 1, 2 * ring + 1}));
-    std::vector<cv::Point> inside, core, outside;
-    for (int y = 0; y < roi.height; ++y)
-      for (int x = 0; x < roi.width; ++x) {
-        if (comp.at<std::uint8_t>(y, x)) inside.emplace_back(x, y);
-        if (interior.at<std::uint8_t>(y, x)) core.emplace_back(x, y);
-        if (!grown.at<std::uint8_t>(y, x) && !mv.at<std::uint8_t>(ry0 + y, rx0 + x))
-          outside.emplace_back(x, y);
-      }
-    const std::vector<cv::Point>& pos_from = core.empty() ? inside : core;
-    const auto draw = [&](const std::vector<cv::Point>& from) {
-      const cv::Point p = from[static_cast<std::size_t>(
-          rng.uniform_int(0, static_cast<std::int64_t>(from.size()) - 1))];
-      return Vec2(rx0 + p.x + 0.5, ry0 + p.y + 0.5);
+    // One prompted segmentation of the component inside its box grown by `margin`.
+    struct Cut {
+      cv::Mat mask;
+      std::size_t area = 0;
+      bool at_roi_edge = false;  // touches an ROI side that is not an image side
     };
-    std::vector<Vec2> positives, negatives;
-    for (int i = 0; i < o.positive_points; ++i) positives.push_back(draw(pos_from));
-    for (int i = 0; i < o.negative_points && !outside.empty(); ++i)
-      negatives.push_back(draw(outside));
+    const auto cut_with_margin = [&](int margin) -> Result<Cut> {
+      const int rx0 = std::max(0, bx - margin), ry0 = std::max(0, by - margin);
+      const int rx1 = std::min(w, bx + bwid + margin), ry1 = std::min(h, by + bhgt + margin);
+      const PixelRect roi{rx0, ry0, rx1 - rx0, ry1 - ry0};
+      // Positive points from the 1-px-eroded interior, negative points in the ring around it.
+      cv::Mat comp(roi.height, roi.width, CV_8UC1);
+      for (int y = 0; y < roi.height; ++y)
+        for (int x = 0; x < roi.width; ++x)
+          comp.at<std::uint8_t>(y, x) = prior.at(rx0 + x, ry0 + y);
+      cv::Mat interior, grown;
+      cv::erode(comp, interior, cv::Mat(), cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, 0);
+      const int ring = std::max(2, std::max(8, std::max(bwid, bhgt) / 2) / 2);
+      cv::dilate(comp, grown,
+                 cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * ring + 1, 2 * ring + 1}));
+      std::vector<cv::Point> inside, core, outside;
+      for (int y = 0; y < roi.height; ++y)
+        for (int x = 0; x < roi.width; ++x) {
+          if (comp.at<std::uint8_t>(y, x)) inside.emplace_back(x, y);
+          if (interior.at<std::uint8_t>(y, x)) core.emplace_back(x, y);
+          if (!grown.at<std::uint8_t>(y, x) && !mv.at<std::uint8_t>(ry0 + y, rx0 + x))
+            outside.emplace_back(x, y);
+        }
+      const std::vector<cv::Point>& pos_from = core.empty() ? inside : core;
+      // The same points for every margin: one generator per component.
+      Rng prng = Rng::for_item(o.seed, static_cast<std::uint64_t>(c));
+      const auto draw = [&](const std::vector<cv::Point>& from) {
+        const cv::Point p = from[static_cast<std::size_t>(
+            prng.uniform_int(0, static_cast<std::int64_t>(from.size()) - 1))];
+        return Vec2(rx0 + p.x + 0.5, ry0 + p.y + 0.5);
+      };
+      std::vector<Vec2> positives, negatives;
+      for (int i = 0; i < o.positive_points; ++i) positives.push_back(draw(pos_from));
+      for (int i = 0; i < o.negative_points && !outside.empty(); ++i)
+        negatives.push_back(draw(outside));
 
-    struct Candidate {
-      double score;
-      int prompt;
-      ImageU8 mask;
-    };
-    std::vector<Candidate> candidates;
-    for (int i = 0; i < o.positive_points; ++i) {
-      const SegmentPrompt prompt{.positive = {positives[static_cast<std::size_t>(i)]},
-                                 .negative = negatives,
-                                 .prior = &prior,
-                                 .roi = roi};
-      auto segs = MVGSR_TRY(segmenter.segment(photo, prompt));
-      if (segs.empty()) continue;
-      auto best = std::max_element(segs.begin(), segs.end(),
-                                   [](const auto& a, const auto& b) { return a.score < b.score; });
-      if (best->mask.width() != w || best->mask.height() != h)
-        return fail(ErrorCode::kInternal,
-                    segmenter.name() + ": a candidate mask does not have the image size");
-      candidates.push_back({best->score, i, std::move(best->mask)});
-    }
-    std::stable_sort(candidates.begin(), candidates.end(),
-                     [](const Candidate& a, const Candidate& b) { return a.score > b.score; });
-    if (candidates.size() > static_cast<std::size_t>(o.top_k))
-      candidates.resize(static_cast<std::size_t>(o.top_k));
-    std::vector<std::uint8_t> votes(pixels, 0);
-    for (const Candidate& cand : candidates) {
-      const auto m = cand.mask.data();
-      for (std::size_t i = 0; i < pixels; ++i) votes[i] += m[i] ? 1 : 0;
-    }
-    cv::Mat refined(h, w, CV_8UC1);
-    for (int y = 0; y < h; ++y)
-      for (int x = 0; x < w; ++x)
-        refined.at<std::uint8_t>(y, x) =
-            votes[static_cast<std::size_t>(y) * w + x] >= o.min_votes ? 255 : 0;
-    // Keep the parts that overlap the Mask_mv component.
-    cv::Mat parts;
-    const int n_parts = cv::connectedComponents(refined, parts, 8, CV_32S);
-    std::vector<std::uint8_t> keep(static_cast<std::size_t>(n_parts), 0);
-    for (const cv::Point& p : inside)
-      keep[static_cast<std::size_t>(parts.at<int>(ry0 + p.y, rx0 + p.x))] = 1;
-    keep[0] = 0;
-    std::size_t refined_area = 0;
-    for (int y = 0; y < h; ++y)
-      for (int x = 0; x < w; ++x) {
-        const bool on = keep[static_cast<std::size_t>(parts.at<int>(y, x))] != 0;
-        refined.at<std::uint8_t>(y, x) = on ? 255 : 0;
-        refined_area += on ? 1 : 0;
+      struct Candidate {
+        double score;
+        int prompt;
+        ImageU8 mask;
+      };
+      std::vector<Candidate> candidates;
+      for (int i = 0; i < o.positive_points; ++i) {
+        const SegmentPrompt prompt{.positive = {positives[static_cast<std::size_t>(i)]},
+                                   .negative = negatives,
+                                   .prior = &prior,
+                                   .roi = roi};
+        auto segs = MVGSR_TRY(segmenter.segment(photo, prompt));
+        if (segs.empty()) continue;
+        auto best = std::max_element(segs.begin(), segs.end(), [](const auto& a, const auto& b) {
+          return a.score < b.score;
+        });
+        if (best->mask.width() != w || best->mask.height() != h)
+          return fail(ErrorCode::kInternal,
+                      segmenter.name() + ": a candidate mask does not have the image size");
+        candidates.push_back({best->score, i, std::move(best->mask)});
       }
+      std::stable_sort(candidates.begin(), candidates.end(),
+                       [](const Candidate& a, const Candidate& b) { return a.score > b.score; });
+      if (candidates.size() > static_cast<std::size_t>(o.top_k))
+        candidates.resize(static_cast<std::size_t>(o.top_k));
+      std::vector<std::uint8_t> votes(pixels, 0);
+      for (const Candidate& cand : candidates) {
+        const auto m = cand.mask.data();
+        for (std::size_t i = 0; i < pixels; ++i) votes[i] += m[i] ? 1 : 0;
+      }
+      Cut cut;
+      cut.mask = cv::Mat(h, w, CV_8UC1);
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x)
+          cut.mask.at<std::uint8_t>(y, x) =
+              votes[static_cast<std::size_t>(y) * w + x] >= o.min_votes ? 255 : 0;
+      // Keep the parts that overlap the Mask_mv component.
+      cv::Mat parts;
+      const int n_parts = cv::connectedComponents(cut.mask, parts, 8, CV_32S);
+      std::vector<std::uint8_t> keep(static_cast<std::size_t>(n_parts), 0);
+      for (const cv::Point& p : inside)
+        keep[static_cast<std::size_t>(parts.at<int>(ry0 + p.y, rx0 + p.x))] = 1;
+      keep[0] = 0;
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+          const bool on = keep[static_cast<std::size_t>(parts.at<int>(y, x))] != 0;
+          cut.mask.at<std::uint8_t>(y, x) = on ? 255 : 0;
+          cut.area += on ? 1 : 0;
+          const bool edge = (x == rx0 && rx0 > 0) || (x == rx1 - 1 && rx1 < w) ||
+                            (y == ry0 && ry0 > 0) || (y == ry1 - 1 && ry1 < h);
+          cut.at_roi_edge = cut.at_roi_edge || (on && edge);
+        }
+      return cut;
+    };
+    // A cut that reaches the ROI's border was truncated by it (the Mask_mv seed is often a small
+    // part of the distractor): redo it with the margin doubled, up to max_roi_expansions times.
+    int margin = std::max(8, std::max(bwid, bhgt) / 2);
+    Cut cut = MVGSR_TRY(cut_with_margin(margin));
+    for (int e = 0; e < o.max_roi_expansions && cut.at_roi_edge; ++e) {
+      out.expanded += e == 0 ? 1 : 0;
+      margin *= 2;
+      cut = MVGSR_TRY(cut_with_margin(margin));
+    }
+    const cv::Mat& refined = cut.mask;
+    const std::size_t refined_area = cut.area;
     const bool accept =
         refined_area > 0 && static_cast<double>(refined_area) <= o.max_growth * area;
     if (accept) {
@@ -322,6 +348,48 @@ Result<RefineResult> refine_mask(const ImageF& photo, const ImageU8& mask_mv,
           if (prior.at(x, y)) out.mask.at(x, y) = 255;
     }
   }
+  return out;
+}
+
+Result<void> EmptySpaceOptions::validate() const {
+  if (!(max_alpha > 0 && max_alpha <= 1))
+    return fail(ErrorCode::kInvalidArgument, "empty space: max alpha must be in (0, 1]");
+  if (!(min_residual > 0 && min_residual < 1))
+    return fail(ErrorCode::kInvalidArgument, "empty space: min residual must be in (0, 1)");
+  if (min_component_px < 1)
+    return fail(ErrorCode::kInvalidArgument, "empty space: min component must be >= 1 px");
+  return ok();
+}
+
+Result<ImageU8> empty_space_mask(const ImageF& photo, const ImageF& render_rgb,
+                                 const ImageF& render_alpha, const EmptySpaceOptions& o) {
+  MVGSR_TRY_VOID(o.validate());
+  const int w = photo.width(), h = photo.height();
+  if (photo.channels() != 3 || render_rgb.width() != w || render_rgb.height() != h ||
+      render_rgb.channels() != 3 || render_alpha.width() != w || render_alpha.height() != h ||
+      render_alpha.channels() != 1)
+    return fail(ErrorCode::kInvalidArgument,
+                "empty space: the photo and the render (RGB, alpha) must have one size");
+  ImageU8 out(w, h, 1);
+  if (!o.enabled) return out;
+  cv::Mat flag(h, w, CV_8UC1, cv::Scalar(0));
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      if (render_alpha.at(x, y) >= o.max_alpha) continue;
+      float r = 0;
+      for (int c = 0; c < 3; ++c)
+        r = std::max(r, std::abs(photo.at(x, y, c) - render_rgb.at(x, y, c)));
+      if (r > o.min_residual) flag.at<std::uint8_t>(y, x) = 255;
+    }
+  cv::morphologyEx(flag, flag, cv::MORPH_OPEN, cv::Mat::ones(3, 3, CV_8UC1));
+  cv::Mat labels, stats, centroids;
+  const int n = cv::connectedComponentsWithStats(flag, labels, stats, centroids, 8, CV_32S);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const int c = labels.at<int>(y, x);
+      if (c > 0 && stats.at<int>(c, cv::CC_STAT_AREA) >= o.min_component_px) out.at(x, y) = 255;
+    }
+  (void)n;
   return out;
 }
 

@@ -20,6 +20,7 @@ Result<void> MaskToolOptions::validate() const {
   MVGSR_TRY_VOID_CTX(features.validate(), "feature options");
   MVGSR_TRY_VOID_CTX(mv.validate(), "Mask_mv options");
   MVGSR_TRY_VOID_CTX(refine.validate(), "refinement options");
+  MVGSR_TRY_VOID_CTX(empty.validate(), "empty-space options");
   MVGSR_TRY_VOID_CTX(grabcut.validate(), "grabcut options");
   return ok();
 }
@@ -143,9 +144,10 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
 
   const fs::path out_dir = run.stage_dir(o.out_stage);
   auto staging = MVGSR_TRY(StagingDir::create(out_dir));
-  for (const char* sub : {"mv", "sam", "overlay"}) MVGSR_TRY_VOID(ensure_dir(staging.path() / sub));
-  // Phase 2: Mask_mv of every reference view.
-  std::vector<ImageU8> mv_masks(n_views), surface_masks(n_views);
+  for (const char* sub : {"mv", "sam", "empty", "overlay"})
+    MVGSR_TRY_VOID(ensure_dir(staging.path() / sub));
+  // Phase 2: Mask_mv and Mask_empty of every reference view.
+  std::vector<ImageU8> mv_masks(n_views), surface_masks(n_views), empty_masks(n_views);
   sum.views.resize(n_views);
   for (std::size_t k = 0; k < n_views; ++k) {
     const View& v = scene.view(train_idx[k]);
@@ -178,6 +180,12 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         mv.mean_similarity);
     mv_masks[k] = std::move(mv.mask);
     surface_masks[k] = std::move(mv.surface_mask);
+    {
+      const ImageF photo = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
+      empty_masks[k] = MVGSR_TRY_CTX(empty_space_mask(photo, f.rgb, f.alpha, o.empty),
+                                     "Mask_empty of " + v.name);
+      vr.empty_pixels = count_set(empty_masks[k]);
+    }
     progress.update(n_views + k + 1, "Mask_mv " + v.name,
                     Json{{"view", v.name}, {"mv_pixels", vr.mv_pixels}});
   }
@@ -205,6 +213,11 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
           vr.refined = r.refined;
           sam = std::move(r.mask);
         }
+        {
+          const auto e = empty_masks[k].data();
+          auto d = sam.data();
+          for (std::size_t p = 0; p < d.size(); ++p) d[p] = e[p] ? 255 : d[p];
+        }
         vr.sam_pixels = count_set(sam);
         if (v.has_distractor_gt) {
           const fs::path gt_path = run.scene().mask(MaskKind::kDistractorGt, v.name);
@@ -214,11 +227,13 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
                         gt_path.string() + ": the GT mask's size differs from the image");
           vr.mv = score_mask(mv, gt);
           vr.sam = score_mask(sam, gt);
+          vr.empty = score_mask(empty_masks[k], gt);
           vr.gt_on_surface = score_mask(surface_masks[k], gt).intersection;
         }
         const Stopwatch write_timer;
         MVGSR_TRY_VOID(write_mask(staging.path() / "mv" / (v.name + ".png"), mv));
         MVGSR_TRY_VOID(write_mask(staging.path() / "sam" / (v.name + ".png"), sam));
+        MVGSR_TRY_VOID(write_mask(staging.path() / "empty" / (v.name + ".png"), empty_masks[k]));
         MVGSR_TRY_VOID(write_image(staging.path() / "overlay" / (v.name + ".png"),
                                    mask_overlay(photo, mv, sam)));
         write_s[k] = write_timer.seconds();
@@ -243,6 +258,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
     sam_scores.push_back(*vr.sam);
     sum.pooled_mv += *vr.mv;
     sum.pooled_sam += *vr.sam;
+    sum.pooled_empty += *vr.empty;
     sum.gt_on_surface += vr.gt_on_surface;
   }
   std::size_t surface = 0, pixels = 0;
@@ -269,6 +285,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
            {"neighbours", vr.neighbours},
            {"mv_pixels", vr.mv_pixels},
            {"sam_pixels", vr.sam_pixels},
+           {"empty_pixels", vr.empty_pixels},
            {"components", vr.components},
            {"refined", vr.refined},
            {"surface_pixels", vr.surface},
@@ -280,6 +297,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
     if (vr.mv) {
       j["mv"] = score_json(*vr.mv);
       j["sam"] = score_json(*vr.sam);
+      j["empty"] = score_json(*vr.empty);
     }
     per_view.push_back(std::move(j));
   }
@@ -293,6 +311,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
     metrics["mean"] = {{"mv", means_json(sum.mean_mv)}, {"sam", means_json(sum.mean_sam)}};
     metrics["pooled"] = {{"mv", score_json(sum.pooled_mv)},
                          {"sam", score_json(sum.pooled_sam)},
+                         {"empty", score_json(sum.pooled_empty)},
                          {"gt_on_surface", sum.gt_on_surface}};
   }
   MVGSR_TRY_VOID(write_json(staging.path() / "metrics.json", metrics));
@@ -303,8 +322,8 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
   m.tool = ctx.tool;
   m.argv = ctx.argv;
   m.inputs = {fs::absolute(model_file).string(), "scene/scene.json", "scene/neighbors.json"};
-  m.outputs = {o.out_stage + "/mv/", o.out_stage + "/sam/", o.out_stage + "/overlay/",
-               o.out_stage + "/metrics.json"};
+  m.outputs = {o.out_stage + "/mv/", o.out_stage + "/sam/", o.out_stage + "/empty/",
+               o.out_stage + "/overlay/", o.out_stage + "/metrics.json"};
   const auto& mo = mv_options;
   m.options = {
       {"features",
@@ -329,10 +348,16 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         {"min_votes", o.refine.min_votes},
         {"min_component_px", o.refine.min_component_px},
         {"max_growth", o.refine.max_growth},
+        {"max_roi_expansions", o.refine.max_roi_expansions},
         {"seed", o.refine.seed},
         {"grabcut_iterations", o.grabcut.iterations},
         {"grabcut_point_radius", o.grabcut.point_radius},
         {"grabcut_box_margin", o.grabcut.box_margin}}},
+      {"empty",
+       {{"enabled", o.empty.enabled},
+        {"max_alpha", o.empty.max_alpha},
+        {"min_residual", o.empty.min_residual},
+        {"min_component_px", o.empty.min_component_px}}},
       {"render_background", "black"}};
   std::size_t mv_total = 0, sam_total = 0;
   for (const auto& vr : sum.views) mv_total += vr.mv_pixels, sam_total += vr.sam_pixels;
@@ -344,6 +369,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
     m.summary["gt_on_surface"] = sum.gt_on_surface;
     m.summary["pooled_mv"] = score_json(sum.pooled_mv);
     m.summary["pooled_sam"] = score_json(sum.pooled_sam);
+    m.summary["pooled_empty"] = score_json(sum.pooled_empty);
     m.summary["mean_mv"] = means_json(sum.mean_mv);
     m.summary["mean_sam"] = means_json(sum.mean_sam);
   }

@@ -26,14 +26,16 @@
 /// pixels: `positive_points` positive points drawn uniformly inside the component (from its
 /// 1-px-eroded interior when that is not empty), `negative_points` drawn outside in the ring
 /// around it (not on any Mask_mv pixel), and the region of interest = the component's box grown by
-/// half its larger side (≥ 8 px). The paper's vote ("the segmentation results being considered
-/// valid if the top 10 votes exceeded 2"), read as: one prompt per positive point (that point, all
-/// negative points, the component as prior), each prompt's best-scored candidate kept; the top_k
-/// candidates by score vote per pixel and pixels with at least min_votes votes (> 2) form the
-/// refined component. Only its connected parts that overlap the Mask_mv component are kept. A
-/// refinement that is empty, or larger than max_growth × the component (a cut that leaked into the
-/// background), is rejected and the Mask_mv component is kept as it is. Components below
-/// min_component_px are dropped from Mask_sam (isolated specks of feature noise).
+/// half its larger side (≥ 8 px); a refinement that reaches the ROI's border (the seed was a small
+/// part of its distractor) is redone with the margin doubled (max_roi_expansions times at most).
+/// The paper's vote ("the segmentation results being considered valid if the top 10 votes exceeded
+/// 2"), read as: one prompt per positive point (that point, all negative points, the component as
+/// prior), each prompt's best-scored candidate kept; the top_k candidates by score vote per pixel
+/// and pixels with at least min_votes votes (> 2) form the refined component. Only its connected
+/// parts that overlap the Mask_mv component are kept. A refinement that is empty, or larger than
+/// max_growth × the component (a cut that leaked into the background), is rejected and the Mask_mv
+/// component is kept as it is. Components below min_component_px are dropped from Mask_sam
+/// (isolated specks of feature noise).
 
 #include <cstddef>
 #include <cstdint>
@@ -118,6 +120,28 @@ struct MaskMvResult {
                                                   std::span<const MaskNeighbour> neighbours,
                                                   const MaskMvOptions& options = {});
 
+/// Options of empty_space_mask().
+struct EmptySpaceOptions {
+  bool enabled = true;
+  /// Render alpha below this counts as empty space; in (0, 1].
+  double max_alpha = 0.5;
+  /// Largest per-channel |photo − render| (render = background there) above this flags; in (0, 1).
+  double min_residual = 0.15;
+  /// Flagged regions (after a 3×3 opening) smaller than this are dropped; ≥ 1.
+  int min_component_px = 64;
+  [[nodiscard]] Result<void> validate() const;
+};
+
+/// Mask_empty: content of a photo where the coarse model, fitted to every training view, renders
+/// empty space (alpha < max_alpha) and its render (the background colour) does not explain the
+/// photo. Other views saw through these rays, so what the photo shows there is not part of the
+/// static scene. Mask_mv cannot see these pixels: they have no rendered surface to map into the
+/// neighbours. An extension of the paper's masks, for distractors in front of empty background.
+/// Sizes must match (photo RGB, render RGB + alpha). Errors: kInvalidArgument.
+[[nodiscard]] Result<ImageU8> empty_space_mask(const ImageF& photo, const ImageF& render_rgb,
+                                               const ImageF& render_alpha,
+                                               const EmptySpaceOptions& options = {});
+
 /// Options of refine_mask().
 struct RefineOptions {
   int positive_points = 20;  ///< per component, ≥ 1 (paper: 20)
@@ -126,8 +150,12 @@ struct RefineOptions {
   int min_votes = 3;         ///< votes a pixel needs, 1..top_k (paper: "exceeded 2")
   /// Components smaller than this (pixels) are dropped from Mask_sam; ≥ 1.
   int min_component_px = 16;
-  /// A refined component larger than this × its Mask_mv area is rejected; ≥ 1.
-  double max_growth = 4.0;
+  /// A refined component larger than this × its Mask_mv area is rejected; ≥ 1. Measured on the
+  /// synthetic sample at r = 1.0: 4 → 0.727 Mask_sam IoU, 10 → 0.753, 30 → 0.753.
+  double max_growth = 10.0;
+  /// A cut that touches its ROI's border (not the image's) is redone with the margin doubled, at
+  /// most this many times; ≥ 0.
+  int max_roi_expansions = 2;
   std::uint64_t seed = 0;  ///< point sampling; the view's index is mixed in by the caller
   [[nodiscard]] Result<void> validate() const;
 };
@@ -139,6 +167,7 @@ struct RefineResult {
   std::size_t refined = 0;     ///< replaced by their refinement
   std::size_t kept = 0;        ///< refinement rejected, Mask_mv component kept
   std::size_t dropped = 0;     ///< below min_component_px
+  std::size_t expanded = 0;    ///< components whose ROI was grown at least once
 };
 
 /// Mask_sam from Mask_mv and the real photo (file comment). Errors: kInvalidArgument (options,

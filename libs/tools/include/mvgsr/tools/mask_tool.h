@@ -41,6 +41,8 @@ struct MaskToolOptions {
   features::FeatureOptions features;  ///< backend "builtin" | "dinov2" (+ weights)
   MaskMvOptions mv;
   RefineOptions refine;
+  /// Mask_empty (empty_space_mask), merged into Mask_sam.
+  EmptySpaceOptions empty;
   std::string segmenter = "grabcut";  ///< "grabcut" (SAM not built in yet)
   GrabCutOptions grabcut;
   /// Skip the refinement: Mask_sam = Mask_mv.
@@ -57,7 +59,8 @@ struct MaskToolOptions {
 struct MaskViewResult {
   std::string view;
   std::size_t neighbours = 0;  ///< training-view neighbours used
-  std::size_t mv_pixels = 0, sam_pixels = 0;
+  /// Mask_sam = the refinement of Mask_mv ∪ Mask_empty.
+  std::size_t mv_pixels = 0, sam_pixels = 0, empty_pixels = 0;
   std::size_t components = 0, refined = 0;  ///< of Mask_mv; replaced by their refinement
   /// multiview_mask's counts: surface pixels, (pixel, neighbour) pairs mapped inside the
   /// neighbour, visible there and flagged, and the mean similarity of the visible pairs.
@@ -65,7 +68,7 @@ struct MaskViewResult {
   double mean_similarity = 0;
   /// GT distractor pixels on rendered surface (where Mask_mv can fire): the ceiling of its recall.
   std::size_t gt_on_surface = 0;
-  std::optional<MaskScore> mv, sam;  ///< against the GT mask, when the view has one
+  std::optional<MaskScore> mv, sam, empty;  ///< against the GT mask, when the view has one
 };
 
 struct MaskSummary {
@@ -76,7 +79,7 @@ struct MaskSummary {
     std::optional<double> precision, recall, iou;
   };
   Means mean_mv, mean_sam;
-  MaskScore pooled_mv, pooled_sam;
+  MaskScore pooled_mv, pooled_sam, pooled_empty;
   /// GT distractor pixels on rendered surface, over all views.
   std::size_t gt_on_surface = 0;
   /// Wall times: rendering (both passes), feature extraction, Mask_mv, and the refinement pass

@@ -72,8 +72,10 @@ struct GrabCutOptions {
   /// GrabCut EM iterations, ≥ 1. 3: on the robustified sample the masks equal those of 5 (within
   /// 0.1 % of pixels) at 2.5× less time.
   int iterations = 3;
-  int point_radius = 2;      ///< px, ≥ 0 (0 = the point's pixel only)
-  double box_margin = 0.25;  ///< × the box's larger side (at least 3 px), ≥ 0
+  int point_radius = 2;  ///< px, ≥ 0 (0 = the point's pixel only)
+  /// × the box's larger side (at least 3 px), ≥ 0. Mask_mv seeds are often a small part of their
+  /// distractor; on the synthetic sample at r = 1.0, Mask_sam IoU 0.758 with 0.25, 0.809 with 1.
+  double box_margin = 1.0;
   [[nodiscard]] Result<void> validate() const;
 };
 
