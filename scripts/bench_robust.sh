@@ -40,13 +40,13 @@ def ev(d):
     m = json.load(open(os.path.join(d, "train", "manifest.json")))
     return e["mean_psnr"], e["mean_ssim"], g["chamfer"], m["summary"]["gaussians"]
 d = ev(os.path.join(out, "clean"))
-print("| rate | Mask_mv P / R / IoU | Mask_sam P / R / IoU | PSNR (a) none | (b) MVGSR | (c) GT | (d) clean "
+print("| rate | Mask_mv P / R / IoU | Mask_empty P / R / IoU | Mask_sam P / R / IoU | PSNR (a) none | (b) MVGSR | (c) GT | (d) clean "
       "| Chamfer (a) | (b) | (c) | (d) | Gaussians (b) |")
-print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 for r in rates:
     a, b, c = (ev(os.path.join(out, f"r{r}", m)) for m in ("none", "mvgsr", "gt"))
     mm = json.load(open(os.path.join(out, f"r{r}", "mvgsr", "masks", "metrics.json")))["pooled"]
-    f = lambda k: f"{mm[k]['precision']:.3f} / {mm[k]['recall']:.3f} / {mm[k]['iou']:.3f}"
-    print(f"| {r} | {f('mv')} | {f('sam')} | {a[0]:.2f} | {b[0]:.2f} | {c[0]:.2f} | {d[0]:.2f} "
+    f = lambda k: f"{mm[k]['precision']:.3f} / {mm[k]['recall']:.3f} / {mm[k]['iou']:.3f}" if mm[k]['precision'] is not None else "-"
+    print(f"| {r} | {f('mv')} | {f('empty')} | {f('sam')} | {a[0]:.2f} | {b[0]:.2f} | {c[0]:.2f} | {d[0]:.2f} "
           f"| {a[2]:.5f} | {b[2]:.5f} | {c[2]:.5f} | {d[2]:.5f} | {b[3]} |")
 PY
