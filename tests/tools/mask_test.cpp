@@ -122,6 +122,19 @@ ImageU8 box_mask(int w, int h, int x0, int y0, int x1, int y1) {
   return m;
 }
 
+/// Fills the pixels of `where` (all pixels when null) with (r, g, b) + uniform noise of `amp` on
+/// every channel (`sign` −1 subtracts it from red and green, as an object painted over a
+/// background).
+void paint_noisy(ImageF& img, Rng& rng, const ImageU8* where, float r, float g, float b, double amp,
+                 float sign = 1.f) {
+  for (int y = 0; y < img.height(); ++y)
+    for (int x = 0; x < img.width(); ++x) {
+      if (where && !where->at(x, y)) continue;
+      const float n = static_cast<float>(amp * rng.uniform());
+      img.at(x, y, 0) = r + sign * n, img.at(x, y, 1) = g + sign * n, img.at(x, y, 2) = b + n;
+    }
+}
+
 /// A reference view above the plane and four neighbours around it.
 struct PlaneScene {
   PlaneView ref;
@@ -278,21 +291,12 @@ TEST_CASE("tools/mask: GrabCut refinement snaps a blurry prior to the object's b
   constexpr int kW = 96, kH = 72;
   Rng rng(3);
   ImageF img(kW, kH, 3);
-  for (int y = 0; y < kH; ++y)
-    for (int x = 0; x < kW; ++x) {
-      const float g = static_cast<float>(0.1 * rng.uniform());
-      img.at(x, y, 0) = 0.3f + g, img.at(x, y, 1) = 0.45f + g, img.at(x, y, 2) = 0.6f + g;
-    }
+  paint_noisy(img, rng, nullptr, 0.3f, 0.45f, 0.6f, 0.1);
   // The object: an orange rectangle with a notch.
   ImageU8 gt = box_mask(kW, kH, 30, 20, 66, 52);
   for (int y = 20; y < 32; ++y)
     for (int x = 44; x < 52; ++x) gt.at(x, y) = 0;
-  for (int y = 0; y < kH; ++y)
-    for (int x = 0; x < kW; ++x)
-      if (gt.at(x, y)) {
-        const float g = static_cast<float>(0.08 * rng.uniform());
-        img.at(x, y, 0) = 0.9f - g, img.at(x, y, 1) = 0.55f - g, img.at(x, y, 2) = 0.1f + g;
-      }
+  paint_noisy(img, rng, &gt, 0.9f, 0.55f, 0.1f, 0.08, -1.f);
   // A blurry, shifted prior: the blurred mask thresholded low, moved by (3, -2) px.
   cv::Mat m(kH, kW, CV_32F), blurred;
   for (int y = 0; y < kH; ++y)
@@ -377,19 +381,10 @@ TEST_CASE("tools/mask: a small seed grows to its whole distractor (box margin, R
   constexpr int kW = 128, kH = 96;
   Rng rng(5);
   ImageF img(kW, kH, 3);
-  for (int y = 0; y < kH; ++y)
-    for (int x = 0; x < kW; ++x) {
-      const float g = static_cast<float>(0.1 * rng.uniform());
-      img.at(x, y, 0) = 0.2f + g, img.at(x, y, 1) = 0.5f + g, img.at(x, y, 2) = 0.3f + g;
-    }
+  paint_noisy(img, rng, nullptr, 0.2f, 0.5f, 0.3f, 0.1);
   // A 60×50 magenta distractor; Mask_mv found only a 40×34 patch of it.
   const ImageU8 gt = box_mask(kW, kH, 30, 20, 90, 70);
-  for (int y = 0; y < kH; ++y)
-    for (int x = 0; x < kW; ++x)
-      if (gt.at(x, y)) {
-        const float g = static_cast<float>(0.08 * rng.uniform());
-        img.at(x, y, 0) = 0.85f - g, img.at(x, y, 1) = 0.15f + g, img.at(x, y, 2) = 0.8f - g;
-      }
+  paint_noisy(img, rng, &gt, 0.85f, 0.15f, 0.8f, 0.08, -1.f);
   const ImageU8 seed = box_mask(kW, kH, 40, 28, 80, 62);
   auto seg = tools::make_grabcut_segmenter().value();
   const auto iou_with = [&](double box_margin, int expansions) {

@@ -9,6 +9,27 @@
 
 namespace mvgsr::train {
 
+namespace {
+
+/// Adam over `count` elements that share the step count t (bias corrections c1, c2). Restrict
+/// parameters, not locals: GCC honours them only here, and without them the loop needs more
+/// run-time alias checks than it allows and stays scalar.
+void adam_run(float* __restrict p, const float* __restrict g, float* __restrict m,
+              float* __restrict v, std::uint32_t* __restrict steps, const float* __restrict rate,
+              std::size_t count, std::uint32_t t, float b1, float b2, float eps, float c1,
+              float c2) {
+  for (std::size_t k = 0; k < count; ++k) {
+    steps[k] = t;
+    const float mk = b1 * m[k] + (1 - b1) * g[k];
+    const float vk = b2 * v[k] + (1 - b2) * g[k] * g[k];
+    m[k] = mk;
+    v[k] = vk;
+    p[k] -= rate[k] * (mk * c1) / (std::sqrt(vk * c2) + eps);
+  }
+}
+
+}  // namespace
+
 void adam_step(std::span<float> params, std::span<const float> grads, AdamState& state, float lr,
                const AdamOptions& o, std::span<const std::uint8_t> touched, int stride,
                std::span<const float> column_lr_scale, int threads) {
@@ -27,11 +48,8 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
   for (std::size_t k = 0; k < column_lr_scale.size(); ++k) rate[k] = lr * column_lr_scale[k];
   const std::size_t chunk_items = std::max<std::size_t>(1, 16384 / stride_sz);
   // The per-column rates repeated over a chunk, for the flat loop below.
-  std::vector<float> rate_full;
-  if (!column_lr_scale.empty()) {
-    rate_full.resize(chunk_items * stride_sz);
-    for (std::size_t e = 0; e < rate_full.size(); ++e) rate_full[e] = rate[e % stride_sz];
-  }
+  std::vector<float> rate_full(chunk_items * stride_sz);
+  for (std::size_t e = 0; e < rate_full.size(); ++e) rate_full[e] = rate[e % stride_sz];
   const auto chunks = static_cast<std::int64_t>((items + chunk_items - 1) / chunk_items);
   // Element-wise, so chunks are independent and the result does not depend on the thread count.
   parallel_for(chunks, threads, [&](std::int64_t c) {
@@ -67,33 +85,9 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
       if (diff == 0) {
         const std::uint32_t t = t0 + 1;
         corrections(t);
-        const float c1 = inv1, c2 = inv2;
-        float* __restrict p = params.data() + begin * S;
-        const float* __restrict g = grads.data() + begin * S;
-        float* __restrict m = state.m.data() + begin * S;
-        float* __restrict v = state.v.data() + begin * S;
-        std::uint32_t* __restrict steps = state.steps.data() + begin * S;
-        if (column_lr_scale.empty()) {
-          const float r = lr;
-          for (std::size_t k = 0; k < count; ++k) {
-            steps[k] = t;
-            const float mk = b1 * m[k] + (1 - b1) * g[k];
-            const float vk = b2 * v[k] + (1 - b2) * g[k] * g[k];
-            m[k] = mk;
-            v[k] = vk;
-            p[k] -= r * (mk * c1) / (std::sqrt(vk * c2) + eps);
-          }
-        } else {
-          const float* __restrict rf = rate_full.data();  // per element of a chunk
-          for (std::size_t k = 0; k < count; ++k) {
-            steps[k] = t;
-            const float mk = b1 * m[k] + (1 - b1) * g[k];
-            const float vk = b2 * v[k] + (1 - b2) * g[k] * g[k];
-            m[k] = mk;
-            v[k] = vk;
-            p[k] -= rf[k] * (mk * c1) / (std::sqrt(vk * c2) + eps);
-          }
-        }
+        const std::size_t e0 = begin * S;
+        adam_run(params.data() + e0, grads.data() + e0, state.m.data() + e0, state.v.data() + e0,
+                 state.steps.data() + e0, rate_full.data(), count, t, b1, b2, eps, inv1, inv2);
         return;
       }
     }
@@ -110,15 +104,7 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
       if (same) {
         const std::uint32_t t = steps[0] + 1;
         corrections(t);
-        const float c1 = inv1, c2 = inv2;
-        for (std::size_t k = 0; k < S; ++k) {  // vectorised: no aliasing, no branches
-          steps[k] = t;
-          const float mk = b1 * m[k] + (1 - b1) * g[k];
-          const float vk = b2 * v[k] + (1 - b2) * g[k] * g[k];
-          m[k] = mk;
-          v[k] = vk;
-          p[k] -= rates[k] * (mk * c1) / (std::sqrt(vk * c2) + eps);
-        }
+        adam_run(p, g, m, v, steps, rates, S, t, b1, b2, eps, inv1, inv2);
       } else {
         for (std::size_t k = 0; k < S; ++k) {
           const std::uint32_t t = ++steps[k];
