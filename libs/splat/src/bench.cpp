@@ -173,9 +173,14 @@ std::string format_raster_bench(const std::vector<RasterBenchRow>& rows,
          fmt("%.2f", r.forward_rate() / o.reference_forward) + " | " +
          fmt("%.2f", r.forward_backward_rate()) + " | " +
          fmt("%.2f", r.forward_backward_rate() / o.reference_forward_backward) + " |";
-    if (measured)
-      s += " " + fmt("%.2f", r.forward_rate() / measured->forward_rate) + " | " +
-           fmt("%.2f", r.forward_backward_rate() / measured->forward_backward_rate) + " |";
+    if (measured) {
+      // Appended piecewise: `" " + std::string` trips GCC 12's -Wrestrict false positive.
+      s += ' ';
+      s += fmt("%.2f", r.forward_rate() / measured->forward_rate);
+      s += " | ";
+      s += fmt("%.2f", r.forward_backward_rate() / measured->forward_backward_rate);
+      s += " |";
+    }
     s += "\n";
   }
   s +=
