@@ -3,14 +3,11 @@
 // sort, no row skipping) on tile data that stays in cache, forward and backward, RGB and alpha.
 // It uses the rasterizer's SIMD layer and numerics, so its rate is the ceiling the full
 // rasterizer is compared with, counted the same way (ForwardCounters::traversed).
-#include <omp.h>
-
 #include <algorithm>
 #include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <cstring>
 #include <vector>
 
 #include "mvgsr/core/parallel.h"

@@ -383,13 +383,12 @@ Result<ImageU8> empty_space_mask(const ImageF& photo, const ImageF& render_rgb,
     }
   cv::morphologyEx(flag, flag, cv::MORPH_OPEN, cv::Mat::ones(3, 3, CV_8UC1));
   cv::Mat labels, stats, centroids;
-  const int n = cv::connectedComponentsWithStats(flag, labels, stats, centroids, 8, CV_32S);
+  cv::connectedComponentsWithStats(flag, labels, stats, centroids, 8, CV_32S);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       const int c = labels.at<int>(y, x);
       if (c > 0 && stats.at<int>(c, cv::CC_STAT_AREA) >= o.min_component_px) out.at(x, y) = 255;
     }
-  (void)n;
   return out;
 }
 
