@@ -88,6 +88,16 @@ int main(int argc, char** argv) {
   app.add_option("--empty.min-component", o.empty.min_component_px,
                  "Mask_empty: flagged regions smaller than this (pixels) are dropped")
       ->default_val(o.empty.min_component_px);
+  bool no_veto = false;
+  app.add_flag("--no-veto", no_veto,
+               "Keep a refinement's growth even where the coarse render explains the photo");
+  app.add_option("--veto.max-explained", o.veto.max_explained,
+                 "Render veto: largest per-channel |photo - render| at or below this counts as "
+                 "explained (the refinement may not grow there)")
+      ->default_val(o.veto.max_explained);
+  app.add_option("--veto.close", o.veto.close_px,
+                 "Render veto: diameter of the closing of the unexplained pixels (odd)")
+      ->default_val(o.veto.close_px);
   app.add_option("--seed", rf.seed, "Seed of the prompt point sampling")->default_val(rf.seed);
   app.add_option("--grabcut.iterations", o.grabcut.iterations, "GrabCut iterations")
       ->default_val(o.grabcut.iterations);
@@ -103,6 +113,7 @@ int main(int argc, char** argv) {
     mv.visibility = visibility == "depth" ? Visibility::kDepth : Visibility::kReprojection;
     mv.absolute_cosine = !signed_cosine;
     o.empty.enabled = !no_empty;
+    o.veto.enabled = !no_veto;
     const auto s = MVGSR_TRY(run_mask(o, ctx));
     if (!flags.quiet) std::fputs(format_mask_table(s).c_str(), stdout);
     log::info(

@@ -440,6 +440,41 @@ TEST_CASE("tools/mask: Mask_empty flags photo content where the model renders em
   CHECK_FALSE(tools::empty_space_mask(photo, render, alpha, {.min_residual = 0}));
 }
 
+TEST_CASE("tools/mask: the render veto removes growth the coarse render explains") {
+  constexpr int kW = 64, kH = 48;
+  ImageF photo(kW, kH, 3), render(kW, kH, 3);
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x)
+      for (int c = 0; c < 3; ++c) photo.at(x, y, c) = render.at(x, y, c) = 0.8f;  // a white table
+  // A distractor the render does not explain, with a one-pixel line of table colour across it
+  // inside it (the closing fills it) and a faint render error (explained).
+  for (int y = 10; y < 30; ++y)
+    for (int x = 10; x < 30; ++x) photo.at(x, y, 1) = x == 20 && y > 11 && y < 28 ? 0.8f : 0.2f;
+  for (int y = 35; y < 45; ++y)
+    for (int x = 40; x < 60; ++x) photo.at(x, y, 0) = 0.83f;
+  const ImageU8 keep = tools::render_veto_mask(photo, render).value();
+  CHECK(tools::score_mask(keep, box_mask(kW, kH, 10, 10, 30, 30)).iou().value() ==
+        doctest::Approx(1.0));
+  // A cut that leaked from the distractor into the table keeps only the distractor, and the
+  // Mask_mv seed (here a pixel the render explains) stays whatever the veto says.
+  ImageU8 sam = box_mask(kW, kH, 5, 5, 50, 40), mv = box_mask(kW, kH, 44, 36, 46, 38);
+  const std::size_t cleared = tools::apply_render_veto(sam, mv, keep);
+  CHECK(cleared == 45u * 35u - 20u * 20u - 2u * 2u);
+  CHECK(tools::score_mask(sam, box_mask(kW, kH, 10, 10, 30, 30)).intersection == 400u);
+  CHECK(sam.at(45, 37) == 255);
+  CHECK(sam.at(7, 7) == 0);
+  // Disabled keeps everything; bad options and sizes are refused.
+  tools::RenderVetoOptions off;
+  off.enabled = false;
+  CHECK(tools::score_mask(tools::render_veto_mask(photo, render, off).value(),
+                          box_mask(kW, kH, 0, 0, kW, kH))
+            .iou()
+            .value() == doctest::Approx(1.0));
+  CHECK_FALSE(tools::render_veto_mask(photo, render, {.max_explained = 0}));
+  CHECK_FALSE(tools::render_veto_mask(photo, render, {.close_px = 4}));
+  CHECK_FALSE(tools::render_veto_mask(photo, ImageF(kW, kH + 1, 3)));
+}
+
 TEST_CASE("tools/mask: the stage end to end on a robustified sample scene") {
   const fs::path run = robust_run();
   ColourExtractor ex;

@@ -392,6 +392,59 @@ Result<ImageU8> empty_space_mask(const ImageF& photo, const ImageF& render_rgb,
   return out;
 }
 
+Result<void> RenderVetoOptions::validate() const {
+  if (!(max_explained > 0 && max_explained < 1))
+    return fail(ErrorCode::kInvalidArgument, "render veto: max explained must be in (0, 1)");
+  if (close_px < 1 || close_px % 2 == 0)
+    return fail(ErrorCode::kInvalidArgument, "render veto: the closing must be odd and >= 1 px");
+  return ok();
+}
+
+Result<ImageU8> render_veto_mask(const ImageF& photo, const ImageF& render_rgb,
+                                 const RenderVetoOptions& o) {
+  MVGSR_TRY_VOID(o.validate());
+  const int w = photo.width(), h = photo.height();
+  if (photo.channels() != 3 || render_rgb.width() != w || render_rgb.height() != h ||
+      render_rgb.channels() != 3)
+    return fail(ErrorCode::kInvalidArgument,
+                "render veto: the photo and the render must be RGB images of one size");
+  ImageU8 out(w, h, 1);
+  if (!o.enabled) {
+    for (auto& v : out.data()) v = 255;
+    return out;
+  }
+  cv::Mat unexplained(h, w, CV_8UC1, cv::Scalar(0));
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      float r = 0;
+      for (int c = 0; c < 3; ++c)
+        r = std::max(r, std::abs(photo.at(x, y, c) - render_rgb.at(x, y, c)));
+      if (r > o.max_explained) unexplained.at<std::uint8_t>(y, x) = 255;
+    }
+  if (o.close_px > 1)
+    cv::morphologyEx(unexplained, unexplained, cv::MORPH_CLOSE,
+                     cv::getStructuringElement(cv::MORPH_ELLIPSE, {o.close_px, o.close_px}));
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) out.at(x, y) = unexplained.at<std::uint8_t>(y, x);
+  return out;
+}
+
+std::size_t apply_render_veto(ImageU8& mask, const ImageU8& mask_mv, const ImageU8& keep) {
+  MVGSR_CHECK(mask.width() == keep.width() && mask.height() == keep.height() &&
+                  mask_mv.width() == keep.width() && mask_mv.height() == keep.height() &&
+                  mask.channels() == 1 && keep.channels() == 1 && mask_mv.channels() == 1,
+              "apply_render_veto: masks of different sizes");
+  const auto k = keep.data(), mv = mask_mv.data();
+  auto d = mask.data();
+  std::size_t cleared = 0;
+  for (std::size_t p = 0; p < d.size(); ++p)
+    if (d[p] && !k[p] && !mv[p]) {
+      d[p] = 0;
+      ++cleared;
+    }
+  return cleared;
+}
+
 std::optional<double> MaskScore::precision() const {
   if (predicted == 0) return std::nullopt;
   return static_cast<double>(intersection) / static_cast<double>(predicted);

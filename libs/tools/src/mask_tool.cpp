@@ -21,6 +21,7 @@ Result<void> MaskToolOptions::validate() const {
   MVGSR_TRY_VOID_CTX(mv.validate(), "Mask_mv options");
   MVGSR_TRY_VOID_CTX(refine.validate(), "refinement options");
   MVGSR_TRY_VOID_CTX(empty.validate(), "empty-space options");
+  MVGSR_TRY_VOID_CTX(veto.validate(), "render veto options");
   MVGSR_TRY_VOID_CTX(grabcut.validate(), "grabcut options");
   return ok();
 }
@@ -147,7 +148,8 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
   for (const char* sub : {"mv", "sam", "empty", "overlay"})
     MVGSR_TRY_VOID(ensure_dir(staging.path() / sub));
   // Phase 2: Mask_mv and Mask_empty of every reference view.
-  std::vector<ImageU8> mv_masks(n_views), surface_masks(n_views), empty_masks(n_views);
+  std::vector<ImageU8> mv_masks(n_views), surface_masks(n_views), empty_masks(n_views),
+      veto_keep(n_views);
   sum.views.resize(n_views);
   for (std::size_t k = 0; k < n_views; ++k) {
     const View& v = scene.view(train_idx[k]);
@@ -185,6 +187,9 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
       empty_masks[k] = MVGSR_TRY_CTX(empty_space_mask(photo, f.rgb, f.alpha, o.empty),
                                      "Mask_empty of " + v.name);
       vr.empty_pixels = count_set(empty_masks[k]);
+      if (o.veto.enabled && !o.no_refine)
+        veto_keep[k] =
+            MVGSR_TRY_CTX(render_veto_mask(photo, f.rgb, o.veto), "render veto of " + v.name);
     }
     progress.update(n_views + k + 1, "Mask_mv " + v.name,
                     Json{{"view", v.name}, {"mv_pixels", vr.mv_pixels}});
@@ -212,6 +217,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
           vr.components = r.components;
           vr.refined = r.refined;
           sam = std::move(r.mask);
+          if (o.veto.enabled) vr.vetoed_pixels = apply_render_veto(sam, mv, veto_keep[k]);
         }
         {
           const auto e = empty_masks[k].data();
@@ -286,6 +292,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
            {"mv_pixels", vr.mv_pixels},
            {"sam_pixels", vr.sam_pixels},
            {"empty_pixels", vr.empty_pixels},
+           {"vetoed_pixels", vr.vetoed_pixels},
            {"components", vr.components},
            {"refined", vr.refined},
            {"surface_pixels", vr.surface},
@@ -358,13 +365,19 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         {"max_alpha", o.empty.max_alpha},
         {"min_residual", o.empty.min_residual},
         {"min_component_px", o.empty.min_component_px}}},
+      {"veto",
+       {{"enabled", o.veto.enabled},
+        {"max_explained", o.veto.max_explained},
+        {"close_px", o.veto.close_px}}},
       {"render_background", "black"}};
-  std::size_t mv_total = 0, sam_total = 0;
-  for (const auto& vr : sum.views) mv_total += vr.mv_pixels, sam_total += vr.sam_pixels;
-  m.summary = {
-      {"views", sum.views.size()}, {"mv_pixels", mv_total},    {"sam_pixels", sam_total},
-      {"has_gt", sum.has_gt},      {"render_s", sum.render_s}, {"features_s", sum.features_s},
-      {"mv_s", sum.mv_s},          {"sam_s", sum.sam_s},       {"write_s", sum.write_s}};
+  std::size_t mv_total = 0, sam_total = 0, vetoed_total = 0;
+  for (const auto& vr : sum.views)
+    mv_total += vr.mv_pixels, sam_total += vr.sam_pixels, vetoed_total += vr.vetoed_pixels;
+  m.summary = {{"views", sum.views.size()}, {"mv_pixels", mv_total},
+               {"sam_pixels", sam_total},   {"has_gt", sum.has_gt},
+               {"render_s", sum.render_s},  {"features_s", sum.features_s},
+               {"mv_s", sum.mv_s},          {"sam_s", sum.sam_s},
+               {"write_s", sum.write_s},    {"vetoed_pixels", vetoed_total}};
   if (sum.has_gt) {
     m.summary["gt_on_surface"] = sum.gt_on_surface;
     m.summary["pooled_mv"] = score_json(sum.pooled_mv);

@@ -160,7 +160,19 @@ class Driver {
                  {"refine", !m.no_refine},
                  {"points",
                   {m.refine.positive_points, m.refine.negative_points, m.refine.top_k,
-                   m.refine.min_votes}}}
+                   m.refine.min_votes}},
+                 {"growth",
+                  {static_cast<double>(m.refine.min_component_px), m.refine.max_growth,
+                   static_cast<double>(m.refine.max_roi_expansions)}},
+                 {"grabcut",
+                  {static_cast<double>(m.grabcut.iterations),
+                   static_cast<double>(m.grabcut.point_radius), m.grabcut.box_margin}},
+                 {"empty",
+                  {m.empty.enabled ? 1.0 : 0.0, m.empty.max_alpha, m.empty.min_residual,
+                   static_cast<double>(m.empty.min_component_px)}},
+                 {"veto",
+                  {m.veto.enabled ? 1.0 : 0.0, m.veto.max_explained,
+                   static_cast<double>(m.veto.close_px)}}}
                 .dump();
       MVGSR_TRY_VOID(stage("masks", m.out_stage, key, [&]() -> Result<std::string> {
         const auto s = MVGSR_TRY(run_mask(m, sub("mvgsr-mask")));

@@ -142,6 +142,31 @@ struct EmptySpaceOptions {
                                                const ImageF& render_alpha,
                                                const EmptySpaceOptions& options = {});
 
+/// Options of render_veto_mask().
+struct RenderVetoOptions {
+  bool enabled = true;
+  /// A pixel whose largest per-channel |photo − render| is at most this is explained by the
+  /// coarse render; in (0, 1).
+  double max_explained = 0.05;
+  /// Diameter of the elliptic closing of the unexplained pixels (fills thin gaps inside a
+  /// distractor whose colour locally matches the scene); odd, ≥ 1 (1: none).
+  int close_px = 7;
+  [[nodiscard]] Result<void> validate() const;
+};
+
+/// The render veto's keep-set: 255 where the coarse render does *not* explain the photo (largest
+/// channel residual > max_explained, then closed). Mask_sam keeps a pixel only inside this set or
+/// inside Mask_mv, which removes the static surroundings a prompted cut leaks into (on DTU scan24
+/// the white table) while the cut's true growth, over distractor colours the coarse model never
+/// learnt, stays. An extension of the paper's masks. With enabled = false every pixel is kept.
+/// Sizes must match (both RGB). Errors: kInvalidArgument.
+[[nodiscard]] Result<ImageU8> render_veto_mask(const ImageF& photo, const ImageF& render_rgb,
+                                               const RenderVetoOptions& options = {});
+
+/// Clears the pixels of `mask` outside `keep` and outside `mask_mv` (all one size, 1 channel);
+/// returns how many were cleared.
+std::size_t apply_render_veto(ImageU8& mask, const ImageU8& mask_mv, const ImageU8& keep);
+
 /// Options of refine_mask().
 struct RefineOptions {
   int positive_points = 20;  ///< per component, ≥ 1 (paper: 20)

@@ -43,6 +43,9 @@ struct MaskToolOptions {
   RefineOptions refine;
   /// Mask_empty (empty_space_mask), merged into Mask_sam.
   EmptySpaceOptions empty;
+  /// The render veto (render_veto_mask): Mask_sam keeps the cut's growth only where the coarse
+  /// render does not explain the photo.
+  RenderVetoOptions veto;
   std::string segmenter = "grabcut";  ///< "grabcut" (SAM not built in yet)
   GrabCutOptions grabcut;
   /// Skip the refinement: Mask_sam = Mask_mv.
@@ -59,8 +62,10 @@ struct MaskToolOptions {
 struct MaskViewResult {
   std::string view;
   std::size_t neighbours = 0;  ///< training-view neighbours used
-  /// Mask_sam = the refinement of Mask_mv ∪ Mask_empty.
+  /// Mask_sam = (the refinement of Mask_mv, less what the render veto removes) ∪ Mask_empty.
   std::size_t mv_pixels = 0, sam_pixels = 0, empty_pixels = 0;
+  /// Pixels of the refinement that the render veto removed.
+  std::size_t vetoed_pixels = 0;
   std::size_t components = 0, refined = 0;  ///< of Mask_mv; replaced by their refinement
   /// multiview_mask's counts: surface pixels, (pixel, neighbour) pairs mapped inside the
   /// neighbour, visible there and flagged, and the mean similarity of the visible pairs.
