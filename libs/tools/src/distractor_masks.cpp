@@ -351,6 +351,17 @@ Result<RefineResult> refine_mask(const ImageF& photo, const ImageU8& mask_mv,
   return out;
 }
 
+namespace {
+
+/// Largest per-channel |photo − render| at (x, y) of two RGB images.
+float max_residual(const ImageF& photo, const ImageF& render, int x, int y) {
+  float r = 0;
+  for (int c = 0; c < 3; ++c) r = std::max(r, std::abs(photo.at(x, y, c) - render.at(x, y, c)));
+  return r;
+}
+
+}  // namespace
+
 Result<void> EmptySpaceOptions::validate() const {
   if (!(max_alpha > 0 && max_alpha <= 1))
     return fail(ErrorCode::kInvalidArgument, "empty space: max alpha must be in (0, 1]");
@@ -376,10 +387,7 @@ Result<ImageU8> empty_space_mask(const ImageF& photo, const ImageF& render_rgb,
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       if (render_alpha.at(x, y) >= o.max_alpha) continue;
-      float r = 0;
-      for (int c = 0; c < 3; ++c)
-        r = std::max(r, std::abs(photo.at(x, y, c) - render_rgb.at(x, y, c)));
-      if (r > o.min_residual) flag.at<std::uint8_t>(y, x) = 255;
+      if (max_residual(photo, render_rgb, x, y) > o.min_residual) flag.at<std::uint8_t>(y, x) = 255;
     }
   cv::morphologyEx(flag, flag, cv::MORPH_OPEN, cv::Mat::ones(3, 3, CV_8UC1));
   cv::Mat labels, stats, centroids;
@@ -416,10 +424,8 @@ Result<ImageU8> render_veto_mask(const ImageF& photo, const ImageF& render_rgb,
   cv::Mat unexplained(h, w, CV_8UC1, cv::Scalar(0));
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
-      float r = 0;
-      for (int c = 0; c < 3; ++c)
-        r = std::max(r, std::abs(photo.at(x, y, c) - render_rgb.at(x, y, c)));
-      if (r > o.max_explained) unexplained.at<std::uint8_t>(y, x) = 255;
+      if (max_residual(photo, render_rgb, x, y) > o.max_explained)
+        unexplained.at<std::uint8_t>(y, x) = 255;
     }
   if (o.close_px > 1)
     cv::morphologyEx(unexplained, unexplained, cv::MORPH_CLOSE,
