@@ -159,34 +159,6 @@ TEST_CASE("train/trainer: pixels under an ignore mask give no gradient") {
   CHECK(train_for(base, o) == train_for(changed, o));
 }
 
-TEST_CASE("train/trainer: a view whose mask hides a Gaussian leaves its densification statistics") {
-  // Ten steps before any densification: every view fully masked counts for no Gaussian; half
-  // masked, the views count for fewer Gaussians than unmasked, but for some.
-  const auto denom_sum = [](Setup s, int fill_cols) {
-    for (auto& v : s.views) {
-      if (fill_cols < 0) continue;
-      ImageU8 m(v.image.width(), v.image.height(), 1);
-      for (int y = 0; y < m.height(); ++y)
-        for (int x = 0; x < std::min(fill_cols, m.width()); ++x) m.at(x, y) = 255;
-      v.ignore_mask = m;
-    }
-    auto o = quick_options(10);
-    o.densify_from = 1000;
-    auto t = train::Trainer::create(std::move(s.views), std::move(s.init), s.extent, o).value();
-    for (int i = 0; i < 10; ++i) REQUIRE(t.step());
-    std::uint64_t sum = 0;
-    for (const auto d : t.state().denom) sum += d;
-    return sum;
-  };
-  const auto none = denom_sum(make_setup(), -1), half = denom_sum(make_setup(), 32),
-             all = denom_sum(make_setup(), 1000);
-  MESSAGE("view counts summed over Gaussians: unmasked " << none << ", half masked " << half
-                                                         << ", fully masked " << all);
-  CHECK(all == 0);
-  CHECK(half > 0);
-  CHECK(half < none);
-}
-
 TEST_CASE("train/trainer: the multi-view terms run on the view's neighbours and reach the model") {
   auto setup = make_setup();
   std::size_t with_neighbours = 0;

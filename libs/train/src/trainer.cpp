@@ -269,13 +269,8 @@ Result<IterationStats> Trainer::step() {
   const float half_w = 0.5f * static_cast<float>(fwd_.rgb.width()),
               half_h = 0.5f * static_cast<float>(fwd_.rgb.height());
   const auto norm2 = [](float a, float b) { return std::sqrt(a * a + b * b); };
-  // A masked view counts for a Gaussian only when the Gaussian reached an unmasked pixel: one
-  // that the mask hides entirely gets no gradient, and counting the view would dilute its mean.
-  const bool masked_view = ignore != nullptr;
   for (std::size_t i = 0; i < n; ++i) {
     if (!fwd_.visible[i]) continue;
-    if (masked_view && grads_.mean2d_abs[2 * i] == 0.f && grads_.mean2d_abs[2 * i + 1] == 0.f)
-      continue;
     state_.grad_accum[i] += norm2(grads_.mean2d[2 * i] * half_w, grads_.mean2d[2 * i + 1] * half_h);
     state_.abs_grad_accum[i] +=
         norm2(grads_.mean2d_abs[2 * i] * half_w, grads_.mean2d_abs[2 * i + 1] * half_h);
