@@ -88,9 +88,10 @@ int main(int argc, char** argv) {
   app.add_option("--empty.min-component", o.empty.min_component_px,
                  "Mask_empty: flagged regions smaller than this (pixels) are dropped")
       ->default_val(o.empty.min_component_px);
-  bool no_veto = false;
-  app.add_flag("--no-veto", no_veto,
-               "Keep a refinement's growth even where the coarse render explains the photo");
+  bool veto = o.veto.enabled;
+  app.add_flag("--veto,!--no-veto", veto,
+               "Render veto: keep a refinement's growth only where the coarse render does not "
+               "explain the photo (higher IoU; off by default, see docs/run_dir.md)");
   app.add_option("--veto.max-explained", o.veto.max_explained,
                  "Render veto: largest per-channel |photo - render| at or below this counts as "
                  "explained (the refinement may not grow there)")
@@ -113,7 +114,7 @@ int main(int argc, char** argv) {
     mv.visibility = visibility == "depth" ? Visibility::kDepth : Visibility::kReprojection;
     mv.absolute_cosine = !signed_cosine;
     o.empty.enabled = !no_empty;
-    o.veto.enabled = !no_veto;
+    o.veto.enabled = veto;
     const auto s = MVGSR_TRY(run_mask(o, ctx));
     if (!flags.quiet) std::fputs(format_mask_table(s).c_str(), stdout);
     log::info(

@@ -44,8 +44,10 @@ struct MaskToolOptions {
   /// Mask_empty (empty_space_mask), merged into Mask_sam.
   EmptySpaceOptions empty;
   /// The render veto (render_veto_mask): Mask_sam keeps the cut's growth only where the coarse
-  /// render does not explain the photo.
-  RenderVetoOptions veto;
+  /// render does not explain the photo. Off by default: on DTU scan24 at r = 1.0 it raises
+  /// Mask_sam IoU from 0.820 to 0.877, but training with those masks (7k) gave 21.86 against
+  /// 22.54 dB test PSNR. It also removes distractor pixels that the coarse model partly baked in.
+  RenderVetoOptions veto{.enabled = false};
   std::string segmenter = "grabcut";  ///< "grabcut" (SAM not built in yet)
   GrabCutOptions grabcut;
   /// Skip the refinement: Mask_sam = Mask_mv.
