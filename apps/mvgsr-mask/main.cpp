@@ -99,6 +99,13 @@ int main(int argc, char** argv) {
   app.add_option("--veto.close", o.veto.close_px,
                  "Render veto: diameter of the closing of the unexplained pixels (odd)")
       ->default_val(o.veto.close_px);
+  app.add_option("--veto.min-views", o.veto.min_views,
+                 "Render veto: compare with a render of the Gaussians whose blend weight exceeds "
+                 "--veto.support-weight in at least this many training views (1: the whole model)")
+      ->default_val(o.veto.min_views);
+  app.add_option("--veto.support-weight", o.veto.support_weight,
+                 "Render veto: blend weight T*alpha a Gaussian must exceed in a view to count it")
+      ->default_val(o.veto.support_weight);
   app.add_option("--seed", rf.seed, "Seed of the prompt point sampling")->default_val(rf.seed);
   app.add_option("--grabcut.iterations", o.grabcut.iterations, "GrabCut iterations")
       ->default_val(o.grabcut.iterations);

@@ -475,6 +475,42 @@ TEST_CASE("tools/mask: the render veto removes growth the coarse render explains
   CHECK_FALSE(tools::render_veto_mask(photo, ImageF(kW, kH + 1, 3)));
 }
 
+TEST_CASE("tools/mask: the render veto's model keeps only Gaussians that several views see") {
+  // Three cameras above the origin; a large opaque Gaussian at the origin that all of them see,
+  // and a small one just in front of camera 0, outside the others' fields of view (a distractor
+  // the coarse model baked into view 0), with a third, faint one beside the first.
+  std::vector<Camera> cams;
+  for (const Vec3& eye : {Vec3(0, 0, 3), Vec3(0.5, 0, 3), Vec3(-0.5, 0, 3)})
+    cams.push_back({{80, 60, 70, 70, 40, 30}, look_at(eye, Vec3(0, 0, 0), Vec3(0, 1, 0))});
+  GaussianSet g;
+  g.sh_degree = 0;
+  g.resize(3);
+  const std::array<Vec3, 3> means{Vec3(0, 0, 0), Vec3(0, 0, 2.5), Vec3(0.6, 0, 0)};
+  const std::array<float, 3> log_scale{std::log(0.4f), std::log(0.01f), std::log(0.05f)},
+      opacity{0.95f, 0.95f, 0.01f};
+  for (int i = 0; i < 3; ++i) {
+    for (int k = 0; k < 3; ++k) {
+      g.means[3 * i + k] = static_cast<float>(means[i][k]);
+      g.log_scales[3 * i + k] = log_scale[i];
+      g.sh[3 * i + k] = 0.3f * static_cast<float>(i + 1);
+    }
+    g.quats[4 * i] = 1.f;
+    g.opacity_logits[i] = std::log(opacity[i] / (1 - opacity[i]));
+  }
+  auto raster = splat::make_rasterizer(splat::Backend::kCpu).value();
+  const auto supported = tools::multiview_supported(*raster, g, cams, {}, 1);
+  REQUIRE_MESSAGE(supported, (supported ? "" : supported.error().what()));
+  REQUIRE(supported->size() == 1);  // the baked-in one and the faint one are gone
+  CHECK(supported->means[2] == doctest::Approx(0.0));
+  CHECK(supported->sh[0] == doctest::Approx(0.3));
+  // min_views = 1 keeps the whole model; a lower support weight keeps the faint Gaussian too
+  // only if two views see it above that weight.
+  CHECK(tools::multiview_supported(*raster, g, cams, {.min_views = 1}, 1).value() == g);
+  CHECK(tools::multiview_supported(*raster, g, cams, {.support_weight = 1e-4}, 1)->size() == 2);
+  CHECK_FALSE(tools::multiview_supported(*raster, g, cams, {.min_views = 0}, 1));
+  CHECK_FALSE(tools::multiview_supported(*raster, g, cams, {.support_weight = 1}, 1));
+}
+
 TEST_CASE("tools/mask: the stage end to end on a robustified sample scene") {
   const fs::path run = robust_run();
   ColourExtractor ex;

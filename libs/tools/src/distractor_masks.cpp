@@ -405,7 +405,40 @@ Result<void> RenderVetoOptions::validate() const {
     return fail(ErrorCode::kInvalidArgument, "render veto: max explained must be in (0, 1)");
   if (close_px < 1 || close_px % 2 == 0)
     return fail(ErrorCode::kInvalidArgument, "render veto: the closing must be odd and >= 1 px");
+  if (min_views < 1)
+    return fail(ErrorCode::kInvalidArgument, "render veto: min views must be >= 1");
+  if (!(support_weight > 0 && support_weight < 1))
+    return fail(ErrorCode::kInvalidArgument, "render veto: the support weight must be in (0, 1)");
   return ok();
+}
+
+Result<GaussianSet> multiview_supported(splat::Rasterizer& rasterizer, const GaussianSet& model,
+                                        std::span<const Camera> cameras, const RenderVetoOptions& o,
+                                        int threads) {
+  MVGSR_TRY_VOID(o.validate());
+  if (o.min_views <= 1) return model;
+  splat::ForwardOutput scratch;
+  const auto counts =
+      MVGSR_TRY(splat::count_contributing_views(rasterizer, model, cameras, {.threads = threads},
+                                                static_cast<float>(o.support_weight), scratch));
+  const auto min_views = static_cast<std::uint32_t>(o.min_views);
+  GaussianSet out;
+  out.sh_degree = model.sh_degree;
+  const std::size_t n = model.size(), shs = static_cast<std::size_t>(model.coeffs()) * 3;
+  std::size_t kept = 0;
+  for (std::size_t i = 0; i < n; ++i) kept += counts[i] >= min_views;
+  out.resize(kept);
+  std::size_t j = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (counts[i] < min_views) continue;
+    std::copy_n(model.means.begin() + 3 * i, 3, out.means.begin() + 3 * j);
+    std::copy_n(model.log_scales.begin() + 3 * i, 3, out.log_scales.begin() + 3 * j);
+    std::copy_n(model.quats.begin() + 4 * i, 4, out.quats.begin() + 4 * j);
+    out.opacity_logits[j] = model.opacity_logits[i];
+    std::copy_n(model.sh.begin() + shs * i, shs, out.sh.begin() + shs * j);
+    ++j;
+  }
+  return out;
 }
 
 Result<ImageU8> render_veto_mask(const ImageF& photo, const ImageF& render_rgb,

@@ -119,6 +119,20 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
       o.refine.top_k, o.refine.min_votes);
 
   auto raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
+  // The render veto compares each photo with a render of the multi-view supported Gaussians.
+  std::optional<GaussianSet> veto_model;
+  if (o.veto.enabled && !o.no_refine) {
+    const Stopwatch support_timer;
+    std::vector<Camera> cameras;
+    cameras.reserve(n_views);
+    for (const ViewIdx i : train_idx) cameras.push_back(scene.view(i).camera);
+    veto_model = MVGSR_TRY_CTX(multiview_supported(*raster, model, cameras, o.veto, o.threads),
+                               "the multi-view supported Gaussians of the render veto");
+    sum.veto_gaussians = veto_model->size();
+    sum.render_s += support_timer.seconds();
+    log::info("{}: render veto against {} of {} Gaussians (blend weight > {} in >= {} views)",
+              ctx.tool, veto_model->size(), model.size(), o.veto.support_weight, o.veto.min_views);
+  }
   Progress progress("masks", 3 * n_views,
                     {.jsonl_path = run.progress_jsonl(), .style = ctx.progress_style});
   // Phase 1: every training view rendered once; features of its render and of its photo.
@@ -187,9 +201,15 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
       empty_masks[k] = MVGSR_TRY_CTX(empty_space_mask(photo, f.rgb, f.alpha, o.empty),
                                      "Mask_empty of " + v.name);
       vr.empty_pixels = count_set(empty_masks[k]);
-      if (o.veto.enabled && !o.no_refine)
+      if (veto_model) {
+        const Stopwatch veto_timer;
+        splat::ForwardOutput fv;
+        MVGSR_TRY_VOID_CTX(raster->forward(*veto_model, v.camera, {.threads = o.threads}, fv),
+                           "rendering view " + v.name + " for the render veto");
+        sum.render_s += veto_timer.seconds();
         veto_keep[k] =
-            MVGSR_TRY_CTX(render_veto_mask(photo, f.rgb, o.veto), "render veto of " + v.name);
+            MVGSR_TRY_CTX(render_veto_mask(photo, fv.rgb, o.veto), "render veto of " + v.name);
+      }
     }
     progress.update(n_views + k + 1, "Mask_mv " + v.name,
                     Json{{"view", v.name}, {"mv_pixels", vr.mv_pixels}});
@@ -368,16 +388,24 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
       {"veto",
        {{"enabled", o.veto.enabled},
         {"max_explained", o.veto.max_explained},
-        {"close_px", o.veto.close_px}}},
+        {"close_px", o.veto.close_px},
+        {"min_views", o.veto.min_views},
+        {"support_weight", o.veto.support_weight}}},
       {"render_background", "black"}};
   std::size_t mv_total = 0, sam_total = 0, vetoed_total = 0;
   for (const auto& vr : sum.views)
     mv_total += vr.mv_pixels, sam_total += vr.sam_pixels, vetoed_total += vr.vetoed_pixels;
-  m.summary = {{"views", sum.views.size()}, {"mv_pixels", mv_total},
-               {"sam_pixels", sam_total},   {"has_gt", sum.has_gt},
-               {"render_s", sum.render_s},  {"features_s", sum.features_s},
-               {"mv_s", sum.mv_s},          {"sam_s", sum.sam_s},
-               {"write_s", sum.write_s},    {"vetoed_pixels", vetoed_total}};
+  m.summary = {{"views", sum.views.size()},
+               {"mv_pixels", mv_total},
+               {"sam_pixels", sam_total},
+               {"has_gt", sum.has_gt},
+               {"render_s", sum.render_s},
+               {"features_s", sum.features_s},
+               {"mv_s", sum.mv_s},
+               {"sam_s", sum.sam_s},
+               {"write_s", sum.write_s},
+               {"vetoed_pixels", vetoed_total},
+               {"veto_gaussians", sum.veto_gaussians}};
   if (sum.has_gt) {
     m.summary["gt_on_surface"] = sum.gt_on_surface;
     m.summary["pooled_mv"] = score_json(sum.pooled_mv);

@@ -172,7 +172,8 @@ class Driver {
                    static_cast<double>(m.empty.min_component_px)}},
                  {"veto",
                   {m.veto.enabled ? 1.0 : 0.0, m.veto.max_explained,
-                   static_cast<double>(m.veto.close_px)}}}
+                   static_cast<double>(m.veto.close_px), static_cast<double>(m.veto.min_views),
+                   m.veto.support_weight}}}
                 .dump();
       MVGSR_TRY_VOID(stage("masks", m.out_stage, key, [&]() -> Result<std::string> {
         const auto s = MVGSR_TRY(run_mask(m, sub("mvgsr-mask")));

@@ -151,8 +151,26 @@ struct RenderVetoOptions {
   /// Diameter of the elliptic closing of the unexplained pixels (fills thin gaps inside a
   /// distractor whose colour locally matches the scene); odd, ≥ 1 (1: none).
   int close_px = 7;
+  /// The render the photo is compared with shows only the coarse model's multi-view supported
+  /// Gaussians: those whose largest blend weight T·α exceeds `support_weight` in at least
+  /// `min_views` training views (multiview_supported()). A distractor the coarse model baked in
+  /// is carried by Gaussians that only its own view sees, so it is not "explained"; the static
+  /// scene is. 1: the whole model. ≥ 1.
+  int min_views = 2;
+  /// In (0, 1).
+  double support_weight = 0.02;
   [[nodiscard]] Result<void> validate() const;
 };
+
+/// The Gaussians of `model` whose largest blend weight T·α exceeds `options.support_weight` in
+/// at least `options.min_views` of `cameras` (splat::count_contributing_views), in model order:
+/// the part of a coarse model that more than one view agrees on. With min_views = 1 the whole
+/// model. Errors: invalid options, or a rendering error.
+[[nodiscard]] Result<GaussianSet> multiview_supported(splat::Rasterizer& rasterizer,
+                                                      const GaussianSet& model,
+                                                      std::span<const Camera> cameras,
+                                                      const RenderVetoOptions& options,
+                                                      int threads);
 
 /// The render veto's keep-set: 255 where the coarse render does *not* explain the photo (largest
 /// channel residual > max_explained, then closed). Mask_sam keeps a pixel only inside this set or

@@ -89,9 +89,11 @@ struct MaskSummary {
   MaskScore pooled_mv, pooled_sam, pooled_empty;
   /// GT distractor pixels on rendered surface, over all views.
   std::size_t gt_on_surface = 0;
-  /// Wall times: rendering (both passes), feature extraction, Mask_mv, and the refinement pass
-  /// (Mask_sam, GT scores and file writes, parallel over views when the segmenter allows);
-  /// write_s is the file-writing time summed over views.
+  /// Gaussians of the render veto's multi-view supported model (0 without the veto).
+  std::size_t veto_gaussians = 0;
+  /// Wall times: rendering (both passes, and the veto's support count and renders), feature
+  /// extraction, Mask_mv, and the refinement pass (Mask_sam, GT scores and file writes, parallel
+  /// over views when the segmenter allows); write_s is the file-writing time summed over views.
   double render_s = 0, features_s = 0, mv_s = 0, sam_s = 0, write_s = 0, seconds = 0;
   std::string feature_backend, segmenter;
 };
