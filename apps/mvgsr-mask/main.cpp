@@ -90,8 +90,9 @@ int main(int argc, char** argv) {
       ->default_val(o.empty.min_component_px);
   bool veto = o.veto.enabled;
   app.add_flag("--veto,!--no-veto", veto,
-               "Render veto: keep a refinement's growth only where the coarse render does not "
-               "explain the photo (higher IoU; off by default, see docs/run_dir.md)");
+               "Render veto: keep a refinement's growth only where a render of the coarse model's "
+               "multi-view supported Gaussians does not explain the photo (on by default; "
+               "docs/run_dir.md)");
   app.add_option("--veto.max-explained", o.veto.max_explained,
                  "Render veto: largest per-channel |photo - render| at or below this counts as "
                  "explained (the refinement may not grow there)")

@@ -38,6 +38,9 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"builtin", "dinov2"}))
       ->default_val(o.masks.features.backend);
   run->add_option("--weights", o.masks.features.weights, "DINOv2 model.safetensors");
+  run->add_flag("--veto,!--no-veto", o.masks.veto.enabled,
+                "Masks: the render veto (mvgsr-mask --veto; docs/run_dir.md)")
+      ->default_str(o.masks.veto.enabled ? "true" : "false");
   std::string prune = "reset";
   run->add_option("--mv-prune", prune,
                   "MV-Prune policy: off | reset | retain (measured: reset best, retain collapses)")

@@ -43,11 +43,13 @@ struct MaskToolOptions {
   RefineOptions refine;
   /// Mask_empty (empty_space_mask), merged into Mask_sam.
   EmptySpaceOptions empty;
-  /// The render veto (render_veto_mask): Mask_sam keeps the cut's growth only where the coarse
-  /// render does not explain the photo. Off by default: on DTU scan24 at r = 1.0 it raises
-  /// Mask_sam IoU from 0.820 to 0.877, but training with those masks (7k) gave 21.86 against
-  /// 22.54 dB test PSNR. It also removes distractor pixels that the coarse model partly baked in.
-  RenderVetoOptions veto{.enabled = false};
+  /// The render veto (render_veto_mask): Mask_sam keeps the cut's growth only where a render of
+  /// the coarse model's multi-view supported Gaussians does not explain the photo. On by
+  /// default: on DTU scan24 at r = 1.0 it raises Mask_sam IoU from 0.820 to 0.888 at the same
+  /// recall, and the 7k training with those masks gains 0.39 dB test PSNR (22.54 → 22.93). Against
+  /// the whole model's render (min_views = 1) the IoU was 0.877 but the training lost 0.68 dB:
+  /// that render explains the distractors the coarse model baked in.
+  RenderVetoOptions veto;
   std::string segmenter = "grabcut";  ///< "grabcut" (SAM not built in yet)
   GrabCutOptions grabcut;
   /// Skip the refinement: Mask_sam = Mask_mv.
