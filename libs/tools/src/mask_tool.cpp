@@ -119,9 +119,11 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
       o.refine.top_k, o.refine.min_votes);
 
   auto raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
-  // The render veto compares each photo with a render of the multi-view supported Gaussians.
+  // The render veto compares each photo with a render of the multi-view supported Gaussians
+  // (min_views > 1), or with the model's own render.
+  const bool veto = o.veto.enabled && !o.no_refine;
   std::optional<GaussianSet> veto_model;
-  if (o.veto.enabled && !o.no_refine) {
+  if (veto && o.veto.min_views > 1) {
     const Stopwatch support_timer;
     std::vector<Camera> cameras;
     cameras.reserve(n_views);
@@ -209,6 +211,9 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         sum.render_s += veto_timer.seconds();
         veto_keep[k] =
             MVGSR_TRY_CTX(render_veto_mask(photo, fv.rgb, o.veto), "render veto of " + v.name);
+      } else if (veto) {
+        veto_keep[k] =
+            MVGSR_TRY_CTX(render_veto_mask(photo, f.rgb, o.veto), "render veto of " + v.name);
       }
     }
     progress.update(n_views + k + 1, "Mask_mv " + v.name,
