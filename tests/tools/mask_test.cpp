@@ -507,6 +507,13 @@ TEST_CASE("tools/mask: the render veto's model keeps only Gaussians that several
   // only if two views see it above that weight.
   CHECK(tools::multiview_supported(*raster, g, cams, {.min_views = 1}, 1).value() == g);
   CHECK(tools::multiview_supported(*raster, g, cams, {.support_weight = 1e-4}, 1)->size() == 2);
+  // No camera sees enough: an empty model, which still renders (to black: the veto keeps all).
+  const auto none = tools::multiview_supported(*raster, g, cams, {.min_views = 4}, 1);
+  REQUIRE(none);
+  CHECK(none->size() == 0);
+  splat::ForwardOutput f;
+  REQUIRE(raster->forward(*none, cams[0], {}, f));
+  CHECK(f.rgb.at(40, 30, 0) == 0.f);
   CHECK_FALSE(tools::multiview_supported(*raster, g, cams, {.min_views = 0}, 1));
   CHECK_FALSE(tools::multiview_supported(*raster, g, cams, {.support_weight = 1}, 1));
 }
