@@ -463,6 +463,13 @@ TEST_CASE("tools/mask: the render veto removes growth the coarse render explains
   CHECK(tools::score_mask(sam, box_mask(kW, kH, 10, 10, 30, 30)).intersection == 400u);
   CHECK(sam.at(45, 37) == 255);
   CHECK(sam.at(7, 7) == 0);
+  // The overlay tints what the veto removed cyan; without that mask the pixel is the photo's.
+  ImageU8 vetoed(kW, kH, 1);
+  vetoed.at(7, 7) = 255;
+  const ImageF overlay = tools::mask_overlay(photo, mv, sam, vetoed);
+  CHECK(overlay.at(7, 7, 0) == doctest::Approx(0.32f));
+  CHECK(overlay.at(7, 7, 2) == doctest::Approx(0.92f));
+  CHECK(tools::mask_overlay(photo, mv, sam).at(7, 7, 0) == photo.at(7, 7, 0));
   // Disabled keeps everything; bad options and sizes are refused.
   tools::RenderVetoOptions off;
   off.enabled = false;

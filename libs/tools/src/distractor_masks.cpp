@@ -539,8 +539,19 @@ cv::Mat outline(const ImageU8& mask, int width) {
 
 }  // namespace
 
-ImageF mask_overlay(const ImageF& photo, const ImageU8& mask_mv, const ImageU8& mask_sam) {
+ImageF mask_overlay(const ImageF& photo, const ImageU8& mask_mv, const ImageU8& mask_sam,
+                    const ImageU8& vetoed) {
   ImageF out = photo;
+  if (!vetoed.empty()) {
+    MVGSR_CHECK(vetoed.width() == photo.width() && vetoed.height() == photo.height() &&
+                    vetoed.channels() == 1,
+                "mask_overlay: the vetoed mask's size differs from the photo");
+    static constexpr float kCyan[3] = {0.f, 0.9f, 1.f};
+    for (int y = 0; y < out.height(); ++y)
+      for (int x = 0; x < out.width(); ++x)
+        if (vetoed.at(x, y))
+          for (int c = 0; c < 3; ++c) out.at(x, y, c) = 0.4f * out.at(x, y, c) + 0.6f * kCyan[c];
+  }
   const int width = 1 + std::min(photo.width(), photo.height()) / 400;
   const cv::Mat mv = outline(mask_mv, width), sam = outline(mask_sam, width);
   for (int y = 0; y < out.height(); ++y)

@@ -233,7 +233,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         MaskViewResult& vr = sum.views[k];
         const ImageU8& mv = mv_masks[k];
         const ImageF photo = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
-        ImageU8 sam = mv;
+        ImageU8 sam = mv, vetoed;
         if (!o.no_refine) {
           RefineOptions refine = o.refine;
           refine.seed = Rng::mix(o.refine.seed ^ Rng::mix(k));
@@ -242,7 +242,13 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
           vr.components = r.components;
           vr.refined = r.refined;
           sam = std::move(r.mask);
-          if (o.veto.enabled) vr.vetoed_pixels = apply_render_veto(sam, mv, veto_keep[k]);
+          if (o.veto.enabled) {
+            vetoed = sam;
+            vr.vetoed_pixels = apply_render_veto(sam, mv, veto_keep[k]);
+            const auto after = sam.data();
+            auto d = vetoed.data();
+            for (std::size_t p = 0; p < d.size(); ++p) d[p] = d[p] && !after[p] ? 255 : 0;
+          }
         }
         {
           const auto e = empty_masks[k].data();
@@ -266,7 +272,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         MVGSR_TRY_VOID(write_mask(staging.path() / "sam" / (v.name + ".png"), sam));
         MVGSR_TRY_VOID(write_mask(staging.path() / "empty" / (v.name + ".png"), empty_masks[k]));
         MVGSR_TRY_VOID(write_image(staging.path() / "overlay" / (v.name + ".png"),
-                                   mask_overlay(photo, mv, sam)));
+                                   mask_overlay(photo, mv, sam, vetoed)));
         write_s[k] = write_timer.seconds();
         return ok();
       },

@@ -234,8 +234,9 @@ struct MaskScore {
 [[nodiscard]] MaskScore score_mask(const ImageU8& predicted, const ImageU8& truth);
 
 /// The photo with Mask_mv outlined in yellow and Mask_sam in magenta (outline width grows with
-/// the image: 1 px up to 400 px on the short side).
+/// the image: 1 px up to 400 px on the short side), and the pixels the render veto removed from
+/// the refinement (`vetoed`; empty: none) tinted cyan. Masks of another size are a bug (checked).
 [[nodiscard]] ImageF mask_overlay(const ImageF& photo, const ImageU8& mask_mv,
-                                  const ImageU8& mask_sam);
+                                  const ImageU8& mask_sam, const ImageU8& vetoed = {});
 
 }  // namespace mvgsr::tools
