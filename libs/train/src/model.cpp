@@ -11,19 +11,6 @@ namespace mvgsr::train {
 namespace {
 
 template <typename T>
-void keep_rows(std::vector<T>& v, std::span<const std::uint8_t> keep, std::size_t stride) {
-  std::size_t w = 0;
-  for (std::size_t i = 0; i < keep.size(); ++i) {
-    if (!keep[i]) continue;
-    if (w != i)
-      std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(i * stride), stride,
-                  v.begin() + static_cast<std::ptrdiff_t>(w * stride));
-    ++w;
-  }
-  v.resize(w * stride);
-}
-
-template <typename T>
 void append_rows(std::vector<T>& v, std::span<const std::uint32_t> idx, std::size_t stride) {
   const std::size_t old = v.size();
   v.resize(old + idx.size() * stride);
@@ -73,13 +60,8 @@ TrainState make_train_state(GaussianSet params) {
 
 void keep_only(TrainState& s, std::span<const std::uint8_t> keep) {
   MVGSR_CHECK(keep.size() == s.size(), "keep_only: mask size");
-  auto& g = s.params;
-  const std::size_t shs = sh_stride(g);
-  keep_rows(g.means, keep, 3);
-  keep_rows(g.log_scales, keep, 3);
-  keep_rows(g.quats, keep, 4);
-  keep_rows(g.opacity_logits, keep, 1);
-  keep_rows(g.sh, keep, shs);
+  const std::size_t shs = sh_stride(s.params);
+  keep_gaussians(s.params, keep);
   keep_adam(s.means, keep, 3);
   keep_adam(s.log_scales, keep, 3);
   keep_adam(s.quats, keep, 4);

@@ -24,27 +24,10 @@ Result<GaussianSet> read_model(const fs::path& path) {
   return read_gaussian_ply(path);
 }
 
-/// The Gaussians `idx` of `g`, in that order.
-GaussianSet gather(const GaussianSet& g, std::span<const std::size_t> idx) {
-  GaussianSet out;
-  out.sh_degree = g.sh_degree;
-  out.resize(idx.size());
-  const std::size_t K3 = static_cast<std::size_t>(g.coeffs()) * 3;
-  for (std::size_t j = 0; j < idx.size(); ++j) {
-    const std::size_t i = idx[j];
-    std::copy_n(&g.means[3 * i], 3, &out.means[3 * j]);
-    std::copy_n(&g.log_scales[3 * i], 3, &out.log_scales[3 * j]);
-    std::copy_n(&g.quats[4 * i], 4, &out.quats[4 * j]);
-    out.opacity_logits[j] = g.opacity_logits[i];
-    std::copy_n(&g.sh[K3 * i], K3, &out.sh[K3 * j]);
-  }
-  return out;
-}
-
 GaussianSet strided_subset(const GaussianSet& g, std::size_t keep) {
   std::vector<std::size_t> idx(keep);
   for (std::size_t j = 0; j < keep; ++j) idx[j] = j * g.size() / keep;
-  return gather(g, idx);
+  return gather_gaussians(g, idx);
 }
 
 /// Area-weighted vertex normals for meshes stored without them.
@@ -64,7 +47,7 @@ GaussianSet keep_where(const GaussianSet& g, const std::vector<std::uint8_t>& ke
   std::vector<std::size_t> idx;
   for (std::size_t i = 0; i < g.size(); ++i)
     if (keep[i]) idx.push_back(i);
-  return gather(g, idx);
+  return gather_gaussians(g, idx);
 }
 
 Intrinsics resized_or_same(const Intrinsics& k, int w, int h) {

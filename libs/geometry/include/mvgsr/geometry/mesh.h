@@ -2,7 +2,9 @@
 /// Plain geometry containers shared by the synthetic generator, mesh extraction, evaluation and IO.
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 namespace mvgsr {
@@ -52,6 +54,28 @@ struct GaussianSet {
   }
   bool operator==(const GaussianSet&) const = default;
 };
+
+/// Keeps, in place and in order, the rows `i` of a row-major array (`stride` values per row) with
+/// `keep[i] != 0`; `keep` has one entry per row.
+template <typename T>
+void keep_rows(std::vector<T>& v, std::span<const std::uint8_t> keep, std::size_t stride) {
+  std::size_t w = 0;
+  for (std::size_t i = 0; i < keep.size(); ++i) {
+    if (!keep[i]) continue;
+    if (w != i)
+      std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(i * stride), stride,
+                  v.begin() + static_cast<std::ptrdiff_t>(w * stride));
+    ++w;
+  }
+  v.resize(w * stride);
+}
+
+/// Keeps, in place and in order, the Gaussians `i` of `g` with `keep[i] != 0` (one entry per
+/// Gaussian).
+void keep_gaussians(GaussianSet& g, std::span<const std::uint8_t> keep);
+
+/// The Gaussians `idx` of `g`, in that order (an index may repeat).
+[[nodiscard]] GaussianSet gather_gaussians(const GaussianSet& g, std::span<const std::size_t> idx);
 
 /// SH band-0 constant: colour = 0.5 + kShC0 * f_dc.
 inline constexpr float kShC0 = 0.28209479177387814f;
