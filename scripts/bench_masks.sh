@@ -3,6 +3,8 @@
 #   clean     — trained on the clean photos
 #   masked    — trained on robustified photos (DTU-Robust shapes) with the GT distractor masks
 #   unmasked  — trained on the robustified photos without masks
+#   coverage  — trained on the clean photos with the same GT masks: what masking alone costs (the
+#               masked pixels' lost supervision), apart from any distractor leaking past the masks
 # and evaluated on the same clean test views. Prints one table line per run and a summary.
 # Usage: scripts/bench_masks.sh [scene-source=data/sample] [iterations=3000] [rate=1.0] [out=runs/bench_masks]
 #        extra import flags via MVGSR_IMPORT_FLAGS (e.g. "--downscale 2").
@@ -18,6 +20,11 @@ rm -rf "$OUT"
 "$BIN/mvgsr-import" "$SRC" -o "$OUT/clean" ${MVGSR_IMPORT_FLAGS:-} -q
 "$BIN/mvgsr-robustify" "$OUT/clean" -o "$OUT/robust" --rate "$RATE" --seed 1 -q
 cp -r "$OUT/robust" "$OUT/unmasked"
+# Clean photos, the robust scene's GT masks (scene.json differs only in the mask flags).
+cp -r "$OUT/clean" "$OUT/coverage"
+cp "$OUT/robust/scene/scene.json" "$OUT/coverage/scene/scene.json"
+mkdir -p "$OUT/coverage/scene/masks"
+cp -r "$OUT/robust/scene/masks/distractor_gt" "$OUT/coverage/scene/masks/"
 train() {  # run-dir masks
   local start
   start=$(date +%s%N)
@@ -30,12 +37,13 @@ train() {  # run-dir masks
 train "$OUT/clean" none
 train "$OUT/robust" distractor-gt
 train "$OUT/unmasked" none
+train "$OUT/coverage" distractor-gt
 /usr/bin/python3 - "$OUT" <<'EOF'
 import json, sys, os
 out = sys.argv[1]
 rows = {}
 for name, label in (("clean", "clean photos"), ("robust", "robust + GT masks"),
-                    ("unmasked", "robust, no masks")):
+                    ("unmasked", "robust, no masks"), ("coverage", "clean + GT masks")):
     e = json.load(open(os.path.join(out, name, "eval", "images.json")))
     m = json.load(open(os.path.join(out, name, "train", "manifest.json")))
     rows[name] = e["mean_psnr"]
@@ -44,4 +52,7 @@ for name, label in (("clean", "clean photos"), ("robust", "robust + GT masks"),
           f"Gaussians {m['summary']['gaussians']:7d}  train+render+eval {ms / 1000:6.1f} s")
 print(f"masked - clean   {rows['robust'] - rows['clean']:+.2f} dB (target within 0.5 dB)")
 print(f"masked - unmasked {rows['robust'] - rows['unmasked']:+.2f} dB (target clearly above)")
+print(f"of masked - clean: {rows['coverage'] - rows['clean']:+.2f} dB from the masked pixels' lost "
+      f"supervision (clean + GT masks), {rows['robust'] - rows['coverage']:+.2f} dB from the "
+      f"distractors themselves")
 EOF

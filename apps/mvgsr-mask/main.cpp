@@ -107,6 +107,20 @@ int main(int argc, char** argv) {
   app.add_option("--veto.support-weight", o.veto.support_weight,
                  "Render veto: blend weight T*alpha a Gaussian must exceed in a view to count it")
       ->default_val(o.veto.support_weight);
+  bool residual = o.residual.enabled;
+  app.add_flag("--residual,!--no-residual", residual,
+               "Mask_res: add the large regions where the photo differs strongly from the render "
+               "of the multi-view supported Gaussians (--veto.min-views, --veto.support-weight; "
+               "on by default; docs/run_dir.md)");
+  app.add_option("--residual.min-residual", o.residual.min_residual,
+                 "Mask_res: largest per-channel |photo - render| above this flags")
+      ->default_val(o.residual.min_residual);
+  app.add_option("--residual.open", o.residual.open_px,
+                 "Mask_res: diameter of the opening of the flagged pixels (odd)")
+      ->default_val(o.residual.open_px);
+  app.add_option("--residual.min-area", o.residual.min_area,
+                 "Mask_res: smallest region kept, as a fraction of the image area")
+      ->default_val(o.residual.min_area);
   app.add_option("--seed", rf.seed, "Seed of the prompt point sampling")->default_val(rf.seed);
   app.add_option("--grabcut.iterations", o.grabcut.iterations, "GrabCut iterations")
       ->default_val(o.grabcut.iterations);
@@ -123,6 +137,7 @@ int main(int argc, char** argv) {
     mv.absolute_cosine = !signed_cosine;
     o.empty.enabled = !no_empty;
     o.veto.enabled = veto;
+    o.residual.enabled = residual;
     const auto s = MVGSR_TRY(run_mask(o, ctx));
     if (!flags.quiet) std::fputs(format_mask_table(s).c_str(), stdout);
     log::info(

@@ -482,6 +482,41 @@ TEST_CASE("tools/mask: the render veto removes growth the coarse render explains
   CHECK_FALSE(tools::render_veto_mask(photo, ImageF(kW, kH + 1, 3)));
 }
 
+TEST_CASE("tools/mask: Mask_res keeps large strong residual regions only") {
+  constexpr int kW = 80, kH = 60;  // 4800 px: the default min area (0.5 %) is 24 px
+  ImageF photo(kW, kH, 3), render(kW, kH, 3);
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x)
+      for (int c = 0; c < 3; ++c) photo.at(x, y, c) = render.at(x, y, c) = 0.05f;  // dark
+  const auto paint = [&](int x0, int y0, int x1, int y1, float v) {
+    for (int y = y0; y < y1; ++y)
+      for (int x = x0; x < x1; ++x) photo.at(x, y, 2) = v;
+  };
+  paint(10, 10, 20, 20, 0.9f);  // a baked-in distractor the supported render does not show
+  paint(40, 10, 44, 14, 0.9f);  // strong but 16 px: below the min area
+  paint(50, 30, 51, 60, 0.9f);  // a one-pixel line (misaligned edge): the opening removes it
+  paint(10, 40, 30, 55, 0.2f);  // large but weak (0.15 < 0.2)
+  const ImageU8 res = tools::residual_mask(photo, render).value();
+  // Only the distractor is kept; the opening rounds its corners.
+  const auto score = tools::score_mask(res, box_mask(kW, kH, 10, 10, 20, 20));
+  CHECK(score.precision().value() == doctest::Approx(1.0));
+  CHECK(score.recall().value() > 0.9);
+  CHECK(res.at(41, 12) == 0);
+  CHECK(tools::residual_mask(photo, render, {.open_px = 1, .min_area = 0}).value().at(41, 12) ==
+        255);
+  CHECK(tools::residual_mask(photo, render, {.min_residual = 0.1}).value().at(20, 47) == 255);
+  CHECK(tools::residual_mask(photo, render, {.open_px = 1, .min_area = 0}).value().at(50, 45) ==
+        255);
+  tools::ResidualMaskOptions off;
+  off.enabled = false;
+  const ImageU8 none = tools::residual_mask(photo, render, off).value();
+  CHECK(std::all_of(none.data().begin(), none.data().end(), [](auto v) { return v == 0; }));
+  CHECK_FALSE(tools::residual_mask(photo, render, {.min_residual = 1}));
+  CHECK_FALSE(tools::residual_mask(photo, render, {.open_px = 2}));
+  CHECK_FALSE(tools::residual_mask(photo, render, {.min_area = 1}));
+  CHECK_FALSE(tools::residual_mask(photo, ImageF(kW + 1, kH, 3)));
+}
+
 TEST_CASE("tools/mask: the render veto's model keeps only Gaussians that several views see") {
   // Three cameras above the origin; a large opaque Gaussian at the origin that all of them see,
   // and a small one just in front of camera 0, outside the others' fields of view (a distractor
@@ -542,13 +577,21 @@ TEST_CASE("tools/mask: the stage end to end on a robustified sample scene") {
   CHECK(s->has_gt);
   for (const auto idx : train_idx) {
     const auto& name = scene.view(idx).name;
-    for (const char* sub : {"mv", "sam"}) {
+    for (const char* sub : {"mv", "sam", "empty", "res"}) {
       const auto m = read_mask(run / "masks" / sub / (name + ".png"));
       REQUIRE_MESSAGE(m, name);
       CHECK(m->width() == 64);
       CHECK(m->height() == 48);
     }
     CHECK(read_image(run / "masks" / "overlay" / (name + ".png")));
+    // Mask_sam contains Mask_empty and Mask_res.
+    const auto sam = read_mask(run / "masks" / "sam" / (name + ".png")).value();
+    for (const char* sub : {"empty", "res"}) {
+      const auto part = read_mask(run / "masks" / sub / (name + ".png")).value();
+      CHECK_MESSAGE(
+          tools::score_mask(sam, part).intersection == tools::score_mask(part, part).truth,
+          name << " " << sub);
+    }
   }
   const auto metrics = read_json(run / "masks" / "metrics.json").value();
   CHECK(metrics["has_gt"].get<bool>());
@@ -559,6 +602,8 @@ TEST_CASE("tools/mask: the stage end to end on a robustified sample scene") {
   const auto manifest = read_manifest(RunDir(run), "masks").value();
   CHECK(manifest.stage == "masks");
   CHECK(manifest.options["mv"]["near_threshold"].get<double>() == 0.5);
+  CHECK(manifest.options["residual"]["enabled"].get<bool>());
+  CHECK(metrics["pooled"].contains("res"));
   CHECK(manifest.summary["views"].get<std::size_t>() == train_idx.size());
   CHECK(read_file_text(run / "progress.jsonl").value().find("\"stage\":\"masks\"") !=
         std::string::npos);

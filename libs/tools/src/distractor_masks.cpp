@@ -360,6 +360,21 @@ float max_residual(const ImageF& photo, const ImageF& render, int x, int y) {
   return r;
 }
 
+/// `flag` (CV_8UC1, 0/255) opened with `kernel` (empty: no opening), then only its 8-connected
+/// components of at least `min_px` pixels, as a mask.
+ImageU8 large_components(cv::Mat flag, const cv::Mat& kernel, double min_px) {
+  if (!kernel.empty()) cv::morphologyEx(flag, flag, cv::MORPH_OPEN, kernel);
+  cv::Mat labels, stats, centroids;
+  cv::connectedComponentsWithStats(flag, labels, stats, centroids, 8, CV_32S);
+  ImageU8 out(flag.cols, flag.rows, 1);
+  for (int y = 0; y < flag.rows; ++y)
+    for (int x = 0; x < flag.cols; ++x) {
+      const int c = labels.at<int>(y, x);
+      if (c > 0 && stats.at<int>(c, cv::CC_STAT_AREA) >= min_px) out.at(x, y) = 255;
+    }
+  return out;
+}
+
 }  // namespace
 
 Result<void> EmptySpaceOptions::validate() const {
@@ -389,15 +404,7 @@ Result<ImageU8> empty_space_mask(const ImageF& photo, const ImageF& render_rgb,
       if (render_alpha.at(x, y) >= o.max_alpha) continue;
       if (max_residual(photo, render_rgb, x, y) > o.min_residual) flag.at<std::uint8_t>(y, x) = 255;
     }
-  cv::morphologyEx(flag, flag, cv::MORPH_OPEN, cv::Mat::ones(3, 3, CV_8UC1));
-  cv::Mat labels, stats, centroids;
-  cv::connectedComponentsWithStats(flag, labels, stats, centroids, 8, CV_32S);
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      const int c = labels.at<int>(y, x);
-      if (c > 0 && stats.at<int>(c, cv::CC_STAT_AREA) >= o.min_component_px) out.at(x, y) = 255;
-    }
-  return out;
+  return large_components(flag, cv::Mat::ones(3, 3, CV_8UC1), o.min_component_px);
 }
 
 Result<void> RenderVetoOptions::validate() const {
@@ -422,23 +429,10 @@ Result<GaussianSet> multiview_supported(splat::Rasterizer& rasterizer, const Gau
       MVGSR_TRY(splat::count_contributing_views(rasterizer, model, cameras, {.threads = threads},
                                                 static_cast<float>(o.support_weight), scratch));
   const auto min_views = static_cast<std::uint32_t>(o.min_views);
-  GaussianSet out;
-  out.sh_degree = model.sh_degree;
-  const std::size_t n = model.size(), shs = static_cast<std::size_t>(model.coeffs()) * 3;
-  std::size_t kept = 0;
-  for (std::size_t i = 0; i < n; ++i) kept += counts[i] >= min_views;
-  out.resize(kept);
-  std::size_t j = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    if (counts[i] < min_views) continue;
-    std::copy_n(model.means.begin() + 3 * i, 3, out.means.begin() + 3 * j);
-    std::copy_n(model.log_scales.begin() + 3 * i, 3, out.log_scales.begin() + 3 * j);
-    std::copy_n(model.quats.begin() + 4 * i, 4, out.quats.begin() + 4 * j);
-    out.opacity_logits[j] = model.opacity_logits[i];
-    std::copy_n(model.sh.begin() + shs * i, shs, out.sh.begin() + shs * j);
-    ++j;
-  }
-  return out;
+  std::vector<std::size_t> kept;
+  for (std::size_t i = 0; i < model.size(); ++i)
+    if (counts[i] >= min_views) kept.push_back(i);
+  return gather_gaussians(model, kept);
 }
 
 Result<ImageU8> render_veto_mask(const ImageF& photo, const ImageF& render_rgb,
@@ -466,6 +460,38 @@ Result<ImageU8> render_veto_mask(const ImageF& photo, const ImageF& render_rgb,
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) out.at(x, y) = unexplained.at<std::uint8_t>(y, x);
   return out;
+}
+
+Result<void> ResidualMaskOptions::validate() const {
+  if (!(min_residual > 0 && min_residual < 1))
+    return fail(ErrorCode::kInvalidArgument, "residual mask: min residual must be in (0, 1)");
+  if (open_px < 1 || open_px % 2 == 0)
+    return fail(ErrorCode::kInvalidArgument, "residual mask: the opening must be odd and >= 1 px");
+  if (!(min_area >= 0 && min_area < 1))
+    return fail(ErrorCode::kInvalidArgument, "residual mask: min area must be in [0, 1)");
+  return ok();
+}
+
+Result<ImageU8> residual_mask(const ImageF& photo, const ImageF& supported_rgb,
+                              const ResidualMaskOptions& o) {
+  MVGSR_TRY_VOID(o.validate());
+  const int w = photo.width(), h = photo.height();
+  if (photo.channels() != 3 || supported_rgb.width() != w || supported_rgb.height() != h ||
+      supported_rgb.channels() != 3)
+    return fail(ErrorCode::kInvalidArgument,
+                "residual mask: the photo and the render must be RGB images of one size");
+  ImageU8 out(w, h, 1);
+  if (!o.enabled) return out;
+  cv::Mat flag(h, w, CV_8UC1, cv::Scalar(0));
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      if (max_residual(photo, supported_rgb, x, y) > o.min_residual)
+        flag.at<std::uint8_t>(y, x) = 255;
+  const cv::Mat kernel = o.open_px > 1
+                             ? cv::getStructuringElement(cv::MORPH_ELLIPSE, {o.open_px, o.open_px})
+                             : cv::Mat();
+  return large_components(flag, kernel,
+                          o.min_area * static_cast<double>(w) * static_cast<double>(h));
 }
 
 std::size_t apply_render_veto(ImageU8& mask, const ImageU8& mask_mv, const ImageU8& keep) {

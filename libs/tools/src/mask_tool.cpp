@@ -22,6 +22,7 @@ Result<void> MaskToolOptions::validate() const {
   MVGSR_TRY_VOID_CTX(refine.validate(), "refinement options");
   MVGSR_TRY_VOID_CTX(empty.validate(), "empty-space options");
   MVGSR_TRY_VOID_CTX(veto.validate(), "render veto options");
+  MVGSR_TRY_VOID_CTX(residual.validate(), "Mask_res options");
   MVGSR_TRY_VOID_CTX(grabcut.validate(), "grabcut options");
   return ok();
 }
@@ -119,11 +120,11 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
       o.refine.top_k, o.refine.min_votes);
 
   auto raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
-  // The render veto compares each photo with a render of the multi-view supported Gaussians
-  // (min_views > 1), or with the model's own render.
+  // The render veto and Mask_res compare each photo with a render of the multi-view supported
+  // Gaussians (min_views > 1), or with the model's own render.
   const bool veto = o.veto.enabled && !o.no_refine;
   std::optional<GaussianSet> veto_model;
-  if (veto && o.veto.min_views > 1) {
+  if ((veto || o.residual.enabled) && o.veto.min_views > 1) {
     const Stopwatch support_timer;
     std::vector<Camera> cameras;
     cameras.reserve(n_views);
@@ -132,8 +133,10 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
                                "the multi-view supported Gaussians of the render veto");
     sum.veto_gaussians = veto_model->size();
     sum.render_s += support_timer.seconds();
-    log::info("{}: render veto against {} of {} Gaussians (blend weight > {} in >= {} views)",
-              ctx.tool, veto_model->size(), model.size(), o.veto.support_weight, o.veto.min_views);
+    log::info(
+        "{}: render veto and Mask_res against {} of {} Gaussians (blend weight > {} in >= {} "
+        "views)",
+        ctx.tool, veto_model->size(), model.size(), o.veto.support_weight, o.veto.min_views);
   }
   Progress progress("masks", 3 * n_views,
                     {.jsonl_path = run.progress_jsonl(), .style = ctx.progress_style});
@@ -161,11 +164,11 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
 
   const fs::path out_dir = run.stage_dir(o.out_stage);
   auto staging = MVGSR_TRY(StagingDir::create(out_dir));
-  for (const char* sub : {"mv", "sam", "empty", "overlay"})
+  for (const char* sub : {"mv", "sam", "empty", "res", "overlay"})
     MVGSR_TRY_VOID(ensure_dir(staging.path() / sub));
   // Phase 2: Mask_mv and Mask_empty of every reference view.
   std::vector<ImageU8> mv_masks(n_views), surface_masks(n_views), empty_masks(n_views),
-      veto_keep(n_views);
+      veto_keep(n_views), res_masks(n_views);
   sum.views.resize(n_views);
   for (std::size_t k = 0; k < n_views; ++k) {
     const View& v = scene.view(train_idx[k]);
@@ -203,18 +206,20 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
       empty_masks[k] = MVGSR_TRY_CTX(empty_space_mask(photo, f.rgb, f.alpha, o.empty),
                                      "Mask_empty of " + v.name);
       vr.empty_pixels = count_set(empty_masks[k]);
+      splat::ForwardOutput fv;
       if (veto_model) {
         const Stopwatch veto_timer;
-        splat::ForwardOutput fv;
         MVGSR_TRY_VOID_CTX(raster->forward(*veto_model, v.camera, {.threads = o.threads}, fv),
                            "rendering view " + v.name + " for the render veto");
         sum.render_s += veto_timer.seconds();
-        veto_keep[k] =
-            MVGSR_TRY_CTX(render_veto_mask(photo, fv.rgb, o.veto), "render veto of " + v.name);
-      } else if (veto) {
-        veto_keep[k] =
-            MVGSR_TRY_CTX(render_veto_mask(photo, f.rgb, o.veto), "render veto of " + v.name);
       }
+      const ImageF& supported = veto_model ? fv.rgb : f.rgb;
+      if (veto)
+        veto_keep[k] =
+            MVGSR_TRY_CTX(render_veto_mask(photo, supported, o.veto), "render veto of " + v.name);
+      res_masks[k] =
+          MVGSR_TRY_CTX(residual_mask(photo, supported, o.residual), "Mask_res of " + v.name);
+      vr.res_pixels = count_set(res_masks[k]);
     }
     progress.update(n_views + k + 1, "Mask_mv " + v.name,
                     Json{{"view", v.name}, {"mv_pixels", vr.mv_pixels}});
@@ -251,9 +256,9 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
           }
         }
         {
-          const auto e = empty_masks[k].data();
+          const auto e = empty_masks[k].data(), r = res_masks[k].data();
           auto d = sam.data();
-          for (std::size_t p = 0; p < d.size(); ++p) d[p] = e[p] ? 255 : d[p];
+          for (std::size_t p = 0; p < d.size(); ++p) d[p] = e[p] || r[p] ? 255 : d[p];
         }
         vr.sam_pixels = count_set(sam);
         if (v.has_distractor_gt) {
@@ -265,12 +270,14 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
           vr.mv = score_mask(mv, gt);
           vr.sam = score_mask(sam, gt);
           vr.empty = score_mask(empty_masks[k], gt);
+          vr.res = score_mask(res_masks[k], gt);
           vr.gt_on_surface = score_mask(surface_masks[k], gt).intersection;
         }
         const Stopwatch write_timer;
         MVGSR_TRY_VOID(write_mask(staging.path() / "mv" / (v.name + ".png"), mv));
         MVGSR_TRY_VOID(write_mask(staging.path() / "sam" / (v.name + ".png"), sam));
         MVGSR_TRY_VOID(write_mask(staging.path() / "empty" / (v.name + ".png"), empty_masks[k]));
+        MVGSR_TRY_VOID(write_mask(staging.path() / "res" / (v.name + ".png"), res_masks[k]));
         MVGSR_TRY_VOID(write_image(staging.path() / "overlay" / (v.name + ".png"),
                                    mask_overlay(photo, mv, sam, vetoed)));
         write_s[k] = write_timer.seconds();
@@ -296,6 +303,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
     sum.pooled_mv += *vr.mv;
     sum.pooled_sam += *vr.sam;
     sum.pooled_empty += *vr.empty;
+    sum.pooled_res += *vr.res;
     sum.gt_on_surface += vr.gt_on_surface;
   }
   std::size_t surface = 0, pixels = 0;
@@ -323,6 +331,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
            {"mv_pixels", vr.mv_pixels},
            {"sam_pixels", vr.sam_pixels},
            {"empty_pixels", vr.empty_pixels},
+           {"res_pixels", vr.res_pixels},
            {"vetoed_pixels", vr.vetoed_pixels},
            {"components", vr.components},
            {"refined", vr.refined},
@@ -336,6 +345,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
       j["mv"] = score_json(*vr.mv);
       j["sam"] = score_json(*vr.sam);
       j["empty"] = score_json(*vr.empty);
+      j["res"] = score_json(*vr.res);
     }
     per_view.push_back(std::move(j));
   }
@@ -350,6 +360,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
     metrics["pooled"] = {{"mv", score_json(sum.pooled_mv)},
                          {"sam", score_json(sum.pooled_sam)},
                          {"empty", score_json(sum.pooled_empty)},
+                         {"res", score_json(sum.pooled_res)},
                          {"gt_on_surface", sum.gt_on_surface}};
   }
   MVGSR_TRY_VOID(write_json(staging.path() / "metrics.json", metrics));
@@ -360,8 +371,8 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
   m.tool = ctx.tool;
   m.argv = ctx.argv;
   m.inputs = {fs::absolute(model_file).string(), "scene/scene.json", "scene/neighbors.json"};
-  m.outputs = {o.out_stage + "/mv/", o.out_stage + "/sam/", o.out_stage + "/empty/",
-               o.out_stage + "/overlay/", o.out_stage + "/metrics.json"};
+  m.outputs = {o.out_stage + "/mv/",  o.out_stage + "/sam/",     o.out_stage + "/empty/",
+               o.out_stage + "/res/", o.out_stage + "/overlay/", o.out_stage + "/metrics.json"};
   const auto& mo = mv_options;
   m.options = {
       {"features",
@@ -402,6 +413,11 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         {"close_px", o.veto.close_px},
         {"min_views", o.veto.min_views},
         {"support_weight", o.veto.support_weight}}},
+      {"residual",
+       {{"enabled", o.residual.enabled},
+        {"min_residual", o.residual.min_residual},
+        {"open_px", o.residual.open_px},
+        {"min_area", o.residual.min_area}}},
       {"render_background", "black"}};
   std::size_t mv_total = 0, sam_total = 0, vetoed_total = 0;
   for (const auto& vr : sum.views)
@@ -422,6 +438,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
     m.summary["pooled_mv"] = score_json(sum.pooled_mv);
     m.summary["pooled_sam"] = score_json(sum.pooled_sam);
     m.summary["pooled_empty"] = score_json(sum.pooled_empty);
+    m.summary["pooled_res"] = score_json(sum.pooled_res);
     m.summary["mean_mv"] = means_json(sum.mean_mv);
     m.summary["mean_sam"] = means_json(sum.mean_sam);
   }

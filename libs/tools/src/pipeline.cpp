@@ -173,7 +173,10 @@ class Driver {
                  {"veto",
                   {m.veto.enabled ? 1.0 : 0.0, m.veto.max_explained,
                    static_cast<double>(m.veto.close_px), static_cast<double>(m.veto.min_views),
-                   m.veto.support_weight}}}
+                   m.veto.support_weight}},
+                 {"residual",
+                  {m.residual.enabled ? 1.0 : 0.0, m.residual.min_residual,
+                   static_cast<double>(m.residual.open_px), m.residual.min_area}}}
                 .dump();
       MVGSR_TRY_VOID(stage("masks", m.out_stage, key, [&]() -> Result<std::string> {
         const auto s = MVGSR_TRY(run_mask(m, sub("mvgsr-mask")));

@@ -50,6 +50,10 @@ struct MaskToolOptions {
   /// the whole model's render (min_views = 1) the IoU was 0.877 but the training lost 0.68 dB:
   /// that render explains the distractors the coarse model baked in.
   RenderVetoOptions veto;
+  /// Mask_res (residual_mask) against the same supported render (veto.min_views and
+  /// veto.support_weight choose its Gaussians; min_views = 1: the whole model), merged into
+  /// Mask_sam. On by default.
+  ResidualMaskOptions residual;
   std::string segmenter = "grabcut";  ///< "grabcut" (SAM not built in yet)
   GrabCutOptions grabcut;
   /// Skip the refinement: Mask_sam = Mask_mv.
@@ -66,8 +70,9 @@ struct MaskToolOptions {
 struct MaskViewResult {
   std::string view;
   std::size_t neighbours = 0;  ///< training-view neighbours used
-  /// Mask_sam = (the refinement of Mask_mv, less what the render veto removes) ∪ Mask_empty.
-  std::size_t mv_pixels = 0, sam_pixels = 0, empty_pixels = 0;
+  /// Mask_sam = (the refinement of Mask_mv, less what the render veto removes) ∪ Mask_empty ∪
+  /// Mask_res.
+  std::size_t mv_pixels = 0, sam_pixels = 0, empty_pixels = 0, res_pixels = 0;
   /// Pixels of the refinement that the render veto removed.
   std::size_t vetoed_pixels = 0;
   std::size_t components = 0, refined = 0;  ///< of Mask_mv; replaced by their refinement
@@ -77,7 +82,7 @@ struct MaskViewResult {
   double mean_similarity = 0;
   /// GT distractor pixels on rendered surface (where Mask_mv can fire): the ceiling of its recall.
   std::size_t gt_on_surface = 0;
-  std::optional<MaskScore> mv, sam, empty;  ///< against the GT mask, when the view has one
+  std::optional<MaskScore> mv, sam, empty, res;  ///< against the GT mask, when the view has one
 };
 
 struct MaskSummary {
@@ -88,10 +93,11 @@ struct MaskSummary {
     std::optional<double> precision, recall, iou;
   };
   Means mean_mv, mean_sam;
-  MaskScore pooled_mv, pooled_sam, pooled_empty;
+  MaskScore pooled_mv, pooled_sam, pooled_empty, pooled_res;
   /// GT distractor pixels on rendered surface, over all views.
   std::size_t gt_on_surface = 0;
-  /// Gaussians of the render veto's multi-view supported model (0 without the veto).
+  /// Gaussians of the multi-view supported model of the render veto and Mask_res (0 when neither
+  /// runs, or with min_views = 1).
   std::size_t veto_gaussians = 0;
   /// Wall times: rendering (both passes, and the veto's support count and renders), feature
   /// extraction, Mask_mv, and the refinement pass (Mask_sam, GT scores and file writes, parallel
