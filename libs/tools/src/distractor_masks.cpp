@@ -360,6 +360,24 @@ float max_residual(const ImageF& photo, const ImageF& render, int x, int y) {
   return r;
 }
 
+/// 255 where the largest per-channel |photo − render| exceeds `threshold` (CV_8UC1).
+cv::Mat residual_above(const ImageF& photo, const ImageF& render, double threshold) {
+  cv::Mat flag(photo.height(), photo.width(), CV_8UC1, cv::Scalar(0));
+  for (int y = 0; y < photo.height(); ++y)
+    for (int x = 0; x < photo.width(); ++x)
+      if (max_residual(photo, render, x, y) > threshold) flag.at<std::uint8_t>(y, x) = 255;
+  return flag;
+}
+
+/// kInvalidArgument unless both are RGB images of one size.
+Result<void> check_rgb_pair(const ImageF& photo, const ImageF& render, const std::string& what) {
+  if (photo.channels() != 3 || render.channels() != 3 || render.width() != photo.width() ||
+      render.height() != photo.height())
+    return fail(ErrorCode::kInvalidArgument,
+                what + ": the photo and the render must be RGB images of one size");
+  return ok();
+}
+
 /// `flag` (CV_8UC1, 0/255) opened with `kernel` (empty: no opening), then only its 8-connected
 /// components of at least `min_px` pixels, as a mask.
 ImageU8 large_components(cv::Mat flag, const cv::Mat& kernel, double min_px) {
@@ -390,20 +408,16 @@ Result<void> EmptySpaceOptions::validate() const {
 Result<ImageU8> empty_space_mask(const ImageF& photo, const ImageF& render_rgb,
                                  const ImageF& render_alpha, const EmptySpaceOptions& o) {
   MVGSR_TRY_VOID(o.validate());
+  MVGSR_TRY_VOID(check_rgb_pair(photo, render_rgb, "empty space"));
   const int w = photo.width(), h = photo.height();
-  if (photo.channels() != 3 || render_rgb.width() != w || render_rgb.height() != h ||
-      render_rgb.channels() != 3 || render_alpha.width() != w || render_alpha.height() != h ||
-      render_alpha.channels() != 1)
+  if (render_alpha.width() != w || render_alpha.height() != h || render_alpha.channels() != 1)
     return fail(ErrorCode::kInvalidArgument,
-                "empty space: the photo and the render (RGB, alpha) must have one size");
-  ImageU8 out(w, h, 1);
-  if (!o.enabled) return out;
-  cv::Mat flag(h, w, CV_8UC1, cv::Scalar(0));
+                "empty space: the render's alpha must be one channel of the photo's size");
+  if (!o.enabled) return ImageU8(w, h, 1);
+  cv::Mat flag = residual_above(photo, render_rgb, o.min_residual);
   for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      if (render_alpha.at(x, y) >= o.max_alpha) continue;
-      if (max_residual(photo, render_rgb, x, y) > o.min_residual) flag.at<std::uint8_t>(y, x) = 255;
-    }
+    for (int x = 0; x < w; ++x)
+      if (render_alpha.at(x, y) >= o.max_alpha) flag.at<std::uint8_t>(y, x) = 0;
   return large_components(flag, cv::Mat::ones(3, 3, CV_8UC1), o.min_component_px);
 }
 
@@ -438,25 +452,14 @@ Result<GaussianSet> multiview_supported(splat::Rasterizer& rasterizer, const Gau
 Result<ImageU8> render_veto_mask(const ImageF& photo, const ImageF& render_rgb,
                                  const RenderVetoOptions& o) {
   MVGSR_TRY_VOID(o.validate());
+  MVGSR_TRY_VOID(check_rgb_pair(photo, render_rgb, "render veto"));
   const int w = photo.width(), h = photo.height();
-  if (photo.channels() != 3 || render_rgb.width() != w || render_rgb.height() != h ||
-      render_rgb.channels() != 3)
-    return fail(ErrorCode::kInvalidArgument,
-                "render veto: the photo and the render must be RGB images of one size");
-  ImageU8 out(w, h, 1);
-  if (!o.enabled) {
-    for (auto& v : out.data()) v = 255;
-    return out;
-  }
-  cv::Mat unexplained(h, w, CV_8UC1, cv::Scalar(0));
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      if (max_residual(photo, render_rgb, x, y) > o.max_explained)
-        unexplained.at<std::uint8_t>(y, x) = 255;
-    }
+  if (!o.enabled) return ImageU8(w, h, 1, 255);
+  cv::Mat unexplained = residual_above(photo, render_rgb, o.max_explained);
   if (o.close_px > 1)
     cv::morphologyEx(unexplained, unexplained, cv::MORPH_CLOSE,
                      cv::getStructuringElement(cv::MORPH_ELLIPSE, {o.close_px, o.close_px}));
+  ImageU8 out(w, h, 1);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) out.at(x, y) = unexplained.at<std::uint8_t>(y, x);
   return out;
@@ -475,18 +478,10 @@ Result<void> ResidualMaskOptions::validate() const {
 Result<ImageU8> residual_mask(const ImageF& photo, const ImageF& supported_rgb,
                               const ResidualMaskOptions& o) {
   MVGSR_TRY_VOID(o.validate());
+  MVGSR_TRY_VOID(check_rgb_pair(photo, supported_rgb, "residual mask"));
   const int w = photo.width(), h = photo.height();
-  if (photo.channels() != 3 || supported_rgb.width() != w || supported_rgb.height() != h ||
-      supported_rgb.channels() != 3)
-    return fail(ErrorCode::kInvalidArgument,
-                "residual mask: the photo and the render must be RGB images of one size");
-  ImageU8 out(w, h, 1);
-  if (!o.enabled) return out;
-  cv::Mat flag(h, w, CV_8UC1, cv::Scalar(0));
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x)
-      if (max_residual(photo, supported_rgb, x, y) > o.min_residual)
-        flag.at<std::uint8_t>(y, x) = 255;
+  if (!o.enabled) return ImageU8(w, h, 1);
+  cv::Mat flag = residual_above(photo, supported_rgb, o.min_residual);
   const cv::Mat kernel = o.open_px > 1
                              ? cv::getStructuringElement(cv::MORPH_ELLIPSE, {o.open_px, o.open_px})
                              : cv::Mat();
