@@ -121,6 +121,9 @@ int main(int argc, char** argv) {
   app.add_option("--residual.min-area", o.residual.min_area,
                  "Mask_res: smallest region kept, as a fraction of the image area")
       ->default_val(o.residual.min_area);
+  app.add_option("--max-hole", o.max_hole,
+                 "Fill the holes of Mask_sam up to this fraction of the image (0: none)")
+      ->default_val(o.max_hole);
   app.add_option("--seed", rf.seed, "Seed of the prompt point sampling")->default_val(rf.seed);
   app.add_option("--grabcut.iterations", o.grabcut.iterations, "GrabCut iterations")
       ->default_val(o.grabcut.iterations);

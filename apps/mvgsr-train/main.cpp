@@ -19,6 +19,13 @@ int main(int argc, char** argv) {
   app.add_option("--masks", masks,
                  "auto | none | ignore | distractor-gt | mvgsr (masks/sam) | mvgsr-mv (masks/mv)")
       ->check(CLI::IsMember({"auto", "none", "ignore", "distractor-gt", "mvgsr", "mvgsr-mv"}));
+  app.add_flag("--masks.ssim-fill,!--no-masks.ssim-fill", t.ssim_fill_masked,
+               "SSIM target: the render's own values at masked pixels, so the windows next to a "
+               "mask read no masked content")
+      ->default_str(t.ssim_fill_masked ? "true" : "false");
+  app.add_option("--masks.dilate", o.mask_dilate_px,
+                 "Grow every mask by this many pixels before training (0: as given)")
+      ->default_val(o.mask_dilate_px);
   app.add_option("--lr.position-init", t.lr_position_init, "Position LR at the start (× extent)")
       ->default_val(t.lr_position_init);
   app.add_option("--lr.position-final", t.lr_position_final, "Position LR at the end (× extent)")

@@ -41,6 +41,9 @@ int main(int argc, char** argv) {
   run->add_flag("--veto,!--no-veto", o.masks.veto.enabled,
                 "Masks: the render veto (mvgsr-mask --veto; docs/run_dir.md)")
       ->default_str(o.masks.veto.enabled ? "true" : "false");
+  run->add_option("--masks.dilate", o.train.mask_dilate_px,
+                  "Final training: grow the masks by this many pixels (mvgsr-train --masks.dilate)")
+      ->default_val(o.train.mask_dilate_px);
   run->add_flag("--residual,!--no-residual", o.masks.residual.enabled,
                 "Masks: Mask_res (mvgsr-mask --residual; docs/run_dir.md)")
       ->default_str(o.masks.residual.enabled ? "true" : "false");

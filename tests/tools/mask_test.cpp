@@ -517,6 +517,44 @@ TEST_CASE("tools/mask: Mask_res keeps large strong residual regions only") {
   CHECK_FALSE(tools::residual_mask(photo, ImageF(kW + 1, kH, 3)));
 }
 
+TEST_CASE("tools/mask: dilate_mask grows a mask by a disk") {
+  ImageU8 m(21, 21, 1);
+  m.at(10, 10) = 255;
+  CHECK(tools::dilate_mask(m, 0) == m);
+  const ImageU8 d = tools::dilate_mask(m, 3);
+  std::size_t n = 0;
+  for (const auto v : d.data()) n += v != 0;
+  CHECK(n >= 29);  // the 7 px elliptic kernel: a disk of radius 3 (29 px) up to its discretisation
+  CHECK(n <= 37);
+  CHECK(d.at(13, 10) == 255);
+  CHECK(d.at(10, 7) == 255);
+  CHECK(d.at(13, 13) == 0);
+  CHECK(d.at(14, 10) == 0);
+}
+
+TEST_CASE("tools/mask: fill_holes closes small enclosed holes only") {
+  constexpr int kW = 100, kH = 50;  // 5000 px: max area 0.01 = 50 px
+  ImageU8 m = box_mask(kW, kH, 10, 10, 40, 40);
+  const auto clear = [&](int x0, int y0, int x1, int y1) {
+    for (int y = y0; y < y1; ++y)
+      for (int x = x0; x < x1; ++x) m.at(x, y) = 0;
+  };
+  clear(15, 15, 20, 20);  // 25 px hole: filled
+  clear(25, 25, 33, 33);  // 64 px hole: too large
+  // A ring open to the image border: its inside touches the border, so it is not a hole.
+  for (int y = 0; y < 20; ++y)
+    for (int x = 60; x < 80; ++x) m.at(x, y) = x < 62 || x >= 78 || y >= 18 ? 255 : 0;
+  ImageU8 none = m;
+  CHECK(tools::fill_holes(none, 0) == 0);
+  CHECK(none == m);
+  CHECK(tools::fill_holes(m, 0.01) == 25);
+  CHECK(m.at(17, 17) == 255);
+  CHECK(m.at(28, 28) == 0);
+  CHECK(m.at(70, 5) == 0);
+  CHECK(tools::fill_holes(m, 1.0) == 64);  // the ring's inside still touches the border
+  CHECK(m.at(70, 5) == 0);
+}
+
 TEST_CASE("tools/mask: the render veto's model keeps only Gaussians that several views see") {
   // Three cameras above the origin; a large opaque Gaussian at the origin that all of them see,
   // and a small one just in front of camera 0, outside the others' fields of view (a distractor

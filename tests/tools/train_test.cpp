@@ -159,6 +159,29 @@ TEST_CASE("train/trainer: pixels under an ignore mask give no gradient") {
   CHECK(train_for(base, o) == train_for(changed, o));
 }
 
+TEST_CASE("train/trainer: with ssim_fill_masked, masked pixels next to counted ones do not leak") {
+  // Without the fill, the SSIM windows of counted pixels read masked photo pixels up to 5 px
+  // inside the mask; with it they read the render there, so the target may change everywhere
+  // inside the mask but its 1 px rim (the edge-aware normal weight's stencil).
+  auto base = make_setup();
+  for (auto& v : base.views) {
+    ImageU8 m(v.image.width(), v.image.height(), 1);
+    for (int y = 8; y < 40; ++y)
+      for (int x = 10; x < 50; ++x) m.at(x, y) = 255;
+    v.ignore_mask = m;
+  }
+  auto changed = base;
+  for (auto& v : changed.views)
+    for (int y = 8 + 1; y < 40 - 1; ++y)
+      for (int x = 10 + 1; x < 50 - 1; ++x)
+        for (int c = 0; c < 3; ++c) v.image.at(x, y, c) = 1.0f - v.image.at(x, y, c);
+  auto o = quick_options(60);
+  o.ssim_fill_masked = true;
+  CHECK(train_for(base, o) == train_for(changed, o));
+  o.ssim_fill_masked = false;
+  CHECK_FALSE(train_for(base, o) == train_for(changed, o));
+}
+
 TEST_CASE("train/trainer: the multi-view terms run on the view's neighbours and reach the model") {
   auto setup = make_setup();
   std::size_t with_neighbours = 0;

@@ -489,6 +489,45 @@ Result<ImageU8> residual_mask(const ImageF& photo, const ImageF& supported_rgb,
                           o.min_area * static_cast<double>(w) * static_cast<double>(h));
 }
 
+ImageU8 dilate_mask(ImageU8 mask, int radius_px) {
+  MVGSR_CHECK(mask.channels() == 1 && radius_px >= 0, "dilate_mask: bad input");
+  if (radius_px == 0 || mask.empty()) return mask;
+  cv::Mat m(mask.height(), mask.width(), CV_8UC1, mask.data().data());
+  const int d = 2 * radius_px + 1;
+  cv::dilate(m, m, cv::getStructuringElement(cv::MORPH_ELLIPSE, {d, d}));
+  return mask;
+}
+
+std::size_t fill_holes(ImageU8& mask, double max_area) {
+  MVGSR_CHECK(mask.channels() == 1 && max_area >= 0 && max_area <= 1, "fill_holes: bad input");
+  const int w = mask.width(), h = mask.height();
+  if (max_area <= 0 || w == 0 || h == 0) return 0;
+  cv::Mat unset(h, w, CV_8UC1, cv::Scalar(0));
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      if (!mask.at(x, y)) unset.at<std::uint8_t>(y, x) = 255;
+  cv::Mat labels, stats, centroids;
+  const int n = cv::connectedComponentsWithStats(unset, labels, stats, centroids, 4, CV_32S);
+  std::vector<std::uint8_t> fill(static_cast<std::size_t>(n), 0);
+  const double max_px = max_area * static_cast<double>(w) * static_cast<double>(h);
+  for (int i = 1; i < n; ++i) {
+    const int x0 = stats.at<int>(i, cv::CC_STAT_LEFT), y0 = stats.at<int>(i, cv::CC_STAT_TOP);
+    const int x1 = x0 + stats.at<int>(i, cv::CC_STAT_WIDTH),
+              y1 = y0 + stats.at<int>(i, cv::CC_STAT_HEIGHT);
+    const bool touches_border = x0 == 0 || y0 == 0 || x1 == w || y1 == h;
+    fill[static_cast<std::size_t>(i)] =
+        !touches_border && stats.at<int>(i, cv::CC_STAT_AREA) <= max_px;
+  }
+  std::size_t filled = 0;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      if (fill[static_cast<std::size_t>(labels.at<int>(y, x))]) {
+        mask.at(x, y) = 255;
+        ++filled;
+      }
+  return filled;
+}
+
 std::size_t apply_render_veto(ImageU8& mask, const ImageU8& mask_mv, const ImageU8& keep) {
   MVGSR_CHECK(mask.width() == keep.width() && mask.height() == keep.height() &&
                   mask_mv.width() == keep.width() && mask_mv.height() == keep.height() &&

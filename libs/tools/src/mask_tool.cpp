@@ -23,6 +23,8 @@ Result<void> MaskToolOptions::validate() const {
   MVGSR_TRY_VOID_CTX(empty.validate(), "empty-space options");
   MVGSR_TRY_VOID_CTX(veto.validate(), "render veto options");
   MVGSR_TRY_VOID_CTX(residual.validate(), "Mask_res options");
+  if (!(max_hole >= 0 && max_hole <= 1))
+    return fail(ErrorCode::kInvalidArgument, "--max-hole must be in [0, 1]");
   MVGSR_TRY_VOID_CTX(grabcut.validate(), "grabcut options");
   return ok();
 }
@@ -260,6 +262,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
           auto d = sam.data();
           for (std::size_t p = 0; p < d.size(); ++p) d[p] = e[p] || r[p] ? 255 : d[p];
         }
+        vr.filled_pixels = fill_holes(sam, o.max_hole);
         vr.sam_pixels = count_set(sam);
         if (v.has_distractor_gt) {
           const fs::path gt_path = run.scene().mask(MaskKind::kDistractorGt, v.name);
@@ -333,6 +336,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
            {"empty_pixels", vr.empty_pixels},
            {"res_pixels", vr.res_pixels},
            {"vetoed_pixels", vr.vetoed_pixels},
+           {"filled_pixels", vr.filled_pixels},
            {"components", vr.components},
            {"refined", vr.refined},
            {"surface_pixels", vr.surface},
@@ -418,6 +422,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         {"min_residual", o.residual.min_residual},
         {"open_px", o.residual.open_px},
         {"min_area", o.residual.min_area}}},
+      {"max_hole", o.max_hole},
       {"render_background", "black"}};
   std::size_t mv_total = 0, sam_total = 0, vetoed_total = 0;
   for (const auto& vr : sum.views)

@@ -67,6 +67,8 @@ Json train_key(const TrainToolOptions& o) {
       {"iterations", t.iterations},
       {"seed", t.seed},
       {"masks", static_cast<int>(o.masks)},
+      {"mask_dilate_px", o.mask_dilate_px},
+      {"ssim_fill_masked", t.ssim_fill_masked},
       {"lr",
        {t.lr_position_init, t.lr_position_final, t.lr_sh_dc, t.lr_sh_rest, t.lr_opacity,
         t.lr_scaling, t.lr_rotation, t.lr_exposure}},
@@ -176,7 +178,8 @@ class Driver {
                    m.veto.support_weight}},
                  {"residual",
                   {m.residual.enabled ? 1.0 : 0.0, m.residual.min_residual,
-                   static_cast<double>(m.residual.open_px), m.residual.min_area}}}
+                   static_cast<double>(m.residual.open_px), m.residual.min_area}},
+                 {"max_hole", m.max_hole}}
                 .dump();
       MVGSR_TRY_VOID(stage("masks", m.out_stage, key, [&]() -> Result<std::string> {
         const auto s = MVGSR_TRY(run_mask(m, sub("mvgsr-mask")));

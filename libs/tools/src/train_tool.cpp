@@ -9,6 +9,7 @@
 #include "mvgsr/core/memory.h"
 #include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/io/image_io.h"
+#include "mvgsr/tools/distractor_masks.h"
 #include "mvgsr/tools/import.h"
 
 namespace mvgsr::tools {
@@ -17,6 +18,7 @@ Result<void> TrainToolOptions::validate() const {
   if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
   if (stage.empty() || stage == "scene")
     return fail(ErrorCode::kInvalidArgument, "stage name must not be empty or 'scene'");
+  if (mask_dilate_px < 0) return fail(ErrorCode::kInvalidArgument, "--masks.dilate must be >= 0");
   if (snapshot_every < 0 || checkpoint_every < 0 || log_every < 1)
     return fail(ErrorCode::kInvalidArgument, "bad snapshot/checkpoint/log interval");
   MVGSR_TRY_VOID(train.validate());
@@ -43,7 +45,7 @@ std::vector<fs::path> list_checkpoints(const fs::path& dir) {
 }
 
 Result<std::vector<train::TrainView>> load_views(const RunDir& run, const Scene& scene,
-                                                 TrainMasks masks) {
+                                                 TrainMasks masks, int dilate_px) {
   std::vector<train::TrainView> views;
   for (const auto idx : scene.indices(Split::kTrain)) {
     const View& v = scene.view(idx);
@@ -56,7 +58,7 @@ Result<std::vector<train::TrainView>> load_views(const RunDir& run, const Scene&
       if (!fs::exists(m))
         return fail(ErrorCode::kNotFound,
                     m.string() + ": no distractor mask for view " + v.name + " (run mvgsr-mask)");
-      tv.ignore_mask = MVGSR_TRY(read_mask(m));
+      tv.ignore_mask = dilate_mask(MVGSR_TRY(read_mask(m)), dilate_px);
       views.push_back(std::move(tv));
       continue;
     }
@@ -69,7 +71,8 @@ Result<std::vector<train::TrainView>> load_views(const RunDir& run, const Scene&
       if (!present)
         return fail(ErrorCode::kNotFound, run.scene().mask(*kind, v.name).string() +
                                               ": the scene has no such mask for view " + v.name);
-      tv.ignore_mask = MVGSR_TRY(read_mask(run.scene().mask(*kind, v.name)));
+      tv.ignore_mask =
+          dilate_mask(MVGSR_TRY(read_mask(run.scene().mask(*kind, v.name))), dilate_px);
     }
     views.push_back(std::move(tv));
   }
@@ -95,7 +98,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   const Stopwatch timer;
   const RunDir run(o.run_dir);
   const Scene scene = MVGSR_TRY(load_scene(run));
-  auto views = MVGSR_TRY(load_views(run, scene, o.masks));
+  auto views = MVGSR_TRY(load_views(run, scene, o.masks, o.mask_dilate_px));
   const fs::path out_dir = run.stage_dir(o.stage);
   const fs::path ckpt_dir = out_dir / "checkpoints";
   MVGSR_TRY_VOID(ensure_dir(ckpt_dir));
@@ -203,6 +206,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   m.options = {{"iterations", t.iterations},
                {"seed", t.seed},
                {"lambda_dssim", t.lambda_dssim},
+               {"ssim_fill_masked", t.ssim_fill_masked},
                {"flatten_weight", t.flatten_weight},
                {"normal_weight", t.normal_weight},
                {"normal_from", t.normal_from_iteration},
@@ -226,6 +230,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                          : o.masks == TrainMasks::kMvgsrSam     ? "mvgsr_sam"
                          : o.masks == TrainMasks::kMvgsrMv      ? "mvgsr_mv"
                                                                 : "auto"},
+               {"mask_dilate_px", o.mask_dilate_px},
                {"mv_prune", t.mv_prune == train::MvPrune::kOff     ? "off"
                             : t.mv_prune == train::MvPrune::kReset ? "reset"
                                                                    : "retain"},

@@ -188,7 +188,18 @@ Result<IterationStats> Trainer::step() {
   }
   const ImageF& pred = o.exposure ? exposed_ : fwd_.rgb;
   st.l1 = l1_with_grad(pred, view.image, ignore, &l1_grad_, o.threads);
-  const SsimLossResult& ss = ssim_.compute(pred, view.image, ignore);
+  const ImageF* ssim_target = &view.image;
+  if (ignore && o.ssim_fill_masked) {
+    if (ssim_target_.width() != pred.width() || ssim_target_.height() != pred.height())
+      ssim_target_ = ImageF(pred.width(), pred.height(), 3);
+    const auto m = ignore->data();
+    const auto src = view.image.data(), r = pred.data();
+    auto dst = ssim_target_.data();
+    for (std::size_t p = 0; p < m.size(); ++p)
+      for (std::size_t c = 0; c < 3; ++c) dst[3 * p + c] = m[p] ? r[3 * p + c] : src[3 * p + c];
+    ssim_target = &ssim_target_;
+  }
+  const SsimLossResult& ss = ssim_.compute(pred, *ssim_target, ignore);
   st.ssim = ss.value;
   if (map_grads_.rgb.width() != fwd_.rgb.width() || map_grads_.rgb.height() != fwd_.rgb.height())
     map_grads_.rgb = ImageF(fwd_.rgb.width(), fwd_.rgb.height(), 3);

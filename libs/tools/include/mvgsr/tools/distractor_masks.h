@@ -205,6 +205,15 @@ struct ResidualMaskOptions {
 [[nodiscard]] Result<ImageU8> residual_mask(const ImageF& photo, const ImageF& supported_rgb,
                                             const ResidualMaskOptions& options = {});
 
+/// Sets the holes of `mask` (1 channel): 4-connected regions of unset pixels that do not touch
+/// the image border and cover at most `max_area` × the image area (in [0, 1]; 0: none). A hole
+/// inside a distractor's mask is almost always distractor that the cut or the thresholds missed,
+/// and each one left open lets the distractor into training. Returns the pixels set.
+std::size_t fill_holes(ImageU8& mask, double max_area);
+
+/// `mask` (1 channel) dilated by a disk of radius `radius_px` (0: unchanged).
+[[nodiscard]] ImageU8 dilate_mask(ImageU8 mask, int radius_px);
+
 /// Clears the pixels of `mask` outside `keep` and outside `mask_mv` (all one size, 1 channel);
 /// returns how many were cleared.
 std::size_t apply_render_veto(ImageU8& mask, const ImageU8& mask_mv, const ImageU8& keep);

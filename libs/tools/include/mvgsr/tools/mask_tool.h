@@ -54,6 +54,10 @@ struct MaskToolOptions {
   /// veto.support_weight choose its Gaussians; min_views = 1: the whole model), merged into
   /// Mask_sam. On by default.
   ResidualMaskOptions residual;
+  /// Holes of the final Mask_sam up to this fraction of the image are filled (fill_holes);
+  /// in [0, 1], 0: none (default). DTU scan24 r = 1.0 at 0.005: pooled IoU 0.946 → 0.948, and
+  /// the 7k training (masks dilated by 2 px) 23.30 → 23.04 dB, within the run-to-run spread.
+  double max_hole = 0;
   std::string segmenter = "grabcut";  ///< "grabcut" (SAM not built in yet)
   GrabCutOptions grabcut;
   /// Skip the refinement: Mask_sam = Mask_mv.
@@ -71,10 +75,10 @@ struct MaskViewResult {
   std::string view;
   std::size_t neighbours = 0;  ///< training-view neighbours used
   /// Mask_sam = (the refinement of Mask_mv, less what the render veto removes) ∪ Mask_empty ∪
-  /// Mask_res.
+  /// Mask_res, with its holes filled when max_hole > 0.
   std::size_t mv_pixels = 0, sam_pixels = 0, empty_pixels = 0, res_pixels = 0;
-  /// Pixels of the refinement that the render veto removed.
-  std::size_t vetoed_pixels = 0;
+  /// Pixels of the refinement that the render veto removed; hole pixels filled in Mask_sam.
+  std::size_t vetoed_pixels = 0, filled_pixels = 0;
   std::size_t components = 0, refined = 0;  ///< of Mask_mv; replaced by their refinement
   /// multiview_mask's counts: surface pixels, (pixel, neighbour) pairs mapped inside the
   /// neighbour, visible there and flagged, and the mean similarity of the visible pairs.

@@ -30,6 +30,9 @@ struct TrainToolOptions {
   train::TrainOptions train;
   train::InitOptions init;
   TrainMasks masks = TrainMasks::kAuto;
+  /// Every mask is grown by this many pixels (an elliptic dilation) before training: a
+  /// distractor's soft or missed edge pixels then stay out of the losses too. ≥ 0.
+  int mask_dilate_px = 0;
   int snapshot_every = 500;
   int checkpoint_every = 2000;
   int log_every = 10;  ///< progress.jsonl line every N iterations

@@ -65,6 +65,11 @@ struct TrainOptions {
   int sh_increase_every = 1000;  ///< active SH degree +1 every this many iterations
   int max_sh_degree = 3;
   double lambda_dssim = 0.2;
+  /// With a mask, the SSIM windows of the counted pixels next to it would read the masked photo
+  /// pixels (a distractor's colour) and pull the render there towards them. When set, the SSIM
+  /// target takes the render's own values at masked pixels (held constant), so those windows see
+  /// no masked content; the gradient at masked pixels stays zero either way.
+  bool ssim_fill_masked = false;
   double flatten_weight = 100.0;  ///< PGSR's smallest-scale loss weight
   double normal_weight = 0.015;   ///< single-view normal consistency weight
   int normal_from_iteration = 7000;
@@ -177,7 +182,8 @@ class Trainer {
   std::vector<float> exposure_;  ///< 2 per view: a, b
   AdamState exposure_adam_;
   std::vector<float> exposure_grad_;
-  ImageF exposed_;  ///< exp(a)·rgb + b of the current view
+  ImageF exposed_;      ///< exp(a)·rgb + b of the current view
+  ImageF ssim_target_;  ///< the photo with the render at masked pixels (ssim_fill_masked)
 };
 
 }  // namespace mvgsr::train
