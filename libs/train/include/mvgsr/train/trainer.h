@@ -66,10 +66,12 @@ struct TrainOptions {
   int max_sh_degree = 3;
   double lambda_dssim = 0.2;
   /// With a mask, the SSIM windows of the counted pixels next to it would read the masked photo
-  /// pixels (a distractor's colour) and pull the render there towards them. When set, the SSIM
-  /// target takes the render's own values at masked pixels (held constant), so those windows see
-  /// no masked content; the gradient at masked pixels stays zero either way.
-  bool ssim_fill_masked = false;
+  /// pixels (a distractor's colour) and pull the render there towards them. When set (default),
+  /// the SSIM target takes the render's own values at masked pixels (held constant), so those
+  /// windows see no masked content; the gradient at masked pixels stays zero either way. DTU
+  /// scan24 r = 1.0, 7k iterations, MVGSR masks: 22.72 dB test PSNR without, 23.89 dB with (seed
+  /// 0; seed 1 without: 23.25); the sample at r = 1.0 with GT masks: 29.40 → 29.49 dB.
+  bool ssim_fill_masked = true;
   double flatten_weight = 100.0;  ///< PGSR's smallest-scale loss weight
   double normal_weight = 0.015;   ///< single-view normal consistency weight
   int normal_from_iteration = 7000;
