@@ -140,9 +140,9 @@ TEST_CASE("train/trainer: deterministic for a seed and bit-identical after a che
   CHECK(r.error().what().find("bad.bin") != std::string::npos);
 }
 
-TEST_CASE("train/trainer: pixels under an ignore mask give no gradient") {
-  // Changing the target deep inside ignored regions (beyond the 5 px SSIM window and the 1 px
-  // normal-loss stencil of any counted pixel) must not change a single bit of the trained model.
+namespace {
+/// make_setup() with every view's pixels [10, 50) × [8, 40) ignored.
+auto masked_setup() {
   auto base = make_setup();
   for (auto& v : base.views) {
     ImageU8 m(v.image.width(), v.image.height(), 1);
@@ -150,31 +150,35 @@ TEST_CASE("train/trainer: pixels under an ignore mask give no gradient") {
       for (int x = 10; x < 50; ++x) m.at(x, y) = 255;
     v.ignore_mask = m;
   }
-  auto changed = base;
-  for (auto& v : changed.views)
-    for (int y = 8 + 6; y < 40 - 6; ++y)
-      for (int x = 10 + 6; x < 50 - 6; ++x)
+  return base;
+}
+
+/// `setup` with the photos inverted inside the masked box, `inset` px in from its edges.
+template <typename Setup>
+Setup invert_inside_mask(Setup setup, int inset) {
+  for (auto& v : setup.views)
+    for (int y = 8 + inset; y < 40 - inset; ++y)
+      for (int x = 10 + inset; x < 50 - inset; ++x)
         for (int c = 0; c < 3; ++c) v.image.at(x, y, c) = 1.0f - v.image.at(x, y, c);
-  const auto o = quick_options(60);
-  CHECK(train_for(base, o) == train_for(changed, o));
+  return setup;
+}
+}  // namespace
+
+TEST_CASE("train/trainer: pixels under an ignore mask give no gradient") {
+  // Changing the target deep inside ignored regions (beyond the 5 px SSIM window and the 1 px
+  // normal-loss stencil of any counted pixel) must not change a single bit of the trained model.
+  const auto base = masked_setup();
+  auto o = quick_options(60);
+  o.ssim_fill_masked = false;
+  CHECK(train_for(base, o) == train_for(invert_inside_mask(base, 6), o));
 }
 
 TEST_CASE("train/trainer: with ssim_fill_masked, masked pixels next to counted ones do not leak") {
   // Without the fill, the SSIM windows of counted pixels read masked photo pixels up to 5 px
   // inside the mask; with it they read the render there, so the target may change everywhere
   // inside the mask but its 1 px rim (the edge-aware normal weight's stencil).
-  auto base = make_setup();
-  for (auto& v : base.views) {
-    ImageU8 m(v.image.width(), v.image.height(), 1);
-    for (int y = 8; y < 40; ++y)
-      for (int x = 10; x < 50; ++x) m.at(x, y) = 255;
-    v.ignore_mask = m;
-  }
-  auto changed = base;
-  for (auto& v : changed.views)
-    for (int y = 8 + 1; y < 40 - 1; ++y)
-      for (int x = 10 + 1; x < 50 - 1; ++x)
-        for (int c = 0; c < 3; ++c) v.image.at(x, y, c) = 1.0f - v.image.at(x, y, c);
+  const auto base = masked_setup();
+  const auto changed = invert_inside_mask(base, 1);
   auto o = quick_options(60);
   o.ssim_fill_masked = true;
   CHECK(train_for(base, o) == train_for(changed, o));
