@@ -101,6 +101,16 @@ int main(int argc, char** argv) {
       ->default_val(t.mv_prune_from);
   app.add_option("--mv-prune.every", t.mv_prune_every, "MV-Prune interval")
       ->default_val(t.mv_prune_every);
+  app.add_option("--trim.views", t.observe_prune_views,
+                 "PGSR's observation trim while densifying: remove Gaussians seen in fewer "
+                 "training views than this (0: off)")
+      ->default_val(t.observe_prune_views);
+  app.add_option("--trim.every", t.observe_prune_every, "Observation trim interval")
+      ->default_val(t.observe_prune_every);
+  app.add_option("--trim.transmittance", t.observe_transmittance,
+                 "Observation trim: a view sees a Gaussian where the transmittance in front of "
+                 "it exceeds this")
+      ->default_val(t.observe_transmittance);
   app.add_flag("--sparse-adam,!--dense-adam", t.sparse_adam,
                "Adam updates only the Gaussians visible in the step's view (3DGS sparse Adam; "
                "0.5 dB lower on the sample) or all of them every step (--dense-adam, the default, "

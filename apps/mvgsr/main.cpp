@@ -52,6 +52,10 @@ int main(int argc, char** argv) {
                   "MV-Prune policy: off | reset | retain (measured: reset best, retain collapses)")
       ->check(CLI::IsMember({"off", "reset", "retain"}))
       ->default_val(prune);
+  run->add_option("--trim.views", o.train.train.observe_prune_views,
+                  "Final training: PGSR's observation trim, remove Gaussians seen in fewer "
+                  "training views (mvgsr-train --trim.views; 0: off)")
+      ->default_val(o.train.train.observe_prune_views);
   run->add_option("--loss.mv", o.train.train.mv_weight, "L_mv weight (0: off)")
       ->default_val(o.train.train.mv_weight);
   run->add_option("--voxel", o.mesh.voxel, "Mesh TSDF voxel (normalised units)")

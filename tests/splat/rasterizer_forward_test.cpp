@@ -268,6 +268,54 @@ TEST_CASE("splat/rasterizer: geometry off renders bit-identical colour and alpha
   CHECK(without.depth.empty());
 }
 
+TEST_CASE("splat/rasterizer: max_transmittance records the transmittance in front") {
+  const Camera cam = test_camera(50, 40);
+  const GaussianSet g = random_scene(cam, 150, 5);
+  auto rast = make_rasterizer(Backend::kCpu).value();
+  RenderOptions opt;
+  opt.threads = 2;
+  const ForwardOutput weight = rast->forward(g, cam, opt).value();
+  opt.max_transmittance = true;
+  const ForwardOutput seen = rast->forward(g, cam, opt).value();
+  const ReferenceImage ref = render_reference(ReferenceGaussians::from(g), cam, opt).value();
+  CHECK(seen.rgb == weight.rgb);  // only the statistic changes
+  CHECK(seen.alpha == weight.alpha);
+  double max_d = 0;
+  int larger = 0, changed = 0;
+  for (std::size_t i = 0; i < g.size(); ++i) {
+    max_d = std::max(max_d, std::abs(seen.max_weight[i] - ref.max_weight[i]));
+    larger += seen.max_weight[i] + 1e-6f < weight.max_weight[i];  // T ≥ T·α must hold
+    changed += seen.max_weight[i] != weight.max_weight[i];
+  }
+  CHECK(max_d < 2e-5);
+  CHECK(larger == 0);
+  CHECK(changed > 50);
+
+  // An opaque Gaussian in front hides a small one behind it: the front one is seen with T = 1,
+  // the hidden one only through the front's 1 % (α clamps at 0.99): not observed at T > 0.5.
+  Rng rng(3);
+  GaussianSet pair;
+  pair.sh_degree = 0;
+  add_gaussian(
+      pair, cam,
+      {cam_point(cam, 25, 20, 2.0), Vec3(-1.0, -1.1, -4), Eigen::Quaterniond::Identity(), 0.999},
+      rng);
+  add_gaussian(
+      pair, cam,
+      {cam_point(cam, 25, 20, 3.0), Vec3(-3.5, -3.6, -5), Eigen::Quaterniond::Identity(), 0.9},
+      rng);
+  const ForwardOutput p = rast->forward(pair, cam, opt).value();
+  CHECK(p.max_weight[0] == 1.0f);
+  CHECK(p.max_weight[1] < 0.05f);
+  ForwardOutput scratch;
+  const std::vector<Camera> cams{cam, cam};
+  CHECK(count_observing_views(*rast, pair, cams, RenderOptions{}, 0.5f, scratch).value() ==
+        std::vector<std::uint32_t>{2, 0});
+  // The blend-weight count sees the hidden one (T·α ≈ 0.009 > 0.001).
+  CHECK(count_contributing_views(*rast, pair, cams, RenderOptions{}, 0.001f, scratch).value() ==
+        std::vector<std::uint32_t>{2, 2});
+}
+
 TEST_CASE("splat/rasterizer: active SH degree and invalid inputs") {
   const Camera cam = test_camera(32, 24);
   GaussianSet g = random_scene(cam, 30, 9, 2);

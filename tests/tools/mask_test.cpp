@@ -483,7 +483,7 @@ TEST_CASE("tools/mask: the render veto removes growth the coarse render explains
 }
 
 TEST_CASE("tools/mask: Mask_res keeps large strong residual regions only") {
-  constexpr int kW = 80, kH = 60;  // 4800 px: the default min area (0.5 %) is 24 px
+  constexpr int kW = 80, kH = 60;  // 4800 px: the default min area (2 %) is 96 px
   ImageF photo(kW, kH, 3), render(kW, kH, 3);
   for (int y = 0; y < kH; ++y)
     for (int x = 0; x < kW; ++x)
@@ -492,13 +492,13 @@ TEST_CASE("tools/mask: Mask_res keeps large strong residual regions only") {
     for (int y = y0; y < y1; ++y)
       for (int x = x0; x < x1; ++x) photo.at(x, y, 2) = v;
   };
-  paint(10, 10, 20, 20, 0.9f);  // a baked-in distractor the supported render does not show
-  paint(40, 10, 44, 14, 0.9f);  // strong but 16 px: below the min area
+  paint(10, 10, 26, 26, 0.9f);  // a baked-in distractor the supported render does not show
+  paint(40, 10, 48, 18, 0.9f);  // strong but 64 px: below the min area
   paint(50, 30, 51, 60, 0.9f);  // a one-pixel line (misaligned edge): the opening removes it
   paint(10, 40, 30, 55, 0.2f);  // large but weak (0.15 < 0.2)
   const ImageU8 res = tools::residual_mask(photo, render).value();
   // Only the distractor is kept; the opening rounds its corners.
-  const auto score = tools::score_mask(res, box_mask(kW, kH, 10, 10, 20, 20));
+  const auto score = tools::score_mask(res, box_mask(kW, kH, 10, 10, 26, 26));
   CHECK(score.precision().value() == doctest::Approx(1.0));
   CHECK(score.recall().value() > 0.9);
   CHECK(res.at(41, 12) == 0);

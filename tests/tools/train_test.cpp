@@ -289,6 +289,68 @@ TEST_CASE(
   CHECK(lowered == above);
 }
 
+TEST_CASE("train/trainer: the observation trim removes the Gaussians too few views see") {
+  auto setup = make_setup();
+  // Opaque surface Gaussians on the GT mesh, plus one small opaque Gaussian 0.25 units in front
+  // of view 0 (a floater: fewer views see it than see most of the surface).
+  const RunDir run(small_run());
+  splat::SurfaceGaussianOptions so;
+  so.count = 3000;
+  so.min_opacity = 0.9f;
+  GaussianSet model =
+      splat::sample_surface_gaussians(read_mesh_ply(run.scene().gt_mesh_ply()).value(), so).value();
+  const std::size_t f = model.size();
+  model.resize(f + 1);
+  const Camera& cam = setup.views[0].camera;
+  const Vec3 p = cam.center_in_world() + 0.25 * cam.view_dir_in_world();
+  for (int a = 0; a < 3; ++a) {
+    model.means[3 * f + static_cast<std::size_t>(a)] = static_cast<float>(p[a]);
+    model.log_scales[3 * f + static_cast<std::size_t>(a)] = std::log(0.005f);
+  }
+  model.quats[4 * f] = 1;
+  model.opacity_logits[f] = 6;
+  std::vector<Camera> cams;
+  for (const auto& v : setup.views) cams.push_back(v.camera);
+  auto raster = splat::make_rasterizer(splat::Backend::kCpu).value();
+  splat::ForwardOutput scratch;
+  splat::RenderOptions ro;
+  ro.sh_degree = 0;
+  const auto counts = splat::count_observing_views(*raster, model, cams, ro, 0.5f, scratch).value();
+  std::vector<std::uint32_t> surface(counts.begin(), counts.begin() + static_cast<long>(f));
+  std::sort(surface.begin(), surface.end());
+  MESSAGE("floater seen in " << counts[f] << " of " << cams.size()
+                             << " views; surface Gaussians: median " << surface[f / 2]);
+  CHECK(counts[f] >= 1);
+  CHECK(counts[f] < surface[f / 2]);
+  auto o = quick_options(1);
+  o.observe_prune_every = 1;
+  o.observe_prune_views = static_cast<int>(counts[f]) + 1;
+  o.densify_until = 10;   // the trim runs while densifying
+  o.densify_from = 1000;  // no other structural change in this step
+  o.lr_position_init = o.lr_position_final = o.lr_sh_dc = o.lr_sh_rest = o.lr_opacity =
+      o.lr_scaling = o.lr_rotation = 0;
+  std::size_t below = 0;
+  for (const auto c : counts) below += c < static_cast<std::uint32_t>(o.observe_prune_views);
+  auto t = train::Trainer::create(setup.views, model, setup.extent, o).value();
+  const auto st = t.step().value();
+  REQUIRE(st.observe_pruned);
+  CHECK(*st.observe_pruned == below);
+  CHECK(t.model().size() == model.size() - below);
+  // The floater is gone: no Gaussian of the trimmed model sits at its position.
+  bool floater_left = false;
+  for (std::size_t i = 0; i < t.model().size(); ++i)
+    floater_left |= t.model().means[3 * i] == model.means[3 * f] &&
+                    t.model().means[3 * i + 1] == model.means[3 * f + 1];
+  CHECK_FALSE(floater_left);
+  // Off: nothing is trimmed.
+  o.observe_prune_views = 0;
+  auto t0 = train::Trainer::create(setup.views, model, setup.extent, o).value();
+  CHECK_FALSE(t0.step().value().observe_pruned);
+  CHECK(t0.model().size() == model.size());
+  o.observe_transmittance = 1;
+  CHECK_FALSE(train::Trainer::create(setup.views, model, setup.extent, o));
+}
+
 TEST_CASE("train/trainer: per-image exposure absorbs a brightness change of some photos") {
   // Every other training photo is brightened: exp(0.3)·I + 0.02. With exposure on, those views'
   // (a, b) must move towards it relative to the others, and the renders of the shared model fit

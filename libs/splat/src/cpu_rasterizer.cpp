@@ -186,7 +186,8 @@ struct TileScratch {
   std::vector<Record> records;      // the tile's records, front to back
   std::vector<std::uint16_t> rows;  // per entry: bit r = tile row r meets the 3σ y-extent
   std::vector<std::uint32_t> list;  // capacity + 16: the entries meeting the current row
-  std::vector<float> entry_max;     // 16 × capacity: per entry, per column max of T·α
+  std::vector<float>
+      entry_max;  // 16 × capacity: per entry, per column max of T·α (or of T, kObserve)
   // Structure-of-arrays copies for the per-row scalars of the forward kernel (capacity + 16 each).
   std::vector<float> v, b2, c2, lo, row_b, row_c;
   std::size_t capacity = 0;
@@ -243,7 +244,7 @@ void row_scalars(TileScratch& s, int n, float py) {
 struct ForwardTileIo {
   const TileScratch* scratch;
   int n;
-  float* pair_weight;           // per pair (Gaussian order): max T·α, written at pair_q[entry]
+  float* pair_weight;  // per pair (Gaussian order): max T·α (or T), written at pair_q[entry]
   const std::uint32_t* pair_q;  // n: the pair index (Gaussian order) of each tile entry
   // Tile-major per-pixel state for backward (256 each).
   float* final_T;
@@ -257,7 +258,9 @@ struct ForwardTileIo {
   std::uint64_t traversed = 0;
 };
 
-template <bool kGeom>
+// kObserve: the per-entry statistic is the transmittance in front of the entry at the pixels it
+// blends into (RenderOptions::max_transmittance) instead of T·α.
+template <bool kGeom, bool kObserve>
 void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
   using namespace simd;
   const int n = io.n;
@@ -301,6 +304,8 @@ void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
       const M ok = cmp_ge(valid, test_T, min_T);
       const M stop = mask_andnot(valid, ok);
       const F w = zero_unless(ok, T - test_T);  // = T·α, on the add pipe
+      F stat = w;
+      if constexpr (kObserve) stat = zero_unless(ok, T);
       T = select(ok, test_T, T);
       cr = fmadd(w, set1(r.r), cr);
       cg = fmadd(w, set1(r.g), cg);
@@ -314,7 +319,7 @@ void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
       }
       last = select(ok, set1(r.pad), last);  // pad holds float(i + 1)
       float* em = entry_max + 16 * static_cast<std::size_t>(i);
-      store(em, max(load(em), w));
+      store(em, max(load(em), stat));
       if (!none(stop)) {  // rare: at most 16 times per row
         active = mask_andnot(active, stop);
         // A stopped pixel evaluated the row's candidates 0..k and traversed the entries 0..i.
@@ -942,10 +947,16 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
         // Pixels of the tile outside the image keep T = 1 and last = 0.
         std::fill(io.final_T, io.final_T + kTilePixels, 1.0f);
         std::fill(io.last, io.last + kTilePixels, 0.0f);
-        if (geom)
-          forward_tile<true>(tg, io, scratch);
-        else
-          forward_tile<false>(tg, io, scratch);
+        if (options.max_transmittance) {
+          if (geom)
+            forward_tile<true, true>(tg, io, scratch);
+          else
+            forward_tile<false, true>(tg, io, scratch);
+        } else if (geom) {
+          forward_tile<true, false>(tg, io, scratch);
+        } else {
+          forward_tile<false, false>(tg, io, scratch);
+        }
         ws.tile_evals[static_cast<std::size_t>(t)] = io.evaluations;
         ws.tile_traversed[static_cast<std::size_t>(t)] = io.traversed;
       },

@@ -39,18 +39,39 @@ Result<ForwardOutput> Rasterizer::forward(const GaussianSet& model, const Camera
   return out;
 }
 
-Result<std::vector<std::uint32_t>> count_contributing_views(Rasterizer& rasterizer,
-                                                            const GaussianSet& model,
-                                                            std::span<const Camera> cameras,
-                                                            RenderOptions options, float threshold,
-                                                            ForwardOutput& scratch) {
+namespace {
+
+// Views in which the per-Gaussian statistic (T·α, or the transmittance in front) exceeds
+// `threshold`.
+Result<std::vector<std::uint32_t>> count_views_above(Rasterizer& rasterizer,
+                                                     const GaussianSet& model,
+                                                     std::span<const Camera> cameras,
+                                                     RenderOptions options, bool transmittance,
+                                                     float threshold, ForwardOutput& scratch) {
   std::vector<std::uint32_t> counts(model.size(), 0);
-  options.geometry = false;  // only the per-Gaussian max weight is needed
+  options.geometry = false;  // only the per-Gaussian statistic is needed
+  options.max_transmittance = transmittance;
   for (const Camera& c : cameras) {
     MVGSR_TRY_VOID(rasterizer.forward(model, c, options, scratch));
     for (std::size_t i = 0; i < counts.size(); ++i) counts[i] += scratch.max_weight[i] > threshold;
   }
   return counts;
+}
+
+}  // namespace
+
+Result<std::vector<std::uint32_t>> count_contributing_views(Rasterizer& rasterizer,
+                                                            const GaussianSet& model,
+                                                            std::span<const Camera> cameras,
+                                                            RenderOptions options, float threshold,
+                                                            ForwardOutput& scratch) {
+  return count_views_above(rasterizer, model, cameras, options, false, threshold, scratch);
+}
+
+Result<std::vector<std::uint32_t>> count_observing_views(
+    Rasterizer& rasterizer, const GaussianSet& model, std::span<const Camera> cameras,
+    RenderOptions options, float min_transmittance, ForwardOutput& scratch) {
+  return count_views_above(rasterizer, model, cameras, options, true, min_transmittance, scratch);
 }
 
 Result<std::unique_ptr<Rasterizer>> make_rasterizer(Backend backend) {

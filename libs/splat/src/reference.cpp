@@ -221,7 +221,7 @@ Result<ReferenceImage> render_reference(const ReferenceGaussians& g, const Camer
         N += w * q.normal;
         D += w * q.dist;
         Z += w * q.depth;
-        out.max_weight[i] = std::max(out.max_weight[i], w);
+        out.max_weight[i] = std::max(out.max_weight[i], options.max_transmittance ? T : w);
         T *= 1 - alpha;
       };
       const auto gauss = [&](const RefGaussian& q) {

@@ -21,6 +21,9 @@ PipelineOptions PipelineOptions::mvgsr_defaults() {
   o.coarse.train.densify_until = 7000;
   o.coarse.train.mv_weight = 0;  // the coarse model only has to render the static scene
   o.coarse.train.mv_prune = train::MvPrune::kOff;
+  // The masks read the distractors the coarse model baked in; the observation trim would remove
+  // them (Gaussians that one view sees), and the masks were measured without it.
+  o.coarse.train.observe_prune_views = 0;
   o.coarse.checkpoint_every = 1000;
   o.coarse.snapshot_every = 1000;
   o.coarse.log_every = 50;
@@ -81,6 +84,7 @@ Json train_key(const TrainToolOptions& o) {
       {"mv_prune",
        {static_cast<int>(t.mv_prune), t.mv_prune_views, t.mv_prune_opacity,
         static_cast<double>(t.mv_prune_from), static_cast<double>(t.mv_prune_every)}},
+      {"trim", {t.observe_prune_views, t.observe_prune_every, t.observe_transmittance}},
       {"densify", {t.densify_from, t.densify_until, t.densify_every, t.opacity_reset_every}},
       {"densify_thresholds",
        {t.densify.grad_threshold, t.densify.abs_grad_threshold, t.densify.percent_dense,

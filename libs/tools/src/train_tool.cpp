@@ -171,6 +171,9 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
       log::info("{}: MV-Prune at {}: {} Gaussians in > {} views, {} reset, {} removed", ctx.tool,
                 it, st.mv_pruned->above, o.train.mv_prune_views, st.mv_pruned->reset,
                 st.mv_pruned->removed);
+    if (st.observe_pruned)
+      log::info("{}: observation trim at {}: {} Gaussians seen in < {} views removed", ctx.tool, it,
+                *st.observe_pruned, o.train.observe_prune_views);
     if (o.snapshot_every > 0 && it % o.snapshot_every == 0)
       MVGSR_TRY_VOID(write_gaussian_ply(out_dir / "latest.ply", trainer.model()));
     if (o.checkpoint_every > 0 && it % o.checkpoint_every == 0 && it < o.train.iterations) {
@@ -234,7 +237,8 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                {"mv_prune", t.mv_prune == train::MvPrune::kOff     ? "off"
                             : t.mv_prune == train::MvPrune::kReset ? "reset"
                                                                    : "retain"},
-               {"mv_prune_views", t.mv_prune_views}};
+               {"mv_prune_views", t.mv_prune_views},
+               {"trim_views", t.observe_prune_views}};
   m.summary = {{"iterations", sum.iterations},     {"gaussians", sum.gaussians},
                {"seconds", sum.seconds},           {"mean_train_psnr_last100", sum.mean_psnr_last},
                {"resumed_from", sum.resumed_from}, {"peak_rss_bytes", peak_rss_bytes()}};

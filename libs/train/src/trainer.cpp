@@ -19,8 +19,12 @@ Result<void> TrainOptions::validate() const {
     return fail(ErrorCode::kInvalidArgument, "max SH degree must be 0..3");
   if (!(lambda_dssim >= 0 && lambda_dssim <= 1))
     return fail(ErrorCode::kInvalidArgument, "lambda-dssim must be in [0, 1]");
-  if (densify_every < 1 || sh_increase_every < 1 || mv_prune_every < 1)
+  if (densify_every < 1 || sh_increase_every < 1 || mv_prune_every < 1 || observe_prune_every < 1)
     return fail(ErrorCode::kInvalidArgument, "intervals must be >= 1");
+  if (observe_prune_views < 0)
+    return fail(ErrorCode::kInvalidArgument, "observation trim views must be >= 0 (0: off)");
+  if (!(observe_transmittance > 0 && observe_transmittance < 1))
+    return fail(ErrorCode::kInvalidArgument, "observation trim transmittance must be in (0, 1)");
   for (double lr : {lr_position_init, lr_position_final, lr_sh_dc, lr_sh_rest, lr_opacity,
                     lr_scaling, lr_rotation, lr_exposure})
     if (!(lr >= 0)) return fail(ErrorCode::kInvalidArgument, "learning rates must be >= 0");
@@ -328,6 +332,19 @@ Result<IterationStats> Trainer::step() {
     // 3DGS resets opacities every 3,000 iterations while densifying; a reset in the last stretch
     // of a short run would leave the saved model nearly transparent, so none happens there.
     const bool final_stretch = it + std::min(1000, o.iterations / 5) > o.iterations;
+    // The observation trim runs before a reset of the same iteration (after it every Gaussian
+    // would be nearly transparent, hence seen wherever it lands).
+    if (o.observe_prune_views > 0 && it % o.observe_prune_every == 0) {
+      const auto counts = MVGSR_TRY(observation_counts(active_sh_));
+      std::vector<std::uint8_t> keep(counts.size());
+      std::size_t kept = 0;
+      for (std::size_t i = 0; i < counts.size(); ++i) {
+        keep[i] = counts[i] >= static_cast<std::uint32_t>(o.observe_prune_views);
+        kept += keep[i];
+      }
+      if (kept > 0 && kept < counts.size()) keep_only(state_, keep);  // never empty the model
+      st.observe_pruned = kept > 0 ? counts.size() - kept : 0;
+    }
     if (it % o.opacity_reset_every == 0 && !final_stretch) reset_opacity(state_);
   }
   const bool last_stretch = it + std::min(1000, o.iterations / 5) > o.iterations;
@@ -359,15 +376,30 @@ Result<IterationStats> Trainer::step() {
 }
 
 Result<std::vector<std::uint32_t>> Trainer::multiview_contribution(int sh_degree) {
+  return splat::count_contributing_views(*raster_nb_, state_.params, view_cameras(),
+                                         count_options(sh_degree),
+                                         static_cast<float>(options_.mv_prune_opacity), fwd_nb_);
+}
+
+Result<std::vector<std::uint32_t>> Trainer::observation_counts(int sh_degree) {
+  return splat::count_observing_views(*raster_nb_, state_.params, view_cameras(),
+                                      count_options(sh_degree),
+                                      static_cast<float>(options_.observe_transmittance), fwd_nb_);
+}
+
+splat::RenderOptions Trainer::count_options(int sh_degree) const {
   splat::RenderOptions ro;
   ro.background = options_.background;
   ro.sh_degree = sh_degree;
   ro.threads = options_.threads;
+  return ro;
+}
+
+std::vector<Camera> Trainer::view_cameras() const {
   std::vector<Camera> cameras;
   cameras.reserve(views_.size());
   for (const TrainView& v : views_) cameras.push_back(v.camera);
-  return splat::count_contributing_views(*raster_nb_, state_.params, cameras, ro,
-                                         static_cast<float>(options_.mv_prune_opacity), fwd_nb_);
+  return cameras;
 }
 
 Result<void> Trainer::multiview_terms(const TrainView& view, const splat::RenderOptions& ro,

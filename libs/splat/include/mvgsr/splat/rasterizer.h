@@ -67,6 +67,10 @@ struct RenderOptions {
   /// Render the geometry maps (normal, distance, planar depth, expected depth). Off: those images
   /// are left empty and the blend kernel does less work.
   bool geometry = true;
+  /// What ForwardOutput::max_weight holds per Gaussian. Off (default): the largest blend weight
+  /// T·α it reaches at a pixel (MV-Prune). On: the largest transmittance T in front of it at a
+  /// pixel it blends into (PGSR's observation test: "seen" where T > 0.5). Nothing else changes.
+  bool max_transmittance = false;
 
   /// Errors: kInvalidArgument naming the field (sh_degree < −1 or > 3, near_plane ≤ 0 or not
   /// finite, background not finite, threads < 0).
@@ -105,7 +109,8 @@ struct ForwardOutput {
   /// Per Gaussian: 1 when in front of the near plane and its 3σ box covers a pixel centre.
   std::vector<std::uint8_t> visible;
   /// Per Gaussian: the largest blend weight T·α it reaches at any pixel (MV-Prune counts views
-  /// where this exceeds 0.5).
+  /// where this exceeds 0.5); with RenderOptions::max_transmittance, the largest transmittance in
+  /// front of it at a pixel it blends into.
   std::vector<float> max_weight;
   ForwardCounters counters;
 };
@@ -181,6 +186,14 @@ class Rasterizer {
 [[nodiscard]] Result<std::vector<std::uint32_t>> count_contributing_views(
     Rasterizer& rasterizer, const GaussianSet& model, std::span<const Camera> cameras,
     RenderOptions options, float threshold, ForwardOutput& scratch);
+
+/// PGSR's observation count: the number of `cameras` in which the Gaussian blends into at least
+/// one pixel with a transmittance in front of it above `min_transmittance` (PGSR: 0.5), i.e. in
+/// which it is seen rather than hidden. Renders each camera once with `options` (geometry off,
+/// max_transmittance on) into `scratch`.
+[[nodiscard]] Result<std::vector<std::uint32_t>> count_observing_views(
+    Rasterizer& rasterizer, const GaussianSet& model, std::span<const Camera> cameras,
+    RenderOptions options, float min_transmittance, ForwardOutput& scratch);
 
 /// Creates a rasterizer for `backend`. Errors: kUnsupported for a backend not built in.
 [[nodiscard]] Result<std::unique_ptr<Rasterizer>> make_rasterizer(Backend backend);

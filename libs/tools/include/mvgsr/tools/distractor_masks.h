@@ -189,8 +189,10 @@ struct ResidualMaskOptions {
   /// Diameter of the elliptic opening that removes thin residuals (edges, slight misalignment)
   /// before the components are formed; odd, ≥ 1 (1: none).
   int open_px = 5;
-  /// Smallest component kept, as a fraction of the image area; in [0, 1).
-  double min_area = 0.005;
+  /// Smallest component kept, as a fraction of the image area; in [0, 1). 0.02: on DTU scan24 all
+  /// false-positive components (static table edges few views see) are smaller, and nearly all
+  /// distractor pixels lie in larger ones (README); 0.005 kept 9 false regions at r = 1.0.
+  double min_area = 0.02;
   [[nodiscard]] Result<void> validate() const;
 };
 

@@ -85,6 +85,13 @@ struct TrainOptions {
   /// MV-Prune at iterations from + k·every up to densify_until (between the opacity resets).
   int mv_prune_from = 1500;
   int mv_prune_every = 3000;
+  /// PGSR's multi-view observation trim: every `observe_prune_every` iterations while densifying,
+  /// the Gaussians seen (blending into a pixel with transmittance > observe_transmittance in
+  /// front) in fewer than `observe_prune_views` training views are removed: what only one view
+  /// sees is a floater or a baked-in distractor (REFERENCE.md, PGSR). 0: off.
+  int observe_prune_views = 2;
+  int observe_prune_every = 1000;
+  double observe_transmittance = 0.5;
   // Densification (iterations inclusive ranges as 3DGS).
   int densify_from = 500;
   int densify_until = 15000;
@@ -123,6 +130,8 @@ struct IterationStats {
     std::size_t above = 0, reset = 0, removed = 0;
   };
   std::optional<MvPruneReport> mv_pruned;
+  /// The observation trim ran: Gaussians removed (seen in fewer than observe_prune_views views).
+  std::optional<std::size_t> observe_pruned;
 };
 
 class Trainer {
@@ -158,6 +167,10 @@ class Trainer {
   Trainer() = default;
   /// C_MV per Gaussian over all training views (forward renders of the current model).
   [[nodiscard]] Result<std::vector<std::uint32_t>> multiview_contribution(int sh_degree);
+  /// Per Gaussian: the training views that see it (splat::count_observing_views).
+  [[nodiscard]] Result<std::vector<std::uint32_t>> observation_counts(int sh_degree);
+  [[nodiscard]] splat::RenderOptions count_options(int sh_degree) const;
+  [[nodiscard]] std::vector<Camera> view_cameras() const;
   /// Renders a neighbour of `view` and adds the multi-view terms to the loss and map gradients.
   [[nodiscard]] Result<void> multiview_terms(const TrainView& view, const splat::RenderOptions& ro,
                                              IterationStats& st, bool& nb_backward);
