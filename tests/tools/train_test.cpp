@@ -101,6 +101,29 @@ GaussianSet train_for(Setup s, const train::TrainOptions& o, double* first_psnr 
   return t.model();
 }
 
+/// A converged-looking surface (3000 opaque flat Gaussians on the GT mesh, large enough to
+/// dominate 64×48 pixels) plus, last, a small opaque Gaussian 0.25 units in front of view 0: a
+/// floater that fewer views see than see most of the surface.
+GaussianSet surface_with_floater(const Setup& setup) {
+  const RunDir run(small_run());
+  splat::SurfaceGaussianOptions so;
+  so.count = 3000;
+  so.min_opacity = 0.9f;
+  GaussianSet model =
+      splat::sample_surface_gaussians(read_mesh_ply(run.scene().gt_mesh_ply()).value(), so).value();
+  const std::size_t f = model.size();
+  model.resize(f + 1);
+  const Camera& cam = setup.views[0].camera;
+  const Vec3 p = cam.center_in_world() + 0.25 * cam.view_dir_in_world();
+  for (int a = 0; a < 3; ++a) {
+    model.means[3 * f + static_cast<std::size_t>(a)] = static_cast<float>(p[a]);
+    model.log_scales[3 * f + static_cast<std::size_t>(a)] = std::log(0.005f);
+  }
+  model.quats[4 * f] = 1;
+  model.opacity_logits[f] = 6;  // opacity 0.9975
+  return model;
+}
+
 }  // namespace
 
 TEST_CASE("train/trainer: it learns the sample scene and densifies") {
@@ -229,24 +252,8 @@ TEST_CASE(
     "train/trainer: MV-Prune counts views per Gaussian; retain drops a near-camera floater, reset "
     "lowers the well-seen ones") {
   auto setup = make_setup();
-  // A converged-looking surface (opaque flat Gaussians on the GT mesh, large enough to dominate
-  // 64×48 pixels) plus a small opaque Gaussian 0.25 units in front of view 0.
-  const RunDir run(small_run());
-  splat::SurfaceGaussianOptions so;
-  so.count = 3000;
-  so.min_opacity = 0.9f;
-  GaussianSet model =
-      splat::sample_surface_gaussians(read_mesh_ply(run.scene().gt_mesh_ply()).value(), so).value();
-  const std::size_t f = model.size();
-  model.resize(f + 1);
-  const Camera& cam = setup.views[0].camera;
-  const Vec3 p = cam.center_in_world() + 0.25 * cam.view_dir_in_world();
-  for (int a = 0; a < 3; ++a) {
-    model.means[3 * f + static_cast<std::size_t>(a)] = static_cast<float>(p[a]);
-    model.log_scales[3 * f + static_cast<std::size_t>(a)] = std::log(0.005f);
-  }
-  model.quats[4 * f] = 1;
-  model.opacity_logits[f] = 6;  // opacity 0.9975
+  const GaussianSet model = surface_with_floater(setup);
+  const std::size_t f = model.size() - 1;
   auto o = quick_options(1);
   o.mv_prune_from = 1;
   o.mv_prune_every = 1;
@@ -291,24 +298,8 @@ TEST_CASE(
 
 TEST_CASE("train/trainer: the observation trim removes the Gaussians too few views see") {
   auto setup = make_setup();
-  // Opaque surface Gaussians on the GT mesh, plus one small opaque Gaussian 0.25 units in front
-  // of view 0 (a floater: fewer views see it than see most of the surface).
-  const RunDir run(small_run());
-  splat::SurfaceGaussianOptions so;
-  so.count = 3000;
-  so.min_opacity = 0.9f;
-  GaussianSet model =
-      splat::sample_surface_gaussians(read_mesh_ply(run.scene().gt_mesh_ply()).value(), so).value();
-  const std::size_t f = model.size();
-  model.resize(f + 1);
-  const Camera& cam = setup.views[0].camera;
-  const Vec3 p = cam.center_in_world() + 0.25 * cam.view_dir_in_world();
-  for (int a = 0; a < 3; ++a) {
-    model.means[3 * f + static_cast<std::size_t>(a)] = static_cast<float>(p[a]);
-    model.log_scales[3 * f + static_cast<std::size_t>(a)] = std::log(0.005f);
-  }
-  model.quats[4 * f] = 1;
-  model.opacity_logits[f] = 6;
+  const GaussianSet model = surface_with_floater(setup);
+  const std::size_t f = model.size() - 1;
   std::vector<Camera> cams;
   for (const auto& v : setup.views) cams.push_back(v.camera);
   auto raster = splat::make_rasterizer(splat::Backend::kCpu).value();

@@ -202,8 +202,9 @@ struct ResidualMaskOptions {
 /// dark surroundings has no Mask_mv seed (no rendered surface for the features to disagree on),
 /// and the supported render does not show it; the static scene is shown, so only large strong
 /// residuals remain. Merged into Mask_sam. An extension of the paper's masks: on DTU scan24 at
-/// r = 1.0 it raises Mask_sam recall from 0.907 to 0.978 (IoU 0.888 → 0.946); at r = 0.3 its false
-/// positives cost 1.1 dB of 7k test PSNR (README). With enabled = false the mask is empty.
+/// r = 1.0 it raises Mask_sam IoU from 0.888 to 0.948, at r = 0.3 from 0.916 to 0.936. With a
+/// 0.5 % area floor its false positives (static table edges few views see) cost 1.5 dB of 7k
+/// test PSNR at r = 0.3; the 2 % floor drops them (README). With enabled = false the mask is empty.
 /// Sizes must match (both RGB). Errors: kInvalidArgument.
 [[nodiscard]] Result<ImageU8> residual_mask(const ImageF& photo, const ImageF& supported_rgb,
                                             const ResidualMaskOptions& options = {});
