@@ -21,6 +21,12 @@ foreach(dir ${modules})
     MVGSR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     MVGSR_BINARY_DIR="${PROJECT_BINARY_DIR}"
     MVGSR_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+  if(module STREQUAL "splat")
+    # simd_test.cpp compares the build's implementation of src/simd16.h with the portable one,
+    # built with the library's floating-point flags.
+    target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR}/libs/splat/src)
+    target_compile_options(${target} PRIVATE -ffp-contract=off)
+  endif()
   if(module STREQUAL "view")
     # The viewer's renderer needs OpenGL: these tests run through surfaceless EGL (label gl).
     target_link_libraries(${target} PRIVATE mvgsr::view)

@@ -1,12 +1,15 @@
 #pragma once
 // 16-lane float vectors for the blend kernels: one lane per pixel of a 16-pixel tile row.
 //
-// Two implementations of the same small vocabulary: AVX-512 intrinsics when the build targets it
-// (__AVX512F__), otherwise plain 16-element arrays whose element loops GCC/Clang vectorise for
-// whatever ISA the build targets (AVX2, SSE2, NEON). Written by hand rather than with xsimd
-// because the kernels need exactly 16 lanes on every ISA (one tile row), AVX-512 write-masks for
-// the per-pixel state, and a cheap exp2; the operation set is tiny. Both paths compute the same
-// formulas; they may differ in the last bits (FMA vs separate multiply-add), never in decisions
+// Three implementations of the same small vocabulary, each in its own inline namespace (so a test
+// can build two of them into one binary and compare them): AVX-512 intrinsics when the build
+// targets it (__AVX512F__); AVX2 + FMA intrinsics, a vector as two 8-lane halves, when it targets
+// x86-64-v3 (__AVX2__, __FMA__); otherwise plain 16-element arrays whose element loops the
+// compiler vectorises for whatever ISA the build targets (SSE2, NEON). MVGSR_SIMD_PORTABLE forces
+// the portable one. Written by hand rather than with xsimd because the kernels need exactly 16
+// lanes on every ISA (one tile row), AVX-512 write-masks for the per-pixel state, and a cheap
+// exp2; the operation set is tiny. All paths compute the same formulas; they may differ in the
+// last bits (FMA vs separate multiply-add, the order of a horizontal sum), never in decisions
 // that matter across a forward/backward pair, because forward and backward use the same functions.
 //
 // Conventions: fmadd(a, b, c) = a·b + c, fnmadd(a, b, c) = c − a·b. Masks select lanes; masked
@@ -18,7 +21,8 @@
 #include <cstring>
 #include <utility>
 
-#if defined(__AVX512F__)
+#if (defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))) && \
+    !defined(MVGSR_SIMD_PORTABLE)
 #include <immintrin.h>
 #elif defined(__SSE__)
 #include <xmmintrin.h>
@@ -36,7 +40,9 @@ inline constexpr float kExp2C3 = 5.550733770e-02f;
 inline constexpr float kExp2C4 = 9.671520395e-03f;
 inline constexpr float kExp2C5 = 1.326474610e-03f;
 
-#if defined(__AVX512F__)
+#if defined(__AVX512F__) && !defined(MVGSR_SIMD_PORTABLE)
+
+inline namespace avx512 {
 
 inline constexpr const char* kIsa = "avx512";
 
@@ -360,7 +366,360 @@ inline int compress_indices(const std::uint16_t* masks, int n, int shift, unsign
   return count;
 }
 
+}  // namespace avx512
+
+#elif defined(__AVX2__) && defined(__FMA__) && !defined(MVGSR_SIMD_PORTABLE)
+
+// AVX2 + FMA (x86-64-v3: Intel Haswell and later, AMD Zen 1–3): one 16-lane vector is two 8-lane
+// halves, a mask is two all-ones/zero lane vectors (what AVX2 compares return). Without this path
+// such CPUs ran the portable loops, which GCC 12 vectorises poorly (masks as int arrays, selects
+// lane by lane): 10× slower forward on a Zen 3 (`mvgsr-bench train`, README).
+inline namespace avx2 {
+
+inline constexpr const char* kIsa = "avx2";
+
+struct F {
+  __m256 lo, hi;
+};
+struct M {
+  __m256 lo, hi;
+};
+
+inline F set1(float x) {
+  const __m256 v = _mm256_set1_ps(x);
+  return {v, v};
+}
+inline F zero() {
+  return {_mm256_setzero_ps(), _mm256_setzero_ps()};
+}
+inline F load(const float* p) {
+  return {_mm256_loadu_ps(p), _mm256_loadu_ps(p + 8)};
+}
+inline void store(float* p, F a) {
+  _mm256_storeu_ps(p, a.lo);
+  _mm256_storeu_ps(p + 8, a.hi);
+}
+inline F iota() {
+  return {_mm256_set_ps(7, 6, 5, 4, 3, 2, 1, 0), _mm256_set_ps(15, 14, 13, 12, 11, 10, 9, 8)};
+}
+inline F operator+(F a, F b) {
+  return {_mm256_add_ps(a.lo, b.lo), _mm256_add_ps(a.hi, b.hi)};
+}
+inline F operator-(F a, F b) {
+  return {_mm256_sub_ps(a.lo, b.lo), _mm256_sub_ps(a.hi, b.hi)};
+}
+inline F operator*(F a, F b) {
+  return {_mm256_mul_ps(a.lo, b.lo), _mm256_mul_ps(a.hi, b.hi)};
+}
+inline F operator/(F a, F b) {
+  return {_mm256_div_ps(a.lo, b.lo), _mm256_div_ps(a.hi, b.hi)};
+}
+inline F fmadd(F a, F b, F c) {
+  return {_mm256_fmadd_ps(a.lo, b.lo, c.lo), _mm256_fmadd_ps(a.hi, b.hi, c.hi)};
+}
+inline F fnmadd(F a, F b, F c) {
+  return {_mm256_fnmadd_ps(a.lo, b.lo, c.lo), _mm256_fnmadd_ps(a.hi, b.hi, c.hi)};
+}
+inline F min(F a, F b) {
+  return {_mm256_min_ps(a.lo, b.lo), _mm256_min_ps(a.hi, b.hi)};
+}
+inline F max(F a, F b) {
+  return {_mm256_max_ps(a.lo, b.lo), _mm256_max_ps(a.hi, b.hi)};
+}
+inline F abs(F a) {
+  const __m256 sign = _mm256_set1_ps(-0.0f);
+  return {_mm256_andnot_ps(sign, a.lo), _mm256_andnot_ps(sign, a.hi)};
+}
+
+inline M all_lanes() {
+  const __m256 ones = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+  return {ones, ones};
+}
+inline M first_lanes(int n) {
+  const __m256i k = _mm256_set1_epi32(n);
+  return {
+      _mm256_castsi256_ps(_mm256_cmpgt_epi32(k, _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0))),
+      _mm256_castsi256_ps(_mm256_cmpgt_epi32(k, _mm256_set_epi32(15, 14, 13, 12, 11, 10, 9, 8)))};
+}
+template <int kPredicate>
+inline M compare(F a, F b) {
+  return {_mm256_cmp_ps(a.lo, b.lo, kPredicate), _mm256_cmp_ps(a.hi, b.hi, kPredicate)};
+}
+inline M mask_and(M a, M b) {
+  return {_mm256_and_ps(a.lo, b.lo), _mm256_and_ps(a.hi, b.hi)};
+}
+inline M mask_andnot(M a, M b) {  // a AND NOT b
+  return {_mm256_andnot_ps(b.lo, a.lo), _mm256_andnot_ps(b.hi, a.hi)};
+}
+inline M cmp_ge(F a, F b) {
+  return compare<_CMP_GE_OQ>(a, b);
+}
+inline M cmp_ge(M k, F a, F b) {
+  return mask_and(k, compare<_CMP_GE_OQ>(a, b));
+}
+inline M cmp_gt(M k, F a, F b) {
+  return mask_and(k, compare<_CMP_GT_OQ>(a, b));
+}
+inline M cmp_lt(M k, F a, F b) {
+  return mask_and(k, compare<_CMP_LT_OQ>(a, b));
+}
+inline std::uint32_t mask_bits(M k) {
+  return static_cast<std::uint32_t>(_mm256_movemask_ps(k.lo)) |
+         (static_cast<std::uint32_t>(_mm256_movemask_ps(k.hi)) << 8);
+}
+inline bool none(M k) {
+  return _mm256_testz_ps(k.lo, k.lo) && _mm256_testz_ps(k.hi, k.hi);
+}
+inline int popcount(M k) {
+  return __builtin_popcount(mask_bits(k));
+}
+
+inline F select(M k, F if_true, F if_false) {
+  return {_mm256_blendv_ps(if_false.lo, if_true.lo, k.lo),
+          _mm256_blendv_ps(if_false.hi, if_true.hi, k.hi)};
+}
+inline F zero_unless(M k, F a) {
+  return {_mm256_and_ps(k.lo, a.lo), _mm256_and_ps(k.hi, a.hi)};
+}
+
+namespace half {
+// 2^x for one half, x clamped to [−126, 127] (so every lane's exponent bits are valid).
+inline __m256 exp2_half(__m256 x) {
+  x = _mm256_min_ps(_mm256_max_ps(x, _mm256_set1_ps(-126.0f)), _mm256_set1_ps(127.0f));
+  const __m256 n = _mm256_round_ps(x, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  const __m256 r = _mm256_sub_ps(x, n);
+  __m256 p = _mm256_fmadd_ps(_mm256_set1_ps(kExp2C5), r, _mm256_set1_ps(kExp2C4));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(kExp2C3));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(kExp2C2));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(kExp2C1));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f));
+  const __m256i bits =
+      _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)), 23);
+  return _mm256_mul_ps(p, _mm256_castsi256_ps(bits));
+}
+// Sum of the 8 lanes of a in a fixed order: l + (l+4), then + (l+2), then + (l+1).
+inline float hsum(__m256 a) {
+  __m128 s = _mm_add_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps(a, 1));  // l + (l+4)
+  s = _mm_add_ps(s, _mm_movehl_ps(s, s));                                         // + (l+2)
+  s = _mm_add_ss(s, _mm_shuffle_ps(s, s, 1));                                     // + (l+1)
+  return _mm_cvtss_f32(s);
+}
+inline float hmax(__m256 a) {
+  __m128 s = _mm_max_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps(a, 1));
+  s = _mm_max_ps(s, _mm_movehl_ps(s, s));
+  s = _mm_max_ss(s, _mm_shuffle_ps(s, s, 1));
+  return _mm_cvtss_f32(s);
+}
+// In-place transpose of the 8×8 block r[0..7].
+inline void transpose8(__m256 (&r)[8]) {
+  __m256 t[8], u[8];
+  for (int i = 0; i < 4; ++i) {
+    t[2 * i] = _mm256_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm256_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+  for (int i = 0; i < 2; ++i) {
+    u[4 * i] = _mm256_shuffle_ps(t[4 * i], t[4 * i + 2], 0x44);
+    u[4 * i + 1] = _mm256_shuffle_ps(t[4 * i], t[4 * i + 2], 0xEE);
+    u[4 * i + 2] = _mm256_shuffle_ps(t[4 * i + 1], t[4 * i + 3], 0x44);
+    u[4 * i + 3] = _mm256_shuffle_ps(t[4 * i + 1], t[4 * i + 3], 0xEE);
+  }
+  for (int i = 0; i < 4; ++i) {
+    r[i] = _mm256_permute2f128_ps(u[i], u[4 + i], 0x20);
+    r[4 + i] = _mm256_permute2f128_ps(u[i], u[4 + i], 0x31);
+  }
+}
+}  // namespace half
+
+/// 2^x in the lanes of k (x ≥ −126 there), 0 elsewhere.
+inline F exp2_masked(M k, F x) {
+  return zero_unless(k, {half::exp2_half(x.lo), half::exp2_half(x.hi)});
+}
+
+// Same pairwise order as the portable path: l + (l+8), then + (l+4), + (l+2), + (l+1).
+inline float reduce_add(F a) {
+  return half::hsum(_mm256_add_ps(a.lo, a.hi));
+}
+inline float reduce_max(F a) {
+  return half::hmax(_mm256_max_ps(a.lo, a.hi));
+}
+
+/// out[j] = Σ_lanes v[j] for j in 0..15: halves added, then an 8×8 transpose per 8 vectors and
+/// a vertical sum.
+inline void transpose_sum(const F (&v)[16], float* out) {
+  for (int g = 0; g < 2; ++g) {
+    __m256 r[8];
+    for (int j = 0; j < 8; ++j) r[j] = _mm256_add_ps(v[8 * g + j].lo, v[8 * g + j].hi);
+    half::transpose8(r);
+    const __m256 s =
+        _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(r[0], r[4]), _mm256_add_ps(r[2], r[6])),
+                      _mm256_add_ps(_mm256_add_ps(r[1], r[5]), _mm256_add_ps(r[3], r[7])));
+    _mm256_storeu_ps(out + 8 * g, s);
+  }
+}
+
+// --- Additions for the per-Gaussian batch code (16 Gaussians per vector). ---
+inline F operator-(F a) {
+  const __m256 sign = _mm256_set1_ps(-0.0f);
+  return {_mm256_xor_ps(a.lo, sign), _mm256_xor_ps(a.hi, sign)};
+}
+inline F sqrt(F a) {
+  return {_mm256_sqrt_ps(a.lo), _mm256_sqrt_ps(a.hi)};
+}
+inline F ceil(F a) {
+  return {_mm256_ceil_ps(a.lo), _mm256_ceil_ps(a.hi)};
+}
+inline F floor(F a) {
+  return {_mm256_floor_ps(a.lo), _mm256_floor_ps(a.hi)};
+}
+inline M cmp_gt(F a, F b) {
+  return compare<_CMP_GT_OQ>(a, b);
+}
+inline M cmp_lt(F a, F b) {
+  return compare<_CMP_LT_OQ>(a, b);
+}
+inline M cmp_le(F a, F b) {
+  return compare<_CMP_LE_OQ>(a, b);
+}
+inline M cmp_le(M k, F a, F b) {
+  return mask_and(k, compare<_CMP_LE_OQ>(a, b));
+}
+/// Lanes that are finite (not NaN or ±inf).
+inline M finite(F a) {
+  return compare<_CMP_LE_OQ>(abs(a), set1(3.4028235e38f));
+}
+inline M mask_or(M a, M b) {
+  return {_mm256_or_ps(a.lo, b.lo), _mm256_or_ps(a.hi, b.hi)};
+}
+inline M mask_not(M a) {
+  const M ones = all_lanes();
+  return {_mm256_xor_ps(a.lo, ones.lo), _mm256_xor_ps(a.hi, ones.hi)};
+}
+inline bool lane_set(M k, int l) {
+  return (mask_bits(k) >> l) & 1u;
+}
+/// Non-temporal store of a full, 64-byte aligned line (no read for ownership).
+inline void stream(float* p, F a) {
+  _mm256_stream_ps(p, a.lo);
+  _mm256_stream_ps(p + 8, a.hi);
+}
+/// Orders earlier non-temporal stores before later stores (other threads read them next).
+inline void stream_fence() {
+  _mm_sfence();
+}
+inline M mask_from_bits(std::uint32_t bits) {
+  const __m256i b = _mm256_set1_epi32(static_cast<int>(bits));
+  const __m256i lo = _mm256_set_epi32(128, 64, 32, 16, 8, 4, 2, 1);
+  const __m256i hi = _mm256_slli_epi32(lo, 8);
+  return {_mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(b, lo), lo)),
+          _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(b, hi), hi))};
+}
+inline F load_first(const float* p, int n) {
+  const M k = first_lanes(n);  // masked-off lanes are not read (no fault past the end)
+  return {_mm256_maskload_ps(p, _mm256_castps_si256(k.lo)),
+          _mm256_maskload_ps(p + 8, _mm256_castps_si256(k.hi))};
+}
+inline void store_first(float* p, F a, int n) {
+  const M k = first_lanes(n);
+  _mm256_maskstore_ps(p, _mm256_castps_si256(k.lo), a.lo);
+  _mm256_maskstore_ps(p + 8, _mm256_castps_si256(k.hi), a.hi);
+}
+inline float lane(F a, int l) {
+  alignas(32) float t[16];
+  store(t, a);
+  return t[l];
+}
+
+/// e^x for x in about [−87, 88] (2^(x·log2 e) by exp2_masked).
+inline F exp(F x) {
+  const F y = min(max(x * set1(1.4426950408889634f), set1(-126.0f)), set1(126.0f));
+  return exp2_masked(all_lanes(), y);
+}
+
+/// In-place 16×16 transpose: m[j] lane l ↔ m[l] lane j, as four 8×8 blocks.
+inline void transpose16(F (&m)[16]) {
+  __m256 a[8], b[8], c[8], d[8];  // rows 0–7 lo / hi, rows 8–15 lo / hi
+  for (int i = 0; i < 8; ++i) {
+    a[i] = m[i].lo;
+    b[i] = m[i].hi;
+    c[i] = m[8 + i].lo;
+    d[i] = m[8 + i].hi;
+  }
+  half::transpose8(a);
+  half::transpose8(b);
+  half::transpose8(c);
+  half::transpose8(d);
+  for (int i = 0; i < 8; ++i) {
+    m[i] = {a[i], c[i]};
+    m[8 + i] = {b[i], d[i]};
+  }
+}
+
+/// De-interleaves `count` (≤ 16) consecutive xyz triples at p into x, y, z (zero past count).
+inline void load_stride3(const float* p, int count, F& x, F& y, F& z) {
+  alignas(32) float t[3][16] = {};
+  for (int l = 0; l < count; ++l)
+    for (int k = 0; k < 3; ++k) t[k][l] = p[3 * l + k];
+  x = load(t[0]);
+  y = load(t[1]);
+  z = load(t[2]);
+}
+
+/// De-interleaves `count` (≤ 16) consecutive quadruples at p (zero past count).
+inline void load_stride4(const float* p, int count, F& w, F& x, F& y, F& z) {
+  alignas(32) float t[4][16] = {};
+  for (int l = 0; l < count; ++l)
+    for (int k = 0; k < 4; ++k) t[k][l] = p[4 * l + k];
+  w = load(t[0]);
+  x = load(t[1]);
+  y = load(t[2]);
+  z = load(t[3]);
+}
+
+/// log2(x) for positive normal x (relative error ~1e-7); the method of the AVX-512 form, with the
+/// exponent and mantissa taken from the bits.
+inline F log2(F x) {
+  const auto one = [](__m256 v) {
+    const __m256i bits = _mm256_castps_si256(v);
+    __m256 e = _mm256_sub_ps(
+        _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32(bits, 23), _mm256_set1_epi32(255))),
+        _mm256_set1_ps(127.0f));
+    __m256 m = _mm256_castsi256_ps(_mm256_or_si256(
+        _mm256_and_si256(bits, _mm256_set1_epi32(0x7FFFFF)), _mm256_set1_epi32(0x3F800000)));
+    const __m256 big = _mm256_cmp_ps(m, _mm256_set1_ps(1.41421356f), _CMP_GT_OQ);
+    m = _mm256_blendv_ps(m, _mm256_mul_ps(m, _mm256_set1_ps(0.5f)), big);
+    e = _mm256_add_ps(e, _mm256_and_ps(big, _mm256_set1_ps(1.0f)));
+    const __m256 f = _mm256_div_ps(_mm256_sub_ps(m, _mm256_set1_ps(1.0f)),
+                                   _mm256_add_ps(m, _mm256_set1_ps(1.0f)));
+    const __m256 f2 = _mm256_mul_ps(f, f);
+    __m256 p = _mm256_fmadd_ps(f2, _mm256_set1_ps(1.0f / 9.0f), _mm256_set1_ps(1.0f / 7.0f));
+    p = _mm256_fmadd_ps(p, f2, _mm256_set1_ps(1.0f / 5.0f));
+    p = _mm256_fmadd_ps(p, f2, _mm256_set1_ps(1.0f / 3.0f));
+    p = _mm256_fmadd_ps(p, f2, _mm256_set1_ps(1.0f));
+    const __m256 ln_m = _mm256_mul_ps(_mm256_mul_ps(f, p), _mm256_set1_ps(2.0f));
+    return _mm256_fmadd_ps(ln_m, _mm256_set1_ps(1.4426950408889634f), e);
+  };
+  return {one(x.lo), one(x.hi)};
+}
+
+/// Writes the indices i < n with any bit of (bits << shift) set in masks[i] to out, in order,
+/// and returns their count; out must have room for n + 16. Branch-free: every index is stored,
+/// the count advances only past the selected ones.
+inline int compress_indices(const std::uint16_t* masks, int n, int shift, unsigned bits,
+                            std::uint32_t* out) {
+  int count = 0;
+  const unsigned b = (bits << shift) & 0xFFFFu;
+  for (int i = 0; i < n; ++i) {
+    out[count] = static_cast<std::uint32_t>(i);
+    count += (masks[i] & b) != 0;
+  }
+  return count;
+}
+
+}  // namespace avx2
+
 #else  // portable
+
+inline namespace portable {
 
 inline constexpr const char* kIsa = "portable";
 
@@ -680,6 +1039,8 @@ inline int compress_indices(const std::uint16_t* masks, int n, int shift, unsign
     if (masks[i] & b) out[count++] = static_cast<std::uint32_t>(i);
   return count;
 }
+
+}  // namespace portable
 
 #endif
 

@@ -13,10 +13,11 @@
 /// rule (recomputing the forward projection with the same code, so every clamp/axis/flip decision
 /// is identical).
 ///
-/// SIMD: hand-written 16-lane vectors (src/simd16.h) with two implementations — AVX-512
-/// intrinsics when the build targets AVX-512F, otherwise plain 16-element loops that the compiler
-/// vectorises for the target ISA (AVX2, SSE2, NEON). Both pass the same tests; they may differ in
-/// the last bits (fused vs separate multiply-add).
+/// SIMD: hand-written 16-lane vectors (src/simd16.h) with three implementations — AVX-512
+/// intrinsics when the build targets AVX-512F, AVX2 + FMA intrinsics (two 8-lane halves) when it
+/// targets x86-64-v3, otherwise plain 16-element loops that the compiler vectorises for the target
+/// ISA (SSE2, NEON). All pass the same tests; they may differ in the last bits (fused vs separate
+/// multiply-add).
 ///
 /// Determinism: every tile writes only its own pixels and its own (tile, Gaussian) slots;
 /// per-Gaussian sums then add a Gaussian's slots in a fixed order (its tiles in row-major order),
