@@ -71,6 +71,8 @@ int main(int argc, char** argv) {
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     if (train->parsed()) {
       const auto rows = MVGSR_TRY(run_train_bench(to));
+      // The figures depend on the SIMD form the build chose (README: CPUs without AVX-512).
+      log::info("blend kernel {}", splat::CpuRasterizer::kernel_isa());
       std::printf("%s", format_train_bench(rows).c_str());
       return ok();
     }
