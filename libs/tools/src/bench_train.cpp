@@ -78,6 +78,10 @@ std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
         r.target_ms > 0 ? std::to_string(static_cast<int>(r.target_ms)).c_str() : "-");
     out += line;
   }
+  if (std::any_of(rows.begin(), rows.end(), [](const auto& r) { return r.opensplat_ms > 0; }))
+    out +=
+        "\nOpenSplat --cpu figures: measured on the 2-core AVX-512 development machine of issue 4; "
+        "on another CPU the speed-up column compares across machines.\n";
   return out;
 }
 
