@@ -12,8 +12,9 @@ namespace mvgsr::splat::test {
 
 struct SimdProbe {
   std::string isa;
-  std::vector<float> exact;   // results every implementation must reproduce bit for bit
-  std::vector<float> approx;  // FMA, polynomial and horizontal-sum results (last bits may differ)
+  std::vector<float> exact;         // results every implementation must reproduce bit for bit
+  std::vector<float> approx;        // FMA and polynomial results (last bits may differ)
+  std::vector<float> sums;          // horizontal sums (the summation order may differ)
   std::vector<std::uint32_t> bits;  // masks and index lists
 };
 

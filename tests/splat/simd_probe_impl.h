@@ -79,14 +79,14 @@ SimdProbe run_simd_probe(std::span<const float> in) {
   put(p.approx, exp2_masked(all_lanes(), max(e, set1(-126.0f))));
   put(p.approx, exp(a * set1(8.0f)));
   put(p.approx, log2(pos));
-  p.approx.push_back(reduce_add(a));
+  p.sums.push_back(reduce_add(a));
   p.exact.push_back(reduce_max(a));
   {
     F v[16];
     for (int j = 0; j < 16; ++j) v[j] = load(x + 112 + 16 * j);
     float sums[16];
     transpose_sum(v, sums);
-    p.approx.insert(p.approx.end(), sums, sums + 16);
+    p.sums.insert(p.sums.end(), sums, sums + 16);
     transpose16(v);
     for (const F& r : v) put(p.exact, r);
   }

@@ -59,13 +59,16 @@ TEST_CASE("splat/simd: the build's 16-lane vectors agree with the portable ones,
       }
     for (std::size_t i = 0; i < native.approx.size(); ++i) {
       const float n = native.approx[i], q = portable.approx[i];
-      const float tol = 2e-6f * std::max(std::abs(n), std::abs(q)) + 1e-30f;
-      // Sums of terms of mixed sign cancel: bound by the terms' size too (inputs are in ±4).
-      const float sum_tol = 1e-5f;
-      if (!(std::abs(n - q) <= std::max(tol, i >= native.approx.size() - 17 ? sum_tol : 0.0f))) {
+      if (!(std::abs(n - q) <= 2e-6f * std::max(std::abs(n), std::abs(q)) + 1e-30f)) {
         if (++approx_bad <= 5) MESSAGE("approx #", i, ": ", n, " vs ", q);
       }
     }
+    // Sums of 16 terms in ±4 of mixed sign cancel: bounded by the terms' size, not the result's.
+    REQUIRE(native.sums.size() == portable.sums.size());
+    for (std::size_t i = 0; i < native.sums.size(); ++i)
+      if (!(std::abs(native.sums[i] - portable.sums[i]) <= 1e-5f)) {
+        if (++approx_bad <= 5) MESSAGE("sum #", i, ": ", native.sums[i], " vs ", portable.sums[i]);
+      }
     for (std::size_t i = 0; i < native.bits.size(); ++i)
       if (native.bits[i] != portable.bits[i]) {
         if (++bits_bad <= 5) MESSAGE("bits #", i, ": ", native.bits[i], " vs ", portable.bits[i]);
