@@ -21,6 +21,15 @@ int main(int argc, char** argv) {
                      "Model .ply (default <run>/<model-stage>/point_cloud.ply)");
   images->add_option("--model-stage", io.model_stage, "Stage folder holding point_cloud.ply")
       ->default_val(io.model_stage);
+  std::string image_views = "test";
+  images
+      ->add_option("--views", image_views,
+                   "test | train | all (train/all: eval/images_train.*, eval/images_all.*)")
+      ->check(CLI::IsMember({"train", "test", "all"}))
+      ->default_val(image_views);
+  images->add_option("--reference", io.reference,
+                     "Run dir whose photos are the GT, by view name (the clean import of a "
+                     "robustified scene, to score its training views)");
   images->add_option("-j,--threads", io.threads, "Threads (0: all cores)");
   EvalGeometryOptions go;
   auto* geometry = app.add_subcommand(
@@ -50,7 +59,12 @@ int main(int argc, char** argv) {
                         "Only pixels inside the views' object masks (where they have one)");
   consistency->add_option("-j,--threads", co.threads, "Threads (0: all cores)");
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
-    if (images->parsed()) return run_eval_images(io, ctx).map([](auto&&) {});
+    if (images->parsed()) {
+      io.views = image_views == "train" ? ViewSet::kTrain
+                 : image_views == "all" ? ViewSet::kAll
+                                        : ViewSet::kTest;
+      return run_eval_images(io, ctx).map([](auto&&) {});
+    }
     if (consistency->parsed()) return run_eval_consistency(co, ctx).map([](auto&&) {});
     return run_eval_geometry(go, ctx).map([](auto&&) {});
   });

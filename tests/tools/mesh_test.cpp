@@ -18,6 +18,7 @@
 #include "mvgsr/tools/import.h"
 #include "mvgsr/tools/mesh_tool.h"
 #include "mvgsr/tools/render_eval.h"
+#include "mvgsr/tools/robustify.h"
 #include "test_util.h"
 
 using namespace mvgsr;
@@ -193,6 +194,69 @@ TEST_CASE("tools/eval: depth and normal errors against the GT maps of a syntheti
   CHECK(std::isfinite(*t.mean_psnr_object));
   CHECK(j.contains("mean_psnr_object"));
   CHECK(j["views"][0].contains("psnr_object"));
+}
+
+TEST_CASE("tools/eval: training views, and a robustified scene scored against its clean photos") {
+  const fs::path run = ideal_run();
+  tools::EvalImagesOptions o{.run_dir = run, .model_stage = "ideal", .threads = 2};
+  const auto test_views = tools::run_eval_images(o, kQuiet).value();
+  o.views = tools::ViewSet::kTrain;
+  const auto train_views = tools::run_eval_images(o, kQuiet).value();
+  o.views = tools::ViewSet::kAll;
+  const auto all_views = tools::run_eval_images(o, kQuiet).value();
+  REQUIRE(!test_views.views.empty());
+  REQUIRE(!train_views.views.empty());
+  CHECK(all_views.views.size() == test_views.views.size() + train_views.views.size());
+  // The test views' files are not overwritten by the other sets.
+  const Json jt = Json::parse(read_text(run / "eval" / "images.json"));
+  CHECK(jt["views_set"] == "test");
+  CHECK(jt["views"].size() == test_views.views.size());
+  CHECK(Json::parse(read_text(run / "eval" / "images_train.json"))["views"].size() ==
+        train_views.views.size());
+  CHECK(fs::exists(run / "eval" / "images_all.csv"));
+
+  // A robustified copy: its training photos hold distractors, so scoring them needs the clean
+  // originals; against those (--reference) the scores are the clean run's, to the bit.
+  const fs::path robust = run.parent_path() / "robust";
+  tools::RobustifyOptions ro;
+  ro.input_run = run;
+  ro.output_run = robust;
+  ro.rate = 1.0;
+  ro.seed = 3;
+  REQUIRE(tools::run_robustify(ro, kQuiet));
+  fs::create_directories(robust / "ideal");
+  fs::copy_file(run / "ideal" / "point_cloud.ply", robust / "ideal" / "point_cloud.ply",
+                fs::copy_options::overwrite_existing);
+  tools::EvalImagesOptions r{.run_dir = robust, .model_stage = "ideal", .threads = 2};
+  r.views = tools::ViewSet::kTrain;
+  const auto refused = tools::run_eval_images(r, kQuiet);
+  REQUIRE_FALSE(refused);
+  CHECK(refused.error().what().find("distractor_gt") != std::string::npos);
+  CHECK(refused.error().what().find("--reference") != std::string::npos);
+  r.reference = run;
+  const auto against_clean = tools::run_eval_images(r, kQuiet).value();
+  REQUIRE(against_clean.views.size() == train_views.views.size());
+  for (std::size_t i = 0; i < train_views.views.size(); ++i) {
+    CHECK(against_clean.views[i].name == train_views.views[i].name);
+    CHECK(against_clean.views[i].psnr == train_views.views[i].psnr);
+    CHECK(against_clean.views[i].ssim == train_views.views[i].ssim);
+  }
+  // Its test views are clean: against its own photos they score as in the clean run.
+  r.reference.clear();
+  r.views = tools::ViewSet::kTest;
+  CHECK(tools::run_eval_images(r, kQuiet).value().mean_psnr == test_views.mean_psnr);
+  // A reference without the run's views is refused, naming it.
+  const fs::path other = run.parent_path() / "other";
+  tools::ImportOptions io;
+  io.input = test::source_dir() / "data" / "sample";
+  io.run_dir = other;
+  io.downscale = 4;
+  REQUIRE(tools::run_import(io, kQuiet));
+  r.reference = other;
+  r.views = tools::ViewSet::kTrain;
+  const auto mismatch = tools::run_eval_images(r, kQuiet);
+  REQUIRE_FALSE(mismatch);
+  CHECK(mismatch.error().what().find("image size") != std::string::npos);
 }
 
 TEST_CASE(

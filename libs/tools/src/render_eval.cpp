@@ -190,10 +190,53 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
   const RunDir run(o.run_dir);
   const Scene scene = MVGSR_TRY(load_scene(run));
   const GaussianSet model = MVGSR_TRY(load_model(run, o.model, o.model_stage));
-  const auto test = scene.indices(Split::kTest);
+  if (o.views == ViewSet::kOrbit)
+    return fail(ErrorCode::kInvalidArgument, "mvgsr-eval images: orbit frames have no photos");
+  const char* set = o.views == ViewSet::kAll     ? "all"
+                    : o.views == ViewSet::kTrain ? "train"
+                                                 : "test";
+  std::vector<ViewIdx> test;
+  if (o.views != ViewSet::kTest) test = scene.indices(Split::kTrain);
+  if (o.views != ViewSet::kTrain) {
+    const auto t = scene.indices(Split::kTest);
+    test.insert(test.end(), t.begin(), t.end());
+    std::sort(test.begin(), test.end(), [](ViewIdx a, ViewIdx b) { return a.value() < b.value(); });
+  }
   if (test.empty())
     return fail(ErrorCode::kInvalidArgument,
-                run.scene().scene_json().string() + ": the scene has no test views");
+                run.scene().scene_json().string() + ": the scene has no " + set + " views");
+  // Where the GT photos come from: this run's scene, or the reference run's (same view names and
+  // sizes). A robustified scene's training photos hold the injected distractors: scoring them
+  // needs the clean originals.
+  std::optional<RunDir> ref_run;
+  std::map<std::string, const View*> ref_views;
+  std::optional<Scene> ref_scene;
+  if (!o.reference.empty()) {
+    ref_run.emplace(o.reference);
+    ref_scene = MVGSR_TRY(load_scene(*ref_run));
+    for (const auto& v : ref_scene->views) ref_views[v.name] = &v;
+  }
+  const SceneLayout gt_scene = ref_run ? ref_run->scene() : run.scene();
+  for (const auto idx : test) {
+    const View& v = scene.view(idx);
+    if (ref_run) {
+      const auto it = ref_views.find(v.name);
+      if (it == ref_views.end())
+        return fail(ErrorCode::kInconsistent, ref_run->scene().scene_json().string() +
+                                                  ": the reference has no view " + v.name);
+      if (it->second->camera.intrinsics.width != v.camera.intrinsics.width ||
+          it->second->camera.intrinsics.height != v.camera.intrinsics.height)
+        return fail(ErrorCode::kInconsistent, ref_run->scene().scene_json().string() + ": view " +
+                                                  v.name + " has another image size");
+    } else if (v.split == Split::kTrain &&
+               fs::exists(run.scene().mask(MaskKind::kDistractorGt, v.name))) {
+      return fail(ErrorCode::kInvalidArgument,
+                  run.scene().mask(MaskKind::kDistractorGt, v.name).string() + ": training view " +
+                      v.name +
+                      " shows injected distractors; score it against the clean photos with "
+                      "--reference <the clean run dir>");
+    }
+  }
   auto raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
   EvalImagesSummary s;
   splat::ForwardOutput f;
@@ -201,7 +244,7 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
   std::size_t geometry_views = 0, object_views = 0;
   for (const auto idx : test) {
     const View& v = scene.view(idx);
-    const ImageF gt = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
+    const ImageF gt = MVGSR_TRY(read_image(gt_scene.image(v.name))).rgb;
     const fs::path gt_maps = run.scene().gt_maps(v.name);
     const bool has_maps = fs::exists(gt_maps);
     MVGSR_TRY_VOID(raster->forward(
@@ -274,8 +317,11 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
   std::snprintf(mean, sizeof mean, "mean,%.4f,%.5f\n", s.mean_psnr, s.mean_ssim);
   csv += mean;
   const fs::path dir = run.stage_dir("eval");
-  MVGSR_TRY_VOID(write_file_atomic(dir / "images.csv", csv));
+  const std::string stem = o.views == ViewSet::kTest ? "images" : std::string("images_") + set;
+  MVGSR_TRY_VOID(write_file_atomic(dir / (stem + ".csv"), csv));
   Json out{{"model", fs::absolute(model_path(run, o.model, o.model_stage)).string()},
+           {"views_set", set},
+           {"reference", ref_run ? fs::absolute(o.reference).string() : std::string()},
            {"mean_psnr", s.mean_psnr},
            {"mean_ssim", s.mean_ssim},
            {"views", per_view},
@@ -291,9 +337,9 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
     log::info("{}: against the GT maps: mean depth error {:.5f}, normal error {:.2f} deg", ctx.tool,
               *s.mean_depth_abs_error, *s.mean_normal_angle_deg);
   }
-  MVGSR_TRY_VOID(write_json(dir / "images.json", out));
-  log::info("{}: {} test views, mean PSNR {:.2f} dB, SSIM {:.4f} -> {}", ctx.tool, s.views.size(),
-            s.mean_psnr, s.mean_ssim, (dir / "images.csv").string());
+  MVGSR_TRY_VOID(write_json(dir / (stem + ".json"), out));
+  log::info("{}: {} {} views, mean PSNR {:.2f} dB, SSIM {:.4f} -> {}", ctx.tool, s.views.size(),
+            set, s.mean_psnr, s.mean_ssim, (dir / (stem + ".csv")).string());
   return s;
 }
 

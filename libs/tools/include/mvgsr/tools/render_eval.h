@@ -3,7 +3,8 @@
 ///   <run>/<out>/<set>/<name>_rgb.png, _alpha.png, _normal.png (camera-space normal as colour),
 ///   _depth.png (colour-mapped for viewing) and _depth.tiff (planar depth, 32-bit float, lossless).
 /// `mvgsr-eval images`: PSNR and SSIM (scikit-image convention) of the test views against the
-/// scene's images, per view and mean, as eval/images.csv and eval/images.json.
+/// scene's images, per view and mean, as eval/images.csv and eval/images.json (training or all
+/// views: eval/images_train.*, eval/images_all.*).
 /// `mvgsr-eval geometry`: Chamfer / F1 of a mesh against the scene's GT mesh (libs/recon).
 
 #include <filesystem>
@@ -61,6 +62,10 @@ struct EvalImagesOptions {
   std::string model_stage = "train";
   int threads = 0;
   Eigen::Vector3f background = Eigen::Vector3f::Zero();
+  ViewSet views = ViewSet::kTest;  ///< kTrain / kAll score the training views too (not kOrbit)
+  /// Run dir whose photos are the GT, matched by view name; empty = this run's. The clean import
+  /// of a robustified scene scores its training views against their distractor-free originals.
+  std::filesystem::path reference;
 };
 
 /// Scores of one test view. Scenes with GT depth/normal maps (`scene/gt/<name>.npz`, made by
