@@ -87,6 +87,9 @@ int main(int argc, char** argv) {
     const auto s = MVGSR_TRY(run_pipeline(o, ctx));
     std::fputs(format_timings(s).c_str(), stdout);
     std::printf("test PSNR %.2f dB, SSIM %.4f\n", s.test_psnr, s.test_ssim);
+    if (s.train_clean_psnr)
+      std::printf("training views against their clean photos: PSNR %.2f dB, SSIM %.4f\n",
+                  *s.train_clean_psnr, *s.train_clean_ssim);
     if (!s.report.empty()) std::printf("report: %s\n", s.report.string().c_str());
     return ok();
   });

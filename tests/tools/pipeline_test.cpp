@@ -4,6 +4,8 @@
 #include <doctest/doctest.h>
 #include <unistd.h>
 
+#include <cmath>
+
 #include "mvgsr/core/fs.h"
 #include "mvgsr/core/json.h"
 #include "mvgsr/tools/import.h"
@@ -45,6 +47,15 @@ TEST_CASE("tools/pipeline: mvgsr run chains every stage, resumes and reruns what
   for (const char* f : {"coarse/point_cloud.ply", "masks/manifest.json", "train/point_cloud.ply",
                         "mesh/mesh.ply", "eval/images.json", "pipeline.json"})
     CHECK_MESSAGE(fs::exists(dir / "run" / f), f);
+  // The scene was robustified from dir/clean, which still exists: the training views are also
+  // scored against those clean photos.
+  {
+    const Json train =
+        Json::parse(read_file_text(dir / "run" / "eval" / "images_train.json").value());
+    CHECK(train["views_set"] == "train");
+    CHECK(fs::equivalent(fs::path(train["reference"].get<std::string>()), dir / "clean"));
+    CHECK(std::isfinite(train["mean_psnr"].get<double>()));
+  }
   const double coarse_s = stage_record(dir / "run", "coarse").at("seconds").get<double>();
   const auto masks_mtime = fs::last_write_time(dir / "run" / "masks" / "manifest.json");
 

@@ -245,6 +245,15 @@ class Driver {
       char note[160];
       std::snprintf(note, sizeof note, "test PSNR %.2f dB, SSIM %.4f", e.mean_psnr, e.mean_ssim);
       std::string n = note;
+      if (const auto clean = clean_source_run()) {
+        eo.views = ViewSet::kTrain;
+        eo.reference = *clean;
+        const auto c = MVGSR_TRY(run_eval_images(eo, sub("mvgsr-eval")));
+        summary_.train_clean_psnr = c.mean_psnr;
+        summary_.train_clean_ssim = c.mean_ssim;
+        std::snprintf(note, sizeof note, "; training views vs clean photos %.2f dB", c.mean_psnr);
+        n += note;
+      }
       if (std::filesystem::exists(run_.scene().gt_mesh_ply())) {
         EvalGeometryOptions go;
         go.run_dir = o_.run_dir;
@@ -277,6 +286,18 @@ class Driver {
   }
 
  private:
+  /// The run dir a robustified scene (one with injected-distractor masks) was made from: its
+  /// scene manifest's one input, when that still holds a scene.
+  [[nodiscard]] std::optional<std::filesystem::path> clean_source_run() const {
+    if (!std::filesystem::is_directory(run_.scene().masks_dir(MaskKind::kDistractorGt)))
+      return std::nullopt;
+    const auto m = read_manifest(run_, "scene");
+    if (!m || m->inputs.size() != 1) return std::nullopt;
+    const std::filesystem::path scene_dir = m->inputs.front();
+    if (!std::filesystem::exists(scene_dir / "scene.json")) return std::nullopt;
+    return scene_dir.parent_path();
+  }
+
   ToolContext sub(const char* tool) const {
     ToolContext c = ctx_;
     c.tool = tool;

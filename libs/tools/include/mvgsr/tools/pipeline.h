@@ -10,6 +10,7 @@
 /// (`<run>/progress.jsonl`), and a timing table at the end next to the paper's (RTX 4090) times.
 
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -61,6 +62,9 @@ struct PipelineSummary {
   std::vector<StageTiming> stages;
   double seconds = 0;
   double test_psnr = 0, test_ssim = 0;
+  /// A robustified scene whose clean source run still exists: its training views scored against
+  /// the clean photos (what the distractors hid), eval/images_train.*.
+  std::optional<double> train_clean_psnr, train_clean_ssim;
   std::filesystem::path report;  ///< empty when no report was written
 };
 
