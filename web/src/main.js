@@ -122,13 +122,13 @@ class App {
 
     const evalPaths = list
       ? list.filter((p) => /^eval\/[^/]+\.json$/.test(p) && !p.endsWith('/manifest.json'))
-      : await existing(['eval/images.json', 'eval/geometry.json']);
+      : await existing(['eval/images.json', 'eval/images_train.json', 'eval/images_all.json', 'eval/geometry.json']);
     evalPaths.push(...(await existing(formats.run_dir.extra_metrics)));
     const metricEls = [];
     for (const p of evalPaths.sort()) {
       try {
         const j = JSON.parse(await source.text(p));
-        metricEls.push(p === 'eval/images.json' ? imageMetricsTable(j) : genericMetricsTable(p, j));
+        metricEls.push(/^eval\/images(_[a-z]+)?\.json$/.test(p) ? imageMetricsTable(j, p) : genericMetricsTable(p, j));
       } catch (e) {
         this.fail(p, e);
       }

@@ -56,10 +56,13 @@ export function stageTable(manifests) {
   return table;
 }
 
-/// eval/images.json: per-view PSNR/SSIM with the means.
-export function imageMetricsTable(j) {
-  const table = h('table', { class: 'metrics', 'data-file': 'eval/images.json' },
-    h('caption', {}, 'Test views (eval/images.json)'),
+/// eval/images.json (test views), eval/images_train.json, eval/images_all.json: per-view
+/// PSNR/SSIM with the means.
+export function imageMetricsTable(j, path = 'eval/images.json') {
+  const set = j.views_set === 'train' ? 'Training views' : j.views_set === 'all' ? 'All views' : 'Test views';
+  const against = j.reference ? ' against the clean photos of ' + j.reference : '';
+  const table = h('table', { class: 'metrics', 'data-file': path },
+    h('caption', {}, `${set}${against} (${path})`),
     h('thead', {}, h('tr', {}, h('th', {}, 'view'), h('th', {}, 'PSNR (dB)'), h('th', {}, 'SSIM'))));
   const body = h('tbody');
   for (const v of j.views || [])

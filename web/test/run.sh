@@ -21,6 +21,7 @@ q=(--progress none --quiet)
     --densify.from 100 --densify.until 500
 "$BIN/mvgsr-render" "${q[@]}" "$FIX/run" --views test
 "$BIN/mvgsr-eval" "${q[@]}" images "$FIX/run"
+"$BIN/mvgsr-eval" "${q[@]}" images "$FIX/run" --views train --reference "$FIX/clean"
 mkdir -p "$FIX/run/mesh"
 "$BIN/mvgsr-convert" "${q[@]}" "$FIX/run/scene/gt/mesh.ply" "$FIX/run/mesh/mesh.glb"
 "$BIN/mvgsr-convert" "${q[@]}" "$FIX/run/train/point_cloud.ply" "$FIX/model.splat"

@@ -230,6 +230,11 @@ test('report: report.html opens from file:// with splats, mesh, tables, curves a
   for (const st of ['scene', 'train', 'render']) assert.ok(stages.includes(st), `stage ${st} in the table`);
   const views = await page.$$eval('table[data-file="eval/images.json"] tbody tr', (r) => r.length);
   assert.ok(views >= 1, 'per-view metrics');
+  const train = await page.$$eval('table[data-file="eval/images_train.json"]', (t) =>
+    t.map((e) => ({ caption: e.querySelector('caption').textContent, rows: e.querySelectorAll('tbody tr').length })));
+  assert.equal(train.length, 1, 'training-view metrics table');
+  assert.match(train[0].caption, /^Training views against the clean photos of /);
+  assert.ok(train[0].rows > views, `${train[0].rows} training views`);
   // Curves with data.
   const curves = await page.$$eval('#charts figure', (figs) => Object.fromEntries(
     figs.map((f) => [f.dataset.field, Number(f.querySelector('polyline')?.dataset.count || 0)])));
