@@ -34,15 +34,20 @@ const tools::ToolContext kQuiet{.tool = "test", .progress_style = ProgressOption
 
 /// The sample scene imported at 128x96 with an "ideal" model: flat Gaussians sampled on the GT
 /// mesh, as a converged PGSR model would be (once per test process).
+/// Imports data/sample into `run_dir`.
+void import_sample(const fs::path& run_dir, int downscale) {
+  tools::ImportOptions o;
+  o.input = test::source_dir() / "data" / "sample";
+  o.run_dir = run_dir;
+  o.downscale = downscale;
+  REQUIRE(tools::run_import(o, kQuiet));
+}
+
 const fs::path& ideal_run() {
   static const test::ScratchDir scratch("mesh_sample-" + std::to_string(::getpid()));
   static const fs::path dir = [] {
     const fs::path d = scratch.path() / "run";
-    tools::ImportOptions o;
-    o.input = test::source_dir() / "data" / "sample";
-    o.run_dir = d;
-    o.downscale = 2;
-    REQUIRE(tools::run_import(o, kQuiet));
+    import_sample(d, 2);
     const auto gt = read_mesh_ply(RunDir(d).scene().gt_mesh_ply()).value();
     const auto model =
         splat::sample_surface_gaussians(gt, {.count = 60000, .sh_degree = 0, .min_opacity = 0.6f})
@@ -247,11 +252,7 @@ TEST_CASE("tools/eval: training views, and a robustified scene scored against it
   CHECK(tools::run_eval_images(r, kQuiet).value().mean_psnr == test_views.mean_psnr);
   // A reference without the run's views is refused, naming it.
   const fs::path other = run.parent_path() / "other";
-  tools::ImportOptions io;
-  io.input = test::source_dir() / "data" / "sample";
-  io.run_dir = other;
-  io.downscale = 4;
-  REQUIRE(tools::run_import(io, kQuiet));
+  import_sample(other, 4);
   r.reference = other;
   r.views = tools::ViewSet::kTrain;
   const auto mismatch = tools::run_eval_images(r, kQuiet);
