@@ -7,6 +7,7 @@
 #include "mvgsr/core/fs.h"
 #include "mvgsr/core/json.h"
 #include "mvgsr/core/log.h"
+#include "mvgsr/core/memory.h"
 #include "mvgsr/core/run_dir.h"
 #include "mvgsr/tools/render_eval.h"
 #include "mvgsr/tools/report.h"
@@ -230,6 +231,7 @@ class Driver {
     // 6. Test renders and image metrics (cheap: always rerun), geometry when a GT mesh exists.
     {
       const Stopwatch sw;
+      reset_peak_rss();
       RenderToolOptions ro;
       ro.run_dir = o_.run_dir;
       ro.model_stage = t.stage;
@@ -263,22 +265,24 @@ class Driver {
         std::snprintf(note, sizeof note, "; Chamfer %.5f, F1 %.3f", g.chamfer, g.f1);
         n += note;
       }
-      summary_.stages.push_back({"eval", sw.seconds(), false, n});
+      summary_.stages.push_back({"eval", sw.seconds(), false, n, note_peak()});
     }
 
     // 7. Report (optional: a missing web bundle only warns).
     if (o_.report) {
       const Stopwatch sw;
+      reset_peak_rss();
       ReportOptions rep;
       rep.run_dir = o_.run_dir;
       rep.web_dirs = o_.web_dirs;
       auto r = run_report(rep, sub("mvgsr-report"));
       if (r) {
         summary_.report = r->html;
-        summary_.stages.push_back({"report", sw.seconds(), false, r->html.string()});
+        summary_.stages.push_back({"report", sw.seconds(), false, r->html.string(), note_peak()});
       } else {
         log::warn("{}: no report: {}", ctx_.tool, r.error().what());
-        summary_.stages.push_back({"report", sw.seconds(), false, "not written (see warning)"});
+        summary_.stages.push_back(
+            {"report", sw.seconds(), false, "not written (see warning)", note_peak()});
       }
     }
     summary_.seconds = total.seconds();
@@ -296,6 +300,13 @@ class Driver {
     const std::filesystem::path scene_dir = m->inputs.front();
     if (!std::filesystem::exists(scene_dir / "scene.json")) return std::nullopt;
     return scene_dir.parent_path();
+  }
+
+  /// This stage's peak resident memory, folded into the invocation's.
+  std::size_t note_peak() {
+    const std::size_t peak = peak_rss_since_reset_bytes();
+    summary_.peak_rss_bytes = std::max(summary_.peak_rss_bytes, peak);
+    return peak;
   }
 
   ToolContext sub(const char* tool) const {
@@ -322,8 +333,9 @@ class Driver {
     const bool finished = read_manifest(run_, folder).has_value();
     if (finished && record_.contains(name) && record_[name].value("key", "") == key &&
         record_[name].value("finished", false)) {
-      summary_.stages.push_back(
-          {name, record_[name].value("seconds", 0.0), true, record_[name].value("note", "")});
+      summary_.stages.push_back({name, record_[name].value("seconds", 0.0), true,
+                                 record_[name].value("note", ""),
+                                 record_[name].value("peak_rss_bytes", std::size_t{0})});
       log::info("{}: {} is up to date (skipped)", ctx_.tool, name);
       return ok();
     }
@@ -336,17 +348,16 @@ class Driver {
     MVGSR_TRY_VOID(save_record());
     log::info("{}: stage {}", ctx_.tool, name);
     const Stopwatch sw;
+    reset_peak_rss();
     const std::string note = MVGSR_TRY_CTX(body(), "stage " + name);
     const double s = sw.seconds();
+    const std::size_t peak = note_peak();
     const double unix_s =
         std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-    record_[name] = Json{{"key", key},
-                         {"finished", true},
-                         {"seconds", s},
-                         {"note", note},
-                         {"finished_unix", unix_s}};
+    record_[name] = Json{{"key", key},   {"finished", true},       {"seconds", s},
+                         {"note", note}, {"peak_rss_bytes", peak}, {"finished_unix", unix_s}};
     MVGSR_TRY_VOID(save_record());
-    summary_.stages.push_back({name, s, false, note});
+    summary_.stages.push_back({name, s, false, note, peak});
     return ok();
   }
 
@@ -380,15 +391,17 @@ std::string format_timings(const PipelineSummary& s) {
     if (stage == "train") return "2029 s";
     return "";
   };
-  std::string out = "stage        seconds  status    paper (RTX 4090, scan24)  note\n";
+  // Peak memory per stage; the paper gives 4.45 GB for the whole MVGSR run (GPU memory).
+  std::string out = "stage        seconds  peak GB  status    paper (RTX 4090, scan24)  note\n";
   char line[512];
   for (const auto& st : s.stages) {
-    std::snprintf(line, sizeof line, "%-12s %7.1f  %-8s  %-24s  %s\n", st.stage.c_str(), st.seconds,
+    std::snprintf(line, sizeof line, "%-12s %7.1f  %7.2f  %-8s  %-24s  %s\n", st.stage.c_str(),
+                  st.seconds, static_cast<double>(st.peak_rss_bytes) / 1e9,
                   st.skipped ? "skipped" : "ran", paper(st.stage).c_str(), st.note.c_str());
     out += line;
   }
-  std::snprintf(line, sizeof line, "%-12s %7.1f  %-8s  %-24s\n", "total", s.seconds, "",
-                "2394 s (39.9 min)");
+  std::snprintf(line, sizeof line, "%-12s %7.1f  %7.2f  %-8s  %-24s\n", "total", s.seconds,
+                static_cast<double>(s.peak_rss_bytes) / 1e9, "", "2394 s (39.9 min), 4.45 GB");
   out += line;
   return out;
 }

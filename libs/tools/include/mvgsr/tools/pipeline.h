@@ -56,11 +56,15 @@ struct StageTiming {
   double seconds = 0;
   bool skipped = false;  ///< finished earlier with the same key
   std::string note;      ///< a short summary (Gaussians, PSNR, mask IoU, ...)
+  /// Peak resident memory while the stage ran (reset_peak_rss() before it; skipped stages: as
+  /// recorded when they ran).
+  std::size_t peak_rss_bytes = 0;
 };
 
 struct PipelineSummary {
   std::vector<StageTiming> stages;
   double seconds = 0;
+  std::size_t peak_rss_bytes = 0;  ///< the largest stage peak of this invocation
   double test_psnr = 0, test_ssim = 0;
   /// A robustified scene whose clean source run still exists: its training views scored against
   /// the clean photos (what the distractors hid), eval/images_train.*.
