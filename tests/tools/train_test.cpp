@@ -414,4 +414,13 @@ TEST_CASE(
   CHECK(a == b);
   const auto m = read_manifest(RunDir(small_run()), "killed").value();
   CHECK(m.summary["resumed_from"].get<int>() >= 80);
+  // The time of the killed invocation up to its checkpoint counts in the total.
+  MESSAGE("resumed run: " << m.summary["seconds"].get<double>() << " s in all, "
+                          << m.summary["seconds_this_invocation"].get<double>()
+                          << " s after the resume");
+  CHECK(m.summary["seconds"].get<double>() > m.summary["seconds_this_invocation"].get<double>());
+  CHECK(m.elapsed_s == m.summary["seconds"].get<double>());
+  CHECK(m.summary["peak_rss_bytes"].get<std::size_t>() > 0);
+  // The final model supersedes the checkpoints and their records.
+  CHECK(fs::is_empty(ckpts));
 }

@@ -146,6 +146,7 @@ class Driver {
       key = key + "|" + train_key(c).dump();
       MVGSR_TRY_VOID(stage(c.stage, c.stage, key, [&]() -> Result<std::string> {
         const auto s = MVGSR_TRY(run_train(c, sub("mvgsr-train")));
+        carried_ = Carried{s.total_seconds, s.peak_rss_bytes};
         return std::to_string(s.gaussians) + " Gaussians";
       }));
       // 3. Distractor masks from the coarse model.
@@ -208,6 +209,7 @@ class Driver {
     key = key + "|" + train_key(t).dump();
     MVGSR_TRY_VOID(stage(t.stage, t.stage, key, [&]() -> Result<std::string> {
       const auto s = MVGSR_TRY(run_train(t, sub("mvgsr-train")));
+      carried_ = Carried{s.total_seconds, s.peak_rss_bytes};
       return std::to_string(s.gaussians) + " Gaussians";
     }));
     const std::string train_key_str = key;
@@ -349,9 +351,14 @@ class Driver {
     log::info("{}: stage {}", ctx_.tool, name);
     const Stopwatch sw;
     reset_peak_rss();
+    carried_.reset();
     const std::string note = MVGSR_TRY_CTX(body(), "stage " + name);
-    const double s = sw.seconds();
-    const std::size_t peak = note_peak();
+    // A resumed training reports its time and peak over all its invocations.
+    const double s = carried_ ? carried_->seconds : sw.seconds();
+    std::size_t peak = note_peak();
+    if (carried_) peak = std::max(peak, carried_->peak_rss_bytes);
+    summary_.peak_rss_bytes = std::max(summary_.peak_rss_bytes, peak);
+    carried_.reset();
     const double unix_s =
         std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
     record_[name] = Json{{"key", key},   {"finished", true},       {"seconds", s},
@@ -367,6 +374,12 @@ class Driver {
   std::filesystem::path record_path_;
   Json record_ = Json::object();
   PipelineSummary summary_;
+  /// Set by a stage body whose figures span earlier invocations (a resumed training).
+  struct Carried {
+    double seconds = 0;
+    std::size_t peak_rss_bytes = 0;
+  };
+  std::optional<Carried> carried_;
 };
 
 }  // namespace

@@ -33,6 +33,19 @@ fs::path checkpoint_path(const fs::path& dir, int iteration) {
   return dir / name;
 }
 
+/// The timing record written next to a checkpoint: <ckpt>.json with the training's wall time
+/// and peak memory up to that checkpoint, over all invocations.
+fs::path checkpoint_record_path(const fs::path& ckpt) {
+  fs::path p = ckpt;
+  return p.replace_extension(".json");
+}
+
+void remove_checkpoint(const fs::path& ckpt) {
+  std::error_code ec;
+  fs::remove(ckpt, ec);
+  fs::remove(checkpoint_record_path(ckpt), ec);
+}
+
 std::vector<fs::path> list_checkpoints(const fs::path& dir) {
   std::vector<fs::path> out;
   std::error_code ec;
@@ -121,6 +134,8 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   auto trainer =
       MVGSR_TRY(train::Trainer::create(std::move(views), std::move(initial), extent, o.train));
   TrainSummary sum;
+  double seconds_before = 0;  // wall time up to the resumed checkpoint, earlier invocations
+  std::size_t peak_before = 0;
   if (o.resume) {
     const auto ckpts = list_checkpoints(ckpt_dir);
     if (!ckpts.empty()) {
@@ -128,6 +143,18 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
       sum.resumed_from = trainer.iteration();
       log::info("{}: resumed from {} (iteration {})", ctx.tool, ckpts.back().string(),
                 trainer.iteration());
+      const fs::path rec = checkpoint_record_path(ckpts.back());
+      const auto text = read_file_text(rec);
+      const Json j = text ? Json::parse(*text, nullptr, false) : Json();
+      if (j.is_object() && j.value("iteration", -1) == trainer.iteration()) {
+        seconds_before = j.value("seconds", 0.0);
+        peak_before = j.value("peak_rss_bytes", std::size_t{0});
+      } else {
+        log::warn(
+            "{}: {} is missing or does not match the checkpoint: the time before it is not "
+            "counted in the summary",
+            ctx.tool, rec.string());
+      }
     }
   }
   log::info("{}: {} training views, {} Gaussians, {} iterations, extent {:.3f}", ctx.tool,
@@ -177,9 +204,15 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
     if (o.snapshot_every > 0 && it % o.snapshot_every == 0)
       MVGSR_TRY_VOID(write_gaussian_ply(out_dir / "latest.ply", trainer.model()));
     if (o.checkpoint_every > 0 && it % o.checkpoint_every == 0 && it < o.train.iterations) {
-      MVGSR_TRY_VOID(trainer.save_checkpoint(checkpoint_path(ckpt_dir, it)));
+      // The record first: a checkpoint file never exists without its record.
+      const fs::path ckpt = checkpoint_path(ckpt_dir, it);
+      const Json rec{{"iteration", it},
+                     {"seconds", seconds_before + timer.seconds()},
+                     {"peak_rss_bytes", std::max(peak_before, peak_rss_since_reset_bytes())}};
+      MVGSR_TRY_VOID(write_file_atomic(checkpoint_record_path(ckpt), rec.dump() + "\n"));
+      MVGSR_TRY_VOID(trainer.save_checkpoint(ckpt));
       auto ckpts = list_checkpoints(ckpt_dir);
-      for (std::size_t k = 0; k + 2 < ckpts.size(); ++k) fs::remove(ckpts[k]);
+      for (std::size_t k = 0; k + 2 < ckpts.size(); ++k) remove_checkpoint(ckpts[k]);
     }
   }
   progress.finish();
@@ -196,6 +229,8 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   sum.iterations = trainer.iteration();
   sum.gaussians = trainer.state().size();
   sum.seconds = timer.seconds();
+  sum.total_seconds = seconds_before + sum.seconds;
+  sum.peak_rss_bytes = std::max(peak_before, peak_rss_since_reset_bytes());
   for (double p : recent_psnr) sum.mean_psnr_last += p / static_cast<double>(recent_psnr.size());
 
   Manifest m;
@@ -239,13 +274,22 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                                                                    : "retain"},
                {"mv_prune_views", t.mv_prune_views},
                {"trim_views", t.observe_prune_views}};
-  m.summary = {{"iterations", sum.iterations},     {"gaussians", sum.gaussians},
-               {"seconds", sum.seconds},           {"mean_train_psnr_last100", sum.mean_psnr_last},
-               {"resumed_from", sum.resumed_from}, {"peak_rss_bytes", peak_rss_bytes()}};
-  m.elapsed_s = sum.seconds;
+  m.summary = {{"iterations", sum.iterations},
+               {"gaussians", sum.gaussians},
+               {"seconds", sum.total_seconds},
+               {"seconds_this_invocation", sum.seconds},
+               {"mean_train_psnr_last100", sum.mean_psnr_last},
+               {"resumed_from", sum.resumed_from},
+               {"peak_rss_bytes", sum.peak_rss_bytes}};
+  m.elapsed_s = sum.total_seconds;
   MVGSR_TRY_VOID(write_manifest(out_dir, m));
-  // The final model supersedes the checkpoints.
-  for (const auto& c : list_checkpoints(ckpt_dir)) fs::remove(c);
+  // The final model supersedes the checkpoints and their records (also a record whose
+  // checkpoint a kill cut off).
+  std::error_code ec;
+  std::vector<fs::path> stale;
+  for (const auto& e : fs::directory_iterator(ckpt_dir, ec))
+    if (e.path().filename().string().starts_with("ckpt_")) stale.push_back(e.path());
+  for (const auto& p : stale) fs::remove(p, ec);
   return sum;
 }
 

@@ -43,7 +43,13 @@ struct TrainToolOptions {
 struct TrainSummary {
   int iterations = 0;
   std::size_t gaussians = 0;
-  double seconds = 0;
+  double seconds = 0;  ///< this invocation's wall time
+  /// The training's wall time over all its invocations: the time recorded with the checkpoint it
+  /// resumed from (the work up to that checkpoint, not what a killed run did after it) plus
+  /// this invocation's. Equals `seconds` for a run that did not resume.
+  double total_seconds = 0;
+  /// Peak resident memory over the same invocations (the checkpoint's record and this one's).
+  std::size_t peak_rss_bytes = 0;
   double mean_psnr_last = 0;  ///< mean training-view PSNR over the last 100 iterations
   int resumed_from = 0;
 };
