@@ -21,6 +21,29 @@
 
 namespace mvgsr::tools {
 
+namespace {
+
+/// Whether a photo view of `split` belongs to `views` (kTrain, kTest or kAll).
+bool in_view_set(ViewSet views, Split split) {
+  return views == ViewSet::kAll || (views == ViewSet::kTrain) == (split == Split::kTrain);
+}
+
+const char* view_set_name(ViewSet views) {
+  switch (views) {
+    case ViewSet::kTrain:
+      return "train";
+    case ViewSet::kAll:
+      return "all";
+    case ViewSet::kOrbit:
+      return "orbit";
+    case ViewSet::kTest:
+      break;
+  }
+  return "test";
+}
+
+}  // namespace
+
 Result<void> RenderToolOptions::validate() const {
   if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
   if (views == ViewSet::kOrbit && orbit_frames < 1)
@@ -149,12 +172,9 @@ Result<RenderSummary> run_render(const RenderToolOptions& o, const ToolContext& 
     }
     set = "orbit";
   } else {
-    for (const auto& v : scene.views) {
-      const bool take =
-          o.views == ViewSet::kAll || (o.views == ViewSet::kTrain) == (v.split == Split::kTrain);
-      if (take) frames.emplace_back(v.name, v.camera);
-    }
-    set = o.views == ViewSet::kAll ? "all" : o.views == ViewSet::kTrain ? "train" : "test";
+    for (const auto& v : scene.views)
+      if (in_view_set(o.views, v.split)) frames.emplace_back(v.name, v.camera);
+    set = view_set_name(o.views);
   }
   auto raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
   const fs::path dir = run.stage_dir(o.out_stage) / set;
@@ -192,16 +212,11 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
   const GaussianSet model = MVGSR_TRY(load_model(run, o.model, o.model_stage));
   if (o.views == ViewSet::kOrbit)
     return fail(ErrorCode::kInvalidArgument, "mvgsr-eval images: orbit frames have no photos");
-  const char* set = o.views == ViewSet::kAll     ? "all"
-                    : o.views == ViewSet::kTrain ? "train"
-                                                 : "test";
-  std::vector<ViewIdx> test;
-  if (o.views != ViewSet::kTest) test = scene.indices(Split::kTrain);
-  if (o.views != ViewSet::kTrain) {
-    const auto t = scene.indices(Split::kTest);
-    test.insert(test.end(), t.begin(), t.end());
-    std::sort(test.begin(), test.end(), [](ViewIdx a, ViewIdx b) { return a.value() < b.value(); });
-  }
+  const char* set = view_set_name(o.views);
+  std::vector<ViewIdx> test;  // the views scored (test, train or all)
+  for (std::size_t i = 0; i < scene.views.size(); ++i)
+    if (in_view_set(o.views, scene.views[i].split))
+      test.emplace_back(static_cast<std::uint32_t>(i));
   if (test.empty())
     return fail(ErrorCode::kInvalidArgument,
                 run.scene().scene_json().string() + ": the scene has no " + set + " views");
