@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Test-view PSNR split by how many training views see each pixel.
 
-Usage: covisibility_psnr.py RUN RENDER_DIR [--reference CLEAN_RUN]
+Usage: covisibility_psnr.py RUN RENDER_DIR [--reference CLEAN_RUN] [--figure OUT.png]
 
 RENDER_DIR holds `mvgsr-render --views all` output (<name>_rgb.png, _alpha.png, _depth.tiff) of
 one model. For each test view, every pixel with alpha >= 0.5 is lifted to 3D with its rendered
@@ -10,6 +10,9 @@ the image and the training view's own rendered depth agrees within 1 % (not occl
 reported over the pixels seen by >= 2 training views, by 1, by none, and over the empty pixels
 (alpha < 0.5), with each group's share of the pixels. A diagnosis tool for held-out-view PSNR:
 it says whether the error sits where the training photos gave evidence or where they gave none.
+--figure writes one row per test view: the photo, the render, the error (mean absolute channel
+difference, x4) and the count of training views that see each pixel (black: empty render, red: 0,
+orange: 1, green: 2-4, blue: 5 or more).
 """
 import argparse
 import json
@@ -43,6 +46,7 @@ def main():
     ap.add_argument("run")
     ap.add_argument("render_dir")
     ap.add_argument("--reference", help="run dir with the clean photos (default: RUN)")
+    ap.add_argument("--figure", help="write the per-view picture here (PNG)")
     a = ap.parse_args()
     scene = json.load(open(os.path.join(a.run, "scene", "scene.json")))
     ref = a.reference or a.run
@@ -51,6 +55,7 @@ def main():
     train_data = [(camera(v), load_view(a.render_dir, v["name"])[2]) for v in train]
     groups = {"seen by >= 2": [], "seen by 1": [], "seen by none": [], "empty (alpha < 0.5)": []}
     print("view  " + "  ".join(f"{g} (share, PSNR)" for g in groups))
+    rows = []
     for v in test:
         rgb, alpha, depth = load_view(a.render_dir, v["name"])
         gt = cv2.imread(os.path.join(ref, "scene", "images", v["name"] + ".png"), cv2.IMREAD_COLOR)
@@ -84,6 +89,17 @@ def main():
             groups[g].append((m.sum(), np.sum((rgb[m] - gt[m]) ** 2)))
             cells.append(f"{100 * share:5.1f} % {p:6.2f}")
         print(v["name"] + "  " + "   ".join(cells) + f"   all {psnr(rgb, gt):.2f}")
+        if a.figure:
+            err = np.clip(4 * np.abs(rgb - gt).mean(-1), 0, 1)
+            cov = np.zeros((H, W, 3))
+            for lo, hi, colour in [(0, 0, (1, 0, 0)), (1, 1, (1, 0.6, 0)), (2, 4, (0, 0.8, 0)),
+                                   (5, 10**9, (0.2, 0.4, 1))]:
+                cov[surf & (count >= lo) & (count <= hi)] = colour
+            rows.append(np.concatenate([gt, rgb, np.repeat(err[..., None], 3, -1), cov], 1))
+    if a.figure and rows:
+        fig = (np.concatenate(rows, 0) * 255).round().astype(np.uint8)
+        cv2.imwrite(a.figure, fig[:, :, ::-1])
+        print(f"figure: {a.figure}")
     print("pooled over the test views:")
     total = sum(n for g in groups.values() for n, _ in g)
     for g, rows in groups.items():
