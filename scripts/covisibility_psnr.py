@@ -7,11 +7,12 @@ RENDER_DIR holds `mvgsr-render --views all` output (<name>_rgb.png, _alpha.png, 
 one model. For each test view, every pixel with alpha >= 0.5 is lifted to 3D with its rendered
 planar depth and projected into every training view; it counts as seen there when it lands inside
 the image and the training view's own rendered depth agrees within 1 % (not occluded). PSNR is then
-reported over the pixels seen by >= 2 training views, by 1, by none, and over the empty pixels
-(alpha < 0.5), with each group's share of the pixels. A diagnosis tool for held-out-view PSNR:
-it says whether the error sits where the training photos gave evidence or where they gave none.
+reported over the pixels seen by >= 2 training views, by 1, by none, and over the pixels without
+a rendered surface (alpha < 0.5, or no valid planar depth), with each group's share. A diagnosis
+tool for held-out-view PSNR: it says whether the error sits where the training photos gave
+evidence or where they gave none.
 --figure writes one row per test view: the photo, the render, the error (mean absolute channel
-difference, x4) and the count of training views that see each pixel (black: empty render, red: 0,
+difference, x4) and the count of training views that see each pixel (black: no surface, red: 0,
 orange: 1, green: 2-4, blue: 5 or more).
 """
 import argparse
@@ -53,7 +54,7 @@ def main():
     train = [v for v in scene["views"] if v["split"] == "train"]
     test = [v for v in scene["views"] if v["split"] == "test"]
     train_data = [(camera(v), load_view(a.render_dir, v["name"])[2]) for v in train]
-    groups = {"seen by >= 2": [], "seen by 1": [], "seen by none": [], "empty (alpha < 0.5)": []}
+    groups = {"seen by >= 2": [], "seen by 1": [], "seen by none": [], "no surface": []}
     print("view  " + "  ".join(f"{g} (share, PSNR)" for g in groups))
     rows = []
     for v in test:
@@ -81,7 +82,7 @@ def main():
             ok &= (d_there > 0) & (np.abs(d_there - z) <= 0.01 * z)
             count += ok
         masks = {"seen by >= 2": surf & (count >= 2), "seen by 1": surf & (count == 1),
-                 "seen by none": surf & (count == 0), "empty (alpha < 0.5)": ~surf}
+                 "seen by none": surf & (count == 0), "no surface": ~surf}
         cells = []
         for g, m in masks.items():
             share = m.mean()
