@@ -317,10 +317,10 @@ Result<IterationStats> Trainer::step() {
             touched, g.coeffs() * 3, sh_lr_columns_, o.threads);
   if (o.exposure) {
     // Only this view's pair has a gradient; the others must not move (Adam's momentum would).
-    std::vector<std::uint8_t> touched(views_.size(), 0);
-    touched[vi] = 1;
+    std::vector<std::uint8_t> this_view(views_.size(), 0);
+    this_view[vi] = 1;
     adam_step(exposure_, exposure_grad_, exposure_adam_, static_cast<float>(o.lr_exposure), {},
-              touched, 2);
+              this_view, 2);
   }
 
   // Adaptive density control.
