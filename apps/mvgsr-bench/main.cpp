@@ -47,6 +47,11 @@ int main(int argc, char** argv) {
   raster->add_option("--warmup", o.warmup, "Untimed runs per row")->default_val(o.warmup);
   raster->add_option("--sh-degree", o.sh_degree, "SH degree of the model")
       ->default_val(o.sh_degree);
+  raster
+      ->add_option("--render-sh-degree", o.render_sh_degree,
+                   "Active SH degree of the renders (-1: the model's; the trainer renders the "
+                   "L_mv neighbour at 0)")
+      ->default_val(o.render_sh_degree);
   bool geometry = true, rgb_only_too = false;
   raster->add_flag("!--no-geometry", geometry, "Render RGB and alpha only (no PGSR geometry maps)");
   raster->add_flag("--rgb-only-too", rgb_only_too, "Also run every row with RGB and alpha only");

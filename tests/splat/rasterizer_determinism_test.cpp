@@ -167,3 +167,45 @@ TEST_CASE("splat/surface_gaussians: flat Gaussians tangent to the mesh") {
   CHECK(!sample_surface_gaussians(mesh, o));
   CHECK(!sample_surface_gaussians(TriangleMesh{}, SurfaceGaussianOptions{}));
 }
+
+TEST_CASE(
+    "splat/rasterizer: the SH degree changes colour only: geometry and its gradients keep "
+    "their bits") {
+  // The trainer renders L_mv's neighbour view at SH degree 0: only its planar depth is used, and
+  // only a depth gradient flows back. That is exact only if the degree touches nothing else.
+  const int W = 120, H = 90;
+  const Camera cam = oblique_camera(W, H);
+  GaussianSet g = surface_scene(4000);
+  g.sh_degree = 3;
+  g.sh.resize(g.size() * 48, 0.0f);
+  Rng rng(77);
+  for (float& c : g.sh) c = static_cast<float>(rng.uniform(-0.4, 0.4));
+  MapGradients geometry_only = all_map_gradients(W, H, 5);
+  geometry_only.rgb = ImageF();
+  RenderOptions opt;
+  opt.background = Eigen::Vector3f(0.2f, 0.1f, 0.3f);
+  opt.threads = 2;
+  ForwardOutput out[2];
+  GaussianGradients grads[2];
+  for (int k = 0; k < 2; ++k) {
+    auto rast = make_rasterizer(Backend::kCpu).value();
+    opt.sh_degree = k == 0 ? -1 : 0;
+    REQUIRE(rast->forward(g, cam, opt, out[k]));
+    REQUIRE(rast->backward(geometry_only, grads[k]));
+  }
+  CHECK(out[0].counters.visible > 3000);
+  CHECK_FALSE(out[0].rgb == out[1].rgb);  // the colours do differ
+  CHECK(out[0].alpha == out[1].alpha);
+  CHECK(out[0].normal == out[1].normal);
+  CHECK(out[0].distance == out[1].distance);
+  CHECK(out[0].depth == out[1].depth);
+  CHECK(out[0].expected_depth == out[1].expected_depth);
+  CHECK(out[0].visible == out[1].visible);
+  CHECK(out[0].max_weight == out[1].max_weight);
+  CHECK(grads[0].means == grads[1].means);
+  CHECK(grads[0].log_scales == grads[1].log_scales);
+  CHECK(grads[0].quats == grads[1].quats);
+  CHECK(grads[0].opacity_logits == grads[1].opacity_logits);
+  CHECK(grads[0].mean2d == grads[1].mean2d);
+  CHECK(grads[0].mean2d_abs == grads[1].mean2d_abs);
+}

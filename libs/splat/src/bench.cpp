@@ -57,6 +57,8 @@ Result<void> RasterBenchOptions::validate() const {
   if (repeats < 1) return bad("repeats must be >= 1");
   if (warmup < 0) return bad("warmup must be >= 0");
   if (sh_degree < 0 || sh_degree > 3) return bad("sh_degree must be 0..3");
+  if (render_sh_degree < -1 || render_sh_degree > sh_degree)
+    return bad("render_sh_degree must be -1..sh_degree");
   if (!(reference_forward > 0) || !(reference_forward_backward > 0))
     return bad("reference figures must be positive");
   return ok();
@@ -106,7 +108,7 @@ Result<std::vector<RasterBenchRow>> run_raster_bench(const TriangleMesh& mesh, c
           RenderOptions ro;
           ro.threads = threads;
           ro.geometry = geometry;
-          ro.sh_degree = options.sh_degree;
+          ro.sh_degree = options.render_sh_degree;
           ForwardOutput out;
           GaussianGradients grads;
           for (int i = 0; i < options.warmup; ++i) {

@@ -410,7 +410,12 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
       pick.uniform_int(0, static_cast<std::int64_t>(view.neighbors.size()) - 1))];
   st.neighbor = ni;
   const TrainView& nb = views_[ni];
-  MVGSR_TRY_VOID(raster_nb_->forward(state_.params, nb.camera, ro, fwd_nb_));
+  // Only the neighbour's planar depth (and visibility) is used, and only a depth gradient flows
+  // back through it: render it at SH degree 0, which changes its colours and nothing else (test
+  // "the SH degree changes colour only") and skips the SH evaluation and its backward.
+  splat::RenderOptions nro = ro;
+  nro.sh_degree = 0;
+  MVGSR_TRY_VOID(raster_nb_->forward(state_.params, nb.camera, nro, fwd_nb_));
   MultiViewOptions mo = o.mv;
   mo.threads = o.threads;
   const ImageU8* ref_mask = view.ignore_mask ? &*view.ignore_mask : nullptr;

@@ -32,6 +32,9 @@ struct RasterBenchOptions {
   int repeats = 5;                       ///< timed forward+backward runs per row (median), ≥ 1
   int warmup = 1;                        ///< untimed runs first, ≥ 0
   int sh_degree = 3;                     ///< 0..3
+  /// Active SH degree of the renders, −1..sh_degree (−1: the model's). The trainer renders the
+  /// L_mv neighbour view at 0.
+  int render_sh_degree = -1;
   /// Map sets to run: true = all maps (RGB, alpha and the PGSR geometry maps, all differentiated),
   /// false = RGB and alpha only. Each entry gives its own rows.
   std::vector<bool> geometry = {true};
