@@ -30,6 +30,12 @@ int main(int argc, char** argv) {
   images->add_option("--reference", io.reference,
                      "Run dir whose photos are the GT, by view name (the clean import of a "
                      "robustified scene, to score its training views)");
+  images
+      ->add_option("--sh-degree", io.sh_degree,
+                   "SH degree of the renders (-1: the model's; lower ones show how much the "
+                   "view-dependent colour helps or overfits)")
+      ->check(CLI::Range(-1, 3))
+      ->default_val(io.sh_degree);
   images->add_option("-j,--threads", io.threads, "Threads (0: all cores)");
   EvalGeometryOptions go;
   auto* geometry = app.add_subcommand(

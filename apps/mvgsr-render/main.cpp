@@ -24,6 +24,9 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"train", "test", "all", "orbit"}));
   app.add_option("--orbit-frames", o.orbit_frames, "Frames of the orbit")
       ->default_val(o.orbit_frames);
+  app.add_option("--sh-degree", o.sh_degree, "SH degree of the renders (-1: the model's)")
+      ->check(CLI::Range(-1, 3))
+      ->default_val(o.sh_degree);
   app.add_option("-j,--threads", o.threads, "Threads (0: all cores)");
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     o.views = views == "train"   ? ViewSet::kTrain

@@ -30,6 +30,13 @@ int main(int argc, char** argv) {
       ->default_val(t.lr_position_init);
   app.add_option("--lr.position-final", t.lr_position_final, "Position LR at the end (× extent)")
       ->default_val(t.lr_position_final);
+  app.add_option("--sh-degree", t.max_sh_degree,
+                 "Highest SH degree the training reaches (0: view-independent colour)")
+      ->check(CLI::Range(0, 3))
+      ->default_val(t.max_sh_degree);
+  app.add_option("--sh-every", t.sh_increase_every, "Raise the active SH degree every N iterations")
+      ->check(CLI::PositiveNumber)
+      ->default_val(t.sh_increase_every);
   app.add_option("--lr.sh-dc", t.lr_sh_dc, "SH DC LR")->default_val(t.lr_sh_dc);
   app.add_option("--lr.sh-rest", t.lr_sh_rest, "SH rest LR")->default_val(t.lr_sh_rest);
   app.add_option("--lr.opacity", t.lr_opacity, "Opacity LR")->default_val(t.lr_opacity);

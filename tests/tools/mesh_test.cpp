@@ -285,3 +285,55 @@ TEST_CASE(
   o.neighbors = 0;
   CHECK_FALSE(tools::run_eval_consistency(o, kQuiet));
 }
+
+TEST_CASE("tools/eval: --sh-degree renders and scores below the model's SH degree") {
+  // The ideal model (degree 0) lifted to degree 2 with random higher coefficients: at degree 0 it
+  // scores exactly as the original; at its own degree the extra colour changes the scores. The
+  // lowered degree's scores go beside the model's own (images_sh0.json), not over them.
+  const fs::path run = ideal_run();
+  const auto ideal = read_gaussian_ply(run / "ideal" / "point_cloud.ply").value();
+  GaussianSet lifted = ideal;
+  lifted.sh_degree = 2;
+  lifted.resize(ideal.size());
+  Rng rng(5);
+  for (std::size_t i = 0; i < ideal.size(); ++i)
+    for (int k = 0; k < lifted.coeffs(); ++k)
+      for (int c = 0; c < 3; ++c)
+        lifted.sh[(i * lifted.coeffs() + k) * 3 + c] =
+            k == 0 ? ideal.sh[i * 3 + c] : 0.3f * static_cast<float>(rng.normal());
+  REQUIRE(write_gaussian_ply(run / "lifted" / "point_cloud.ply", lifted));
+  tools::EvalImagesOptions o{.run_dir = run, .model_stage = "ideal", .threads = 2};
+  const auto base = tools::run_eval_images(o, kQuiet).value();
+  o.model_stage = "lifted";
+  const auto full = tools::run_eval_images(o, kQuiet).value();
+  CHECK(Json::parse(read_text(run / "eval" / "images.json"))["sh_degree"] == 2);
+  o.sh_degree = 0;
+  const auto dc = tools::run_eval_images(o, kQuiet).value();
+  CHECK(dc.mean_psnr == base.mean_psnr);
+  CHECK(dc.mean_ssim == base.mean_ssim);
+  CHECK(std::abs(full.mean_psnr - base.mean_psnr) > 0.1);
+  const Json j0 = Json::parse(read_text(run / "eval" / "images_sh0.json"));
+  CHECK(j0["sh_degree"] == 0);
+  CHECK(j0["mean_psnr"].get<double>() == dc.mean_psnr);
+  CHECK(Json::parse(read_text(run / "eval" / "images.json"))["mean_psnr"].get<double>() ==
+        full.mean_psnr);
+  // Above the model's degree it renders at the model's (and writes images.json).
+  o.sh_degree = 3;
+  CHECK(tools::run_eval_images(o, kQuiet).value().mean_psnr == full.mean_psnr);
+  o.sh_degree = 4;
+  CHECK_FALSE(tools::run_eval_images(o, kQuiet));
+  // mvgsr-render at degree 0 draws the original's pixels.
+  tools::RenderToolOptions ro{.run_dir = run, .model_stage = "lifted", .out_stage = "render_sh0"};
+  ro.sh_degree = 0;
+  ro.threads = 2;
+  REQUIRE(tools::run_render(ro, kQuiet));
+  ro.model_stage = "ideal";
+  ro.out_stage = "render_ideal";
+  ro.sh_degree = -1;
+  REQUIRE(tools::run_render(ro, kQuiet));
+  const auto name =
+      Json::parse(read_text(run / "eval" / "images.json"))["views"][0]["view"].get<std::string>();
+  CHECK(read_text(run / "render_sh0" / "test" / (name + "_rgb.png")) ==
+        read_text(run / "render_ideal" / "test" / (name + "_rgb.png")));
+  CHECK(Json::parse(read_text(run / "render_sh0" / "manifest.json"))["summary"]["sh_degree"] == 0);
+}

@@ -48,6 +48,8 @@ Result<void> RenderToolOptions::validate() const {
   if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
   if (views == ViewSet::kOrbit && orbit_frames < 1)
     return fail(ErrorCode::kInvalidArgument, "orbit needs >= 1 frame");
+  if (sh_degree < -1 || sh_degree > 3)
+    return fail(ErrorCode::kInvalidArgument, "--sh-degree must be -1..3");
   return ok();
 }
 
@@ -99,6 +101,11 @@ namespace {
 Result<GaussianSet> load_model(const RunDir& run, const fs::path& model, const std::string& stage) {
   const fs::path path = model_path(run, model, stage);
   return read_gaussian_ply(path);
+}
+
+/// The SH degree to render `model` at: its own for −1, else `requested` capped at its own.
+int render_degree(const GaussianSet& model, int requested) {
+  return requested < 0 ? model.sh_degree : std::min(requested, model.sh_degree);
 }
 
 /// Turbo-like colour map of depth between the 2nd and 98th percentile of the valid pixels.
@@ -186,7 +193,10 @@ Result<RenderSummary> run_render(const RenderToolOptions& o, const ToolContext& 
   for (std::size_t i = 0; i < frames.size(); ++i) {
     const Stopwatch t;
     MVGSR_TRY_VOID(raster->forward(model, frames[i].second,
-                                   {.background = o.background, .threads = o.threads}, f));
+                                   {.background = o.background,
+                                    .sh_degree = render_degree(model, o.sh_degree),
+                                    .threads = o.threads},
+                                   f));
     render_s += t.seconds();
     MVGSR_TRY_VOID(write_frame(dir, frames[i].first, f));
     progress.update(i + 1, frames[i].first);
@@ -198,6 +208,7 @@ Result<RenderSummary> run_render(const RenderToolOptions& o, const ToolContext& 
              .inputs = {fs::absolute(model_path(run, o.model, o.model_stage)).string()},
              .outputs = {o.out_stage + "/" + set + "/"}};
   m.summary = {{"frames", frames.size()},
+               {"sh_degree", render_degree(model, o.sh_degree)},
                {"ms_per_frame",
                 frames.empty() ? 0.0 : 1000 * render_s / static_cast<double>(frames.size())}};
   m.elapsed_s = timer.seconds();
@@ -212,6 +223,9 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
   const GaussianSet model = MVGSR_TRY(load_model(run, o.model, o.model_stage));
   if (o.views == ViewSet::kOrbit)
     return fail(ErrorCode::kInvalidArgument, "mvgsr-eval images: orbit frames have no photos");
+  if (o.sh_degree < -1 || o.sh_degree > 3)
+    return fail(ErrorCode::kInvalidArgument, "mvgsr-eval images: --sh-degree must be -1..3");
+  const int degree = render_degree(model, o.sh_degree);
   const char* set = view_set_name(o.views);
   std::vector<ViewIdx> test;  // the views scored (test, train or all)
   for (std::size_t i = 0; i < scene.views.size(); ++i)
@@ -262,9 +276,12 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
     const ImageF gt = MVGSR_TRY(read_image(gt_scene.image(v.name))).rgb;
     const fs::path gt_maps = run.scene().gt_maps(v.name);
     const bool has_maps = fs::exists(gt_maps);
-    MVGSR_TRY_VOID(raster->forward(
-        model, v.camera, {.background = o.background, .threads = o.threads, .geometry = has_maps},
-        f));
+    MVGSR_TRY_VOID(raster->forward(model, v.camera,
+                                   {.background = o.background,
+                                    .sh_degree = degree,
+                                    .threads = o.threads,
+                                    .geometry = has_maps},
+                                   f));
     ViewScore score{v.name, psnr(f.rgb, gt, nullptr, o.threads), ssim(f.rgb, gt, o.threads), {}, {},
                     {}};
     if (v.has_object_mask) {
@@ -332,10 +349,13 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
   std::snprintf(mean, sizeof mean, "mean,%.4f,%.5f\n", s.mean_psnr, s.mean_ssim);
   csv += mean;
   const fs::path dir = run.stage_dir("eval");
-  const std::string stem = o.views == ViewSet::kTest ? "images" : std::string("images_") + set;
+  // A lowered SH degree is a diagnostic: its scores go beside the model's own (images_sh0.json).
+  std::string stem = o.views == ViewSet::kTest ? "images" : std::string("images_") + set;
+  if (degree < model.sh_degree) stem += "_sh" + std::to_string(degree);
   MVGSR_TRY_VOID(write_file_atomic(dir / (stem + ".csv"), csv));
   Json out{{"model", fs::absolute(model_path(run, o.model, o.model_stage)).string()},
            {"views_set", set},
+           {"sh_degree", degree},
            {"reference", ref_run ? fs::absolute(o.reference).string() : std::string()},
            {"mean_psnr", s.mean_psnr},
            {"mean_ssim", s.mean_ssim},

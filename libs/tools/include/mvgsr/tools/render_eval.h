@@ -27,6 +27,7 @@ struct RenderToolOptions {
   std::string out_stage = "render";
   ViewSet views = ViewSet::kTest;
   int orbit_frames = 60;  ///< orbit: frames around the scene's up axis
+  int sh_degree = -1;     ///< SH degree of the renders, −1..3 (−1: the model's; capped at it)
   int threads = 0;
   Eigen::Vector3f background = Eigen::Vector3f::Zero();
   [[nodiscard]] Result<void> validate() const;
@@ -61,6 +62,7 @@ struct EvalImagesOptions {
   std::filesystem::path model;
   std::string model_stage = "train";
   int threads = 0;
+  int sh_degree = -1;  ///< SH degree of the renders, −1..3 (−1: the model's; capped at it)
   Eigen::Vector3f background = Eigen::Vector3f::Zero();
   ViewSet views = ViewSet::kTest;  ///< kTrain / kAll score the training views too (not kOrbit)
   /// Run dir whose photos are the GT, matched by view name; empty = this run's. The clean import
