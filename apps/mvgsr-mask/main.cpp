@@ -121,6 +121,11 @@ int main(int argc, char** argv) {
   app.add_option("--residual.min-area", o.residual.min_area,
                  "Mask_res: smallest region kept, as a fraction of the image area")
       ->default_val(o.residual.min_area);
+  app.add_option("--residual.sh-degree", o.residual.sh_degree,
+                 "Mask_res: SH degree of the supported render it compares with (0: without the "
+                 "view-dependent colour that paints distractors onto the scene)")
+      ->check(CLI::Range(0, 3))
+      ->default_val(o.residual.sh_degree);
   app.add_option("--max-hole", o.max_hole,
                  "Fill the holes of Mask_sam up to this fraction of the image (0: none)")
       ->default_val(o.max_hole);

@@ -9,6 +9,7 @@
 
 #include "mvgsr/core/fs.h"
 #include "mvgsr/core/random.h"
+#include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/io/image_io.h"
 #include "mvgsr/tools/distractor_masks.h"
 #include "mvgsr/tools/import.h"
@@ -661,6 +662,46 @@ TEST_CASE("tools/mask: the stage end to end on a robustified sample scene") {
   } else {
     MESSAGE("mvgsr-mask not built: the CLI part is skipped");
   }
+}
+
+TEST_CASE("tools/mask: Mask_res compares with the supported render at its own SH degree") {
+  // The coarse model with strong view-dependent colour added (every higher SH coefficient
+  // +0.8): at degree 0 Mask_res sees exactly what it sees for the original model (the higher
+  // bands are not rendered, and the supported set depends on blend weights only); at degree 3
+  // the added colour shows and Mask_res fires on far more pixels.
+  const fs::path run = robust_run();
+  auto model = read_gaussian_ply(run / "coarse" / "point_cloud.ply").value();
+  REQUIRE(model.sh_degree == 3);
+  const int k = model.coeffs();
+  for (std::size_t i = 0; i < model.size(); ++i)
+    for (int c = 3; c < 3 * k; ++c) model.sh[i * static_cast<std::size_t>(3 * k) + c] += 0.8f;
+  REQUIRE(write_gaussian_ply(run / "coarse_sh" / "point_cloud.ply", model));
+  ColourExtractor ex;
+  auto seg = tools::make_grabcut_segmenter().value();
+  const auto res_pixels = [&](const char* stage, int degree, const char* out) {
+    tools::MaskToolOptions o{.run_dir = run, .model_stage = stage, .out_stage = out, .threads = 2};
+    o.residual.sh_degree = degree;
+    const auto s = tools::run_mask(o, kQuiet, ex, *seg);
+    REQUIRE_MESSAGE(s, (s ? "" : s.error().what()));
+    std::vector<std::size_t> px;
+    for (const auto& v : s->views) px.push_back(v.res_pixels);
+    return px;
+  };
+  const auto plain = res_pixels("coarse", 0, "masks_res0");
+  const auto painted0 = res_pixels("coarse_sh", 0, "masks_res0_sh");
+  const auto painted3 = res_pixels("coarse_sh", 3, "masks_res3_sh");
+  CHECK(painted0 == plain);
+  std::size_t sum0 = 0, sum3 = 0;
+  for (std::size_t i = 0; i < plain.size(); ++i) {
+    sum0 += painted0[i];
+    sum3 += painted3[i];
+  }
+  MESSAGE("Mask_res pixels, painted model: degree 0 " << sum0 << ", degree 3 " << sum3);
+  CHECK(sum3 > 2 * sum0 + 100);
+  CHECK(read_manifest(RunDir(run), "masks_res3_sh").value().options["residual"]["sh_degree"] == 3);
+  tools::MaskToolOptions bad{.run_dir = run, .threads = 2};
+  bad.residual.sh_degree = 4;
+  CHECK_FALSE(tools::run_mask(bad, kQuiet, ex, *seg));
 }
 
 TEST_CASE("tools/mask: a missing model fails naming the file and leaves no masks folder") {

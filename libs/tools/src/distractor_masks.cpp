@@ -472,6 +472,8 @@ Result<void> ResidualMaskOptions::validate() const {
     return fail(ErrorCode::kInvalidArgument, "residual mask: the opening must be odd and >= 1 px");
   if (!(min_area >= 0 && min_area < 1))
     return fail(ErrorCode::kInvalidArgument, "residual mask: min area must be in [0, 1)");
+  if (sh_degree < 0 || sh_degree > 3)
+    return fail(ErrorCode::kInvalidArgument, "residual mask: the SH degree must be 0..3");
   return ok();
 }
 

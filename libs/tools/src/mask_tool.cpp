@@ -219,8 +219,27 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
       if (veto)
         veto_keep[k] =
             MVGSR_TRY_CTX(render_veto_mask(photo, supported, o.veto), "render veto of " + v.name);
-      res_masks[k] =
-          MVGSR_TRY_CTX(residual_mask(photo, supported, o.residual), "Mask_res of " + v.name);
+      if (o.residual.enabled) {
+        // Mask_res compares with the supported Gaussians' colour at its own SH degree (0 by
+        // default: without the view-dependent bands that paint distractors onto the scene).
+        const GaussianSet& res_model = veto_model ? *veto_model : model;
+        const int res_degree = std::min(o.residual.sh_degree, res_model.sh_degree);
+        splat::ForwardOutput fr;
+        if (res_degree < res_model.sh_degree) {
+          const Stopwatch res_timer;
+          MVGSR_TRY_VOID_CTX(
+              raster->forward(res_model, v.camera,
+                              {.sh_degree = res_degree, .threads = o.threads, .geometry = false},
+                              fr),
+              "rendering view " + v.name + " for Mask_res");
+          sum.render_s += res_timer.seconds();
+        }
+        const ImageF& res_render = res_degree < res_model.sh_degree ? fr.rgb : supported;
+        res_masks[k] =
+            MVGSR_TRY_CTX(residual_mask(photo, res_render, o.residual), "Mask_res of " + v.name);
+      } else {
+        res_masks[k] = ImageU8(photo.width(), photo.height(), 1);
+      }
       vr.res_pixels = count_set(res_masks[k]);
     }
     progress.update(n_views + k + 1, "Mask_mv " + v.name,
@@ -421,7 +440,8 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
        {{"enabled", o.residual.enabled},
         {"min_residual", o.residual.min_residual},
         {"open_px", o.residual.open_px},
-        {"min_area", o.residual.min_area}}},
+        {"min_area", o.residual.min_area},
+        {"sh_degree", o.residual.sh_degree}}},
       {"max_hole", o.max_hole},
       {"render_background", "black"}};
   std::size_t mv_total = 0, sam_total = 0, vetoed_total = 0;

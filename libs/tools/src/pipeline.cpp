@@ -184,7 +184,8 @@ class Driver {
                    m.veto.support_weight}},
                  {"residual",
                   {m.residual.enabled ? 1.0 : 0.0, m.residual.min_residual,
-                   static_cast<double>(m.residual.open_px), m.residual.min_area}},
+                   static_cast<double>(m.residual.open_px), m.residual.min_area,
+                   static_cast<double>(m.residual.sh_degree)}},
                  {"max_hole", m.max_hole}}
                 .dump();
       MVGSR_TRY_VOID(stage("masks", m.out_stage, key, [&]() -> Result<std::string> {

@@ -193,6 +193,12 @@ struct ResidualMaskOptions {
   /// false-positive components (static table edges few views see) are smaller, and nearly all
   /// distractor pixels lie in larger ones (README); 0.005 kept 9 false regions at r = 1.0.
   double min_area = 0.02;
+  /// SH degree of the supported render Mask_res compares with, 0..3 (capped at the model's). 0,
+  /// the default: a coarse model fitted to every training view paints many distractors onto the
+  /// static surfaces through its view-dependent colour (higher SH bands), so the full render
+  /// "explains" them; its view-independent colour does not. On DTU scan24 at r = 1.0 the degree-0
+  /// render raises Mask_sam recall from 0.969 to 0.98 (README).
+  int sh_degree = 0;
   [[nodiscard]] Result<void> validate() const;
 };
 
