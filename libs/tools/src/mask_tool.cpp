@@ -219,27 +219,23 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
       if (veto)
         veto_keep[k] =
             MVGSR_TRY_CTX(render_veto_mask(photo, supported, o.veto), "render veto of " + v.name);
-      if (o.residual.enabled) {
-        // Mask_res compares with the supported Gaussians' colour at its own SH degree (0 by
-        // default: without the view-dependent bands that paint distractors onto the scene).
-        const GaussianSet& res_model = veto_model ? *veto_model : model;
-        const int res_degree = std::min(o.residual.sh_degree, res_model.sh_degree);
-        splat::ForwardOutput fr;
-        if (res_degree < res_model.sh_degree) {
-          const Stopwatch res_timer;
-          MVGSR_TRY_VOID_CTX(
-              raster->forward(res_model, v.camera,
-                              {.sh_degree = res_degree, .threads = o.threads, .geometry = false},
-                              fr),
-              "rendering view " + v.name + " for Mask_res");
-          sum.render_s += res_timer.seconds();
-        }
-        const ImageF& res_render = res_degree < res_model.sh_degree ? fr.rgb : supported;
-        res_masks[k] =
-            MVGSR_TRY_CTX(residual_mask(photo, res_render, o.residual), "Mask_res of " + v.name);
-      } else {
-        res_masks[k] = ImageU8(photo.width(), photo.height(), 1);
+      // Mask_res compares with the supported Gaussians' colour at its own SH degree (0 by
+      // default: without the view-dependent bands that paint distractors onto the scene).
+      const GaussianSet& res_model = veto_model ? *veto_model : model;
+      const int res_degree = std::min(o.residual.sh_degree, res_model.sh_degree);
+      const bool own_render = o.residual.enabled && res_degree < res_model.sh_degree;
+      splat::ForwardOutput fr;
+      if (own_render) {
+        const Stopwatch res_timer;
+        MVGSR_TRY_VOID_CTX(
+            raster->forward(res_model, v.camera,
+                            {.sh_degree = res_degree, .threads = o.threads, .geometry = false}, fr),
+            "rendering view " + v.name + " for Mask_res");
+        sum.render_s += res_timer.seconds();
       }
+      res_masks[k] =
+          MVGSR_TRY_CTX(residual_mask(photo, own_render ? fr.rgb : supported, o.residual),
+                        "Mask_res of " + v.name);
       vr.res_pixels = count_set(res_masks[k]);
     }
     progress.update(n_views + k + 1, "Mask_mv " + v.name,
