@@ -132,6 +132,10 @@ int main(int argc, char** argv) {
       ->default_val(o.checkpoint_every);
   app.add_option("--log-every", o.log_every, "progress.jsonl line every N iterations")
       ->default_val(o.log_every);
+  app.add_option("--eval-every", o.eval_every,
+                 "Score the test views every N iterations (held-out PSNR/SSIM to the log, "
+                 "progress.jsonl and <stage>/heldout.jsonl; 0: off)")
+      ->default_val(o.eval_every);
   app.add_flag("--resume", o.resume, "Continue from the newest checkpoint");
   app.add_option("-j,--threads", t.threads, "Threads (0: all cores)");
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {

@@ -58,6 +58,10 @@ int main(int argc, char** argv) {
       ->default_val(o.train.train.observe_prune_views);
   run->add_option("--loss.mv", o.train.train.mv_weight, "L_mv weight (0: off)")
       ->default_val(o.train.train.mv_weight);
+  run->add_option("--eval-every", o.train.eval_every,
+                  "Final training: score the test views every N iterations (mvgsr-train "
+                  "--eval-every; 0: off)")
+      ->default_val(o.train.eval_every);
   run->add_option("--voxel", o.mesh.voxel, "Mesh TSDF voxel (normalised units)")
       ->default_val(o.mesh.voxel);
   run->add_flag("--object-masks", o.mesh.object_masks, "Mesh: fuse only object-mask pixels");

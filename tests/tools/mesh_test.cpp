@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <sstream>
 
 #include "mvgsr/core/fs.h"
 #include "mvgsr/core/json.h"
@@ -19,6 +20,7 @@
 #include "mvgsr/tools/mesh_tool.h"
 #include "mvgsr/tools/render_eval.h"
 #include "mvgsr/tools/robustify.h"
+#include "mvgsr/tools/train_tool.h"
 #include "test_util.h"
 
 using namespace mvgsr;
@@ -336,4 +338,58 @@ TEST_CASE("tools/eval: --sh-degree renders and scores below the model's SH degre
   CHECK(read_text(run / "render_sh0" / "test" / (name + "_rgb.png")) ==
         read_text(run / "render_ideal" / "test" / (name + "_rgb.png")));
   CHECK(Json::parse(read_text(run / "render_sh0" / "manifest.json"))["summary"]["sh_degree"] == 0);
+}
+
+TEST_CASE("tools/train: --eval-every scores the test views as mvgsr-eval does, model unchanged") {
+  test::ScratchDir dir("train_eval_every");
+  const fs::path run = dir / "run";
+  import_sample(run, 4);
+  tools::TrainToolOptions o;
+  o.run_dir = run;
+  o.train.iterations = 120;
+  o.train.densify_from = 30;
+  o.train.densify_every = 30;
+  o.train.densify_until = 90;
+  o.train.normal_from_iteration = 60;
+  o.train.threads = 2;
+  o.checkpoint_every = 0;
+  o.snapshot_every = 0;
+  o.stage = "plain";
+  REQUIRE(tools::run_train(o, kQuiet));
+  // A stale line from an earlier run of the stage: a fresh run starts the curve anew.
+  REQUIRE(write_file_atomic(run / "scored" / "heldout.jsonl",
+                            std::string("{\"iteration\": 7, \"psnr\": 1}\n")));
+  o.stage = "scored";
+  o.eval_every = 50;
+  const auto sum = tools::run_train(o, kQuiet).value();
+  // Scoring renders with its own rasterizer and touches no state: the same model, bit for bit.
+  CHECK(read_file_bytes(run / "scored" / "point_cloud.ply").value() ==
+        read_file_bytes(run / "plain" / "point_cloud.ply").value());
+  // At 50, 100 and the last iteration; the last equals mvgsr-eval images on the final model.
+  std::vector<Json> lines;
+  for (std::istringstream in(read_text(run / "scored" / "heldout.jsonl")); !in.eof();) {
+    std::string line;
+    std::getline(in, line);
+    if (!line.empty()) lines.push_back(Json::parse(line));
+  }
+  REQUIRE(lines.size() == 3);
+  CHECK(lines[0]["iteration"] == 50);
+  CHECK(lines[1]["iteration"] == 100);
+  CHECK(lines[2]["iteration"] == 120);
+  const auto eval =
+      tools::run_eval_images({.run_dir = run, .model_stage = "scored", .threads = 2}, kQuiet)
+          .value();
+  CHECK(lines[2]["views"] == eval.views.size());
+  CHECK(lines[2]["psnr"].get<double>() == doctest::Approx(eval.mean_psnr).epsilon(1e-12));
+  CHECK(lines[2]["ssim"].get<double>() == doctest::Approx(eval.mean_ssim).epsilon(1e-12));
+  CHECK(lines[2]["psnr"].get<double>() > lines[0]["psnr"].get<double>());  // it learns
+  CHECK(sum.last_heldout == lines[2]);
+  CHECK(read_manifest(RunDir(run), "scored").value().summary["heldout"] == lines[2]);
+  // The same scores in progress.jsonl, tagged with the stage.
+  const std::string progress = read_text(RunDir(run).progress_jsonl());
+  CHECK(progress.find("\"event\":\"heldout\"") != std::string::npos);
+  CHECK(progress.find("\"stage\":\"scored\"") != std::string::npos);
+  // A negative interval is refused.
+  o.eval_every = -1;
+  CHECK_FALSE(tools::run_train(o, kQuiet));
 }

@@ -17,11 +17,14 @@ export function parseProgress(text) {
 }
 
 /// Series of one stage's numeric field against its iteration (or `done`). A resumed run restarts
-/// below the last point: the points it recomputes replace the earlier ones.
-export function series(lines, stage, field) {
+/// below the last point: the points it recomputes replace the earlier ones. Event lines (those
+/// with an `event` key, e.g. mvgsr-train --eval-every's "heldout" scores) form their own series:
+/// `event` picks one; without it they are left out.
+export function series(lines, stage, field, event = undefined) {
   const pts = [];
   for (const l of lines) {
     if (l.stage !== stage || typeof l[field] !== 'number' || !Number.isFinite(l[field])) continue;
+    if (l.event !== event) continue;
     const x = typeof l.iteration === 'number' ? l.iteration : l.done;
     while (pts.length && pts[pts.length - 1][0] >= x) pts.pop();
     pts.push([x, l[field]]);
@@ -118,7 +121,8 @@ export function lineChart(title, points, { xLabel = 'iteration', unit = '' } = {
   return fig;
 }
 
-/// The training charts: loss, PSNR and Gaussian count (plus L1/SSIM when logged).
+/// The training charts: loss, PSNR and Gaussian count (plus SSIM when logged, and the held-out
+/// PSNR of the test views when the training scored them: mvgsr-train --eval-every).
 export function trainingCharts(lines) {
   const specs = [
     ['loss', 'Loss', ''],
@@ -134,6 +138,12 @@ export function trainingCharts(lines) {
       f.dataset.field = field;
       figs.push(f);
     }
+  }
+  const heldout = series(lines, 'train', 'psnr', 'heldout');
+  if (heldout.length) {
+    const f = lineChart('Held-out PSNR (test views)', heldout, { unit: ' dB' });
+    f.dataset.field = 'heldout_psnr';
+    figs.push(f);
   }
   return figs;
 }

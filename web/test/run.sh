@@ -18,7 +18,7 @@ q=(--progress none --quiet)
 "$BIN/mvgsr-import" "${q[@]}" data/sample -o "$FIX/clean"
 "$BIN/mvgsr-robustify" "${q[@]}" "$FIX/clean" -o "$FIX/run" --rate 0.5 --seed 1
 "$BIN/mvgsr-train" "${q[@]}" "$FIX/run" --iterations 600 --masks distractor-gt \
-    --densify.from 100 --densify.until 500
+    --densify.from 100 --densify.until 500 --eval-every 200
 "$BIN/mvgsr-render" "${q[@]}" "$FIX/run" --views test
 "$BIN/mvgsr-eval" "${q[@]}" images "$FIX/run"
 "$BIN/mvgsr-eval" "${q[@]}" images "$FIX/run" --views train --reference "$FIX/clean"

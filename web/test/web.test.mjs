@@ -239,6 +239,8 @@ test('report: report.html opens from file:// with splats, mesh, tables, curves a
   const curves = await page.$$eval('#charts figure', (figs) => Object.fromEntries(
     figs.map((f) => [f.dataset.field, Number(f.querySelector('polyline')?.dataset.count || 0)])));
   for (const field of ['loss', 'psnr', 'gaussians']) assert.ok(curves[field] >= 5, `${field} curve has ${curves[field]} points`);
+  // The held-out scores (--eval-every 200 of 600) are their own curve, not train PSNR points.
+  assert.equal(curves.heldout_psnr, 3, 'held-out curve: iterations 200, 400, 600');
   // Gallery with masks.
   assert.ok(s.gallery.cards >= 8 && s.gallery.withMasks >= 4, JSON.stringify(s.gallery));
   // Screenshots: the page as it opens (splats in the panel's size) and the curves + gallery.

@@ -9,6 +9,7 @@
 #include "mvgsr/core/log.h"
 #include "mvgsr/core/memory.h"
 #include "mvgsr/core/run_dir.h"
+#include "mvgsr/tools/import.h"
 #include "mvgsr/tools/render_eval.h"
 #include "mvgsr/tools/report.h"
 
@@ -36,6 +37,9 @@ PipelineOptions PipelineOptions::mvgsr_defaults() {
   o.train.checkpoint_every = 2000;
   o.train.snapshot_every = 1000;
   o.train.log_every = 50;
+  // The held-out curve of the final training (a few renders per 1,000 iterations; no effect on
+  // the model, not in the stage key).
+  o.train.eval_every = 1000;
   o.mesh.model_stage = "train";
   return o;
 }
@@ -207,6 +211,8 @@ class Driver {
     t.masks = o_.final_masks == PipelineMasks::kMvgsr         ? TrainMasks::kMvgsrSam
               : o_.final_masks == PipelineMasks::kGroundTruth ? TrainMasks::kDistractorGt
                                                               : TrainMasks::kNone;
+    if (t.eval_every > 0 && MVGSR_TRY(load_scene(run_)).indices(Split::kTest).empty())
+      t.eval_every = 0;  // nothing held out to score
     key = key + "|" + train_key(t).dump();
     MVGSR_TRY_VOID(stage(t.stage, t.stage, key, [&]() -> Result<std::string> {
       const auto s = MVGSR_TRY(run_train(t, sub("mvgsr-train")));

@@ -3,12 +3,18 @@
 #include <algorithm>
 #include <cstdio>
 #include <deque>
+#include <memory>
+#include <optional>
+#include <span>
 
 #include "mvgsr/core/fs.h"
 #include "mvgsr/core/log.h"
 #include "mvgsr/core/memory.h"
+#include "mvgsr/core/progress.h"
 #include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/io/image_io.h"
+#include "mvgsr/metrics/image_metrics.h"
+#include "mvgsr/splat/rasterizer.h"
 #include "mvgsr/tools/distractor_masks.h"
 #include "mvgsr/tools/import.h"
 
@@ -19,8 +25,8 @@ Result<void> TrainToolOptions::validate() const {
   if (stage.empty() || stage == "scene")
     return fail(ErrorCode::kInvalidArgument, "stage name must not be empty or 'scene'");
   if (mask_dilate_px < 0) return fail(ErrorCode::kInvalidArgument, "--masks.dilate must be >= 0");
-  if (snapshot_every < 0 || checkpoint_every < 0 || log_every < 1)
-    return fail(ErrorCode::kInvalidArgument, "bad snapshot/checkpoint/log interval");
+  if (snapshot_every < 0 || checkpoint_every < 0 || log_every < 1 || eval_every < 0)
+    return fail(ErrorCode::kInvalidArgument, "bad snapshot/checkpoint/log/eval interval");
   MVGSR_TRY_VOID(train.validate());
   return init.validate();
 }
@@ -104,6 +110,82 @@ Result<std::vector<train::TrainView>> load_views(const RunDir& run, const Scene&
   return views;
 }
 
+/// A test view for the held-out evaluation (`eval_every`): its photo and object mask, loaded once.
+struct HeldOutView {
+  Camera camera;
+  ImageF photo;
+  std::optional<ImageU8> object;
+};
+
+Result<std::vector<HeldOutView>> load_heldout(const RunDir& run, const Scene& scene) {
+  std::vector<HeldOutView> out;
+  for (const auto idx : scene.indices(Split::kTest)) {
+    const View& v = scene.view(idx);
+    HeldOutView h{v.camera, MVGSR_TRY(read_image(run.scene().image(v.name))).rgb, std::nullopt};
+    if (h.photo.width() != v.camera.intrinsics.width ||
+        h.photo.height() != v.camera.intrinsics.height)
+      return fail(ErrorCode::kInconsistent, run.scene().image(v.name).string() +
+                                                ": the photo's size differs from its camera's");
+    if (v.has_object_mask)
+      h.object = MVGSR_TRY(read_mask(run.scene().mask(MaskKind::kObject, v.name)));
+    out.push_back(std::move(h));
+  }
+  if (out.empty())
+    return fail(ErrorCode::kInvalidArgument,
+                run.scene().scene_json().string() +
+                    ": --eval-every needs test views to score, and the scene has none");
+  return out;
+}
+
+/// Mean PSNR / SSIM of `model` over the held-out views, rendered and scored as run_eval_images()
+/// does with its defaults (the model's SH degree, black background).
+Result<Json> score_heldout(splat::Rasterizer& raster, const GaussianSet& model,
+                           std::span<const HeldOutView> views, int threads, int iteration) {
+  splat::ForwardOutput f;
+  double psnr_sum = 0, ssim_sum = 0, object_sum = 0;
+  std::size_t objects = 0;
+  for (const auto& v : views) {
+    MVGSR_TRY_VOID(raster.forward(
+        model, v.camera,
+        {.background = Eigen::Vector3f::Zero(), .sh_degree = model.sh_degree, .threads = threads},
+        f));
+    psnr_sum += psnr(f.rgb, v.photo, nullptr, threads);
+    ssim_sum += ssim(f.rgb, v.photo, threads);
+    if (v.object) {
+      object_sum += psnr(f.rgb, v.photo, &*v.object, threads);
+      ++objects;
+    }
+  }
+  const auto n = static_cast<double>(views.size());
+  Json j{{"iteration", iteration},
+         {"psnr", psnr_sum / n},
+         {"ssim", ssim_sum / n},
+         {"views", views.size()},
+         {"gaussians", model.size()}};
+  if (objects > 0) j["psnr_object"] = object_sum / static_cast<double>(objects);
+  return j;
+}
+
+/// Keeps the lines of <stage>/heldout.jsonl up to `iteration` (a resumed run repeats what the
+/// killed one evaluated after its last checkpoint); a fresh run (iteration 0) starts it empty.
+Result<void> trim_heldout_log(const fs::path& path, int iteration) {
+  if (!fs::exists(path)) return ok();
+  std::string kept;
+  if (iteration > 0) {
+    const std::string text = MVGSR_TRY(read_file_text(path));
+    std::size_t start = 0;
+    while (start < text.size()) {
+      std::size_t end = text.find('\n', start);
+      if (end == std::string::npos) end = text.size();
+      const std::string line = text.substr(start, end - start);
+      start = end + 1;
+      const Json j = Json::parse(line, nullptr, false);
+      if (j.is_object() && j.value("iteration", iteration + 1) <= iteration) kept += line + "\n";
+    }
+  }
+  return write_file_atomic(path, kept);
+}
+
 }  // namespace
 
 Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx) {
@@ -161,6 +243,15 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
             scene.indices(Split::kTrain).size(), trainer.state().size(), o.train.iterations,
             extent);
 
+  std::vector<HeldOutView> heldout;
+  std::unique_ptr<splat::Rasterizer> heldout_raster;
+  const fs::path heldout_log = out_dir / "heldout.jsonl";
+  if (o.eval_every > 0) {
+    heldout = MVGSR_TRY(load_heldout(run, scene));
+    heldout_raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
+  }
+  MVGSR_TRY_VOID(trim_heldout_log(heldout_log, trainer.iteration()));
+
   Progress progress(
       o.stage, static_cast<std::size_t>(o.train.iterations),
       {.jsonl_path = run.progress_jsonl(), .min_interval_s = 0.5, .style = ctx.progress_style});
@@ -201,6 +292,23 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
     if (st.observe_pruned)
       log::info("{}: observation trim at {}: {} Gaussians seen in < {} views removed", ctx.tool, it,
                 *st.observe_pruned, o.train.observe_prune_views);
+    if (o.eval_every > 0 && (it % o.eval_every == 0 || it == o.train.iterations)) {
+      Json h =
+          MVGSR_TRY(score_heldout(*heldout_raster, trainer.model(), heldout, o.train.threads, it));
+      char object_note[64] = "";
+      if (h.contains("psnr_object"))
+        std::snprintf(object_note, sizeof object_note, " (inside the object masks %.2f)",
+                      h["psnr_object"].get<double>());
+      log::info("{}: held-out at {}: PSNR {:.2f} dB{}, SSIM {:.4f} over {} test views", ctx.tool,
+                it, h["psnr"].get<double>(), std::string(object_note), h["ssim"].get<double>(),
+                heldout.size());
+      append_json_line(heldout_log, h);
+      Json event = h;
+      event["stage"] = o.stage;
+      event["event"] = "heldout";
+      append_json_line(run.progress_jsonl(), event);
+      sum.last_heldout = std::move(h);
+    }
     if (o.snapshot_every > 0 && it % o.snapshot_every == 0)
       MVGSR_TRY_VOID(write_gaussian_ply(out_dir / "latest.ply", trainer.model()));
     if (o.checkpoint_every > 0 && it % o.checkpoint_every == 0 && it < o.train.iterations) {
@@ -239,6 +347,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   m.argv = ctx.argv;
   m.inputs = {"scene/scene.json"};
   m.outputs = {o.stage + "/point_cloud.ply"};
+  if (o.eval_every > 0) m.outputs.push_back(o.stage + "/heldout.jsonl");
   if (o.train.exposure) m.outputs.push_back(o.stage + "/exposure.json");
   const auto& t = o.train;
   m.options = {{"iterations", t.iterations},
@@ -281,6 +390,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                {"mean_train_psnr_last100", sum.mean_psnr_last},
                {"resumed_from", sum.resumed_from},
                {"peak_rss_bytes", sum.peak_rss_bytes}};
+  if (!sum.last_heldout.is_null()) m.summary["heldout"] = sum.last_heldout;
   m.elapsed_s = sum.total_seconds;
   MVGSR_TRY_VOID(write_manifest(out_dir, m));
   // The final model supersedes the checkpoints and their records (also a record whose

@@ -3,12 +3,14 @@
 ///   point_cloud.ply           final model (standard 3DGS .ply)
 ///   latest.ply                snapshot every `snapshot_every` iterations (atomic: viewers poll it)
 ///   checkpoints/ckpt_NNNNNN.bin  full optimisation state every `checkpoint_every` (last 2 kept)
+///   heldout.jsonl             with `eval_every`: one line per evaluation of the test views
 ///   manifest.json             written last
 /// and appends to `<run>/progress.jsonl`. `resume` continues from the newest checkpoint.
 
 #include <filesystem>
 #include <string>
 
+#include "mvgsr/core/json.h"
 #include "mvgsr/core/result.h"
 #include "mvgsr/tools/tool.h"
 #include "mvgsr/train/trainer.h"
@@ -36,6 +38,12 @@ struct TrainToolOptions {
   int snapshot_every = 500;
   int checkpoint_every = 2000;
   int log_every = 10;  ///< progress.jsonl line every N iterations
+  /// Every N iterations (0: never) the current model renders the scene's test views, and their
+  /// mean PSNR and SSIM against the photos (as `mvgsr-eval images` scores them: full SH degree,
+  /// black background, PSNR inside the object masks where the views have them) go to the log,
+  /// to progress.jsonl (`"event": "heldout"`) and to <stage>/heldout.jsonl: the held-out curve
+  /// of a long run, without copying snapshots. Does not change the training.
+  int eval_every = 0;
   bool resume = false;
   [[nodiscard]] Result<void> validate() const;
 };
@@ -51,6 +59,9 @@ struct TrainSummary {
   /// Peak resident memory over the same invocations (the checkpoint's record and this one's).
   std::size_t peak_rss_bytes = 0;
   double mean_psnr_last = 0;  ///< mean training-view PSNR over the last 100 iterations
+  /// The last held-out evaluation of this invocation (`eval_every`): iteration, psnr, ssim,
+  /// views, psnr_object (when the views have object masks); null when none ran.
+  Json last_heldout;
   int resumed_from = 0;
 };
 
