@@ -126,6 +126,12 @@ int main(int argc, char** argv) {
                  "view-dependent colour that paints distractors onto the scene)")
       ->check(CLI::Range(0, 3))
       ->default_val(o.residual.sh_degree);
+  app.add_flag("--residual.view-dependent-exempt,!--no-residual.view-dependent-exempt",
+               o.residual.view_dependent_exempt,
+               "Mask_res: with a lowered SH degree, do not flag pixels that the full-SH render "
+               "explains and that differ from the lowered render only as view-dependent colour "
+               "does (darker in every channel, or a grey highlight)")
+      ->default_str(o.residual.view_dependent_exempt ? "true" : "false");
   app.add_option("--max-hole", o.max_hole,
                  "Fill the holes of Mask_sam up to this fraction of the image (0: none)")
       ->default_val(o.max_hole);

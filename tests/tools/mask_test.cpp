@@ -4,8 +4,11 @@
 #include <doctest/doctest.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
+#include <tuple>
 
 #include "mvgsr/core/fs.h"
 #include "mvgsr/core/random.h"
@@ -518,6 +521,54 @@ TEST_CASE("tools/mask: Mask_res keeps large strong residual regions only") {
   CHECK_FALSE(tools::residual_mask(photo, ImageF(kW + 1, kH, 3)));
 }
 
+TEST_CASE("tools/mask: Mask_res exempts what only view-dependent colour explains") {
+  // The photo against a degree-0 render and the same Gaussians at full SH. Four 16x16 regions
+  // that the degree-0 render does not explain: (a) a Gaussian its higher bands hide in this view
+  // (degree 0 bright, full SH as dark as the photo); (b) a grey highlight the full SH renders;
+  // (c) a distractor painted on through the higher bands (magenta in the photo and the full
+  // render, dark at degree 0); (e) bright at degree 0 and in the full render, dark in the photo.
+  // Only (c) and (e) are distractor-like: the full render shows (c) and does not explain (e).
+  constexpr int kW = 80, kH = 60;
+  ImageF photo(kW, kH, 3), dc(kW, kH, 3), full(kW, kH, 3);
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x)
+      for (int c = 0; c < 3; ++c) photo.at(x, y, c) = dc.at(x, y, c) = full.at(x, y, c) = 0.05f;
+  const auto fill = [&](ImageF& img, int x0, int y0, std::array<float, 3> rgb) {
+    for (int y = y0; y < y0 + 16; ++y)
+      for (int x = x0; x < x0 + 16; ++x)
+        for (int c = 0; c < 3; ++c) img.at(x, y, c) = rgb[static_cast<std::size_t>(c)];
+  };
+  fill(dc, 4, 4, {0.5f, 0.5f, 0.9f});      // (a)
+  fill(photo, 30, 4, {0.9f, 0.9f, 0.9f});  // (b)
+  fill(dc, 30, 4, {0.6f, 0.6f, 0.62f});
+  fill(full, 30, 4, {0.85f, 0.85f, 0.86f});
+  fill(photo, 4, 36, {0.9f, 0.1f, 0.9f});  // (c)
+  fill(full, 4, 36, {0.9f, 0.1f, 0.9f});
+  fill(dc, 56, 36, {0.5f, 0.5f, 0.9f});  // (e)
+  fill(full, 56, 36, {0.5f, 0.5f, 0.9f});
+  const tools::ResidualMaskOptions o{.open_px = 1, .min_area = 0};
+  const ImageU8 with = tools::residual_mask(photo, dc, o, &full).value();
+  const ImageU8 without = tools::residual_mask(photo, dc, o).value();
+  tools::ResidualMaskOptions no_exempt = o;
+  no_exempt.view_dependent_exempt = false;
+  const ImageU8 off = tools::residual_mask(photo, dc, no_exempt, &full).value();
+  for (const auto& [x, y, flagged] : {std::tuple{10, 10, false}, std::tuple{36, 10, false},
+                                      std::tuple{10, 42, true}, std::tuple{62, 42, true}}) {
+    CAPTURE(x);
+    CAPTURE(y);
+    CHECK((with.at(x, y) == 255) == flagged);
+    CHECK(without.at(x, y) == 255);
+    CHECK(off.at(x, y) == 255);
+  }
+  const auto set = [](const ImageU8& m) {
+    return std::count(m.data().begin(), m.data().end(), std::uint8_t{255});
+  };
+  CHECK(set(with) == 2 * 256);
+  CHECK(set(without) == 4 * 256);
+  const ImageF small(kW - 1, kH, 3);
+  CHECK_FALSE(tools::residual_mask(photo, dc, o, &small));
+}
+
 TEST_CASE("tools/mask: dilate_mask grows a mask by a disk") {
   ImageU8 m(21, 21, 1);
   m.at(10, 10) = 255;
@@ -681,6 +732,8 @@ TEST_CASE("tools/mask: Mask_res compares with the supported render at its own SH
   const auto res_pixels = [&](const char* stage, int degree, const char* out) {
     tools::MaskToolOptions o{.run_dir = run, .model_stage = stage, .out_stage = out, .threads = 2};
     o.residual.sh_degree = degree;
+    // The exemption reads the full-SH render, which the painting changes (its own test below).
+    o.residual.view_dependent_exempt = false;
     const auto s = tools::run_mask(o, kQuiet, ex, *seg);
     REQUIRE_MESSAGE(s, (s ? "" : s.error().what()));
     std::vector<std::size_t> px;

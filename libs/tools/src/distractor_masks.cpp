@@ -369,6 +369,22 @@ cv::Mat residual_above(const ImageF& photo, const ImageF& render, double thresho
   return flag;
 }
 
+/// Whether `photo` departs from the lowered-degree `render` at (x, y) only as view-dependent
+/// colour does, while the full-degree `full` render explains it (ResidualMaskOptions::
+/// view_dependent_exempt): darker in every channel, or brighter by a near-grey offset.
+bool view_dependent_only(const ImageF& photo, const ImageF& render, const ImageF& full, int x,
+                         int y, double threshold) {
+  constexpr float kDarker = 0.02f, kGreySpread = 0.1f;
+  if (max_residual(photo, full, x, y) > threshold) return false;
+  float lo = 1e9f, hi = -1e9f;
+  for (int c = 0; c < 3; ++c) {
+    const float d = photo.at(x, y, c) - render.at(x, y, c);
+    lo = std::min(lo, d);
+    hi = std::max(hi, d);
+  }
+  return hi < -kDarker || (lo > 0 && hi - lo < kGreySpread);
+}
+
 /// kInvalidArgument unless both are RGB images of one size.
 Result<void> check_rgb_pair(const ImageF& photo, const ImageF& render, const std::string& what) {
   if (photo.channels() != 3 || render.channels() != 3 || render.width() != photo.width() ||
@@ -478,12 +494,19 @@ Result<void> ResidualMaskOptions::validate() const {
 }
 
 Result<ImageU8> residual_mask(const ImageF& photo, const ImageF& supported_rgb,
-                              const ResidualMaskOptions& o) {
+                              const ResidualMaskOptions& o, const ImageF* full_rgb) {
   MVGSR_TRY_VOID(o.validate());
   MVGSR_TRY_VOID(check_rgb_pair(photo, supported_rgb, "residual mask"));
+  if (full_rgb) MVGSR_TRY_VOID(check_rgb_pair(photo, *full_rgb, "residual mask (full-SH render)"));
   const int w = photo.width(), h = photo.height();
   if (!o.enabled) return ImageU8(w, h, 1);
   cv::Mat flag = residual_above(photo, supported_rgb, o.min_residual);
+  if (full_rgb && o.view_dependent_exempt)
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x)
+        if (flag.at<std::uint8_t>(y, x) &&
+            view_dependent_only(photo, supported_rgb, *full_rgb, x, y, o.min_residual))
+          flag.at<std::uint8_t>(y, x) = 0;
   const cv::Mat kernel = o.open_px > 1
                              ? cv::getStructuringElement(cv::MORPH_ELLIPSE, {o.open_px, o.open_px})
                              : cv::Mat();

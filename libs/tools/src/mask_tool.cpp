@@ -233,9 +233,9 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
             "rendering view " + v.name + " for Mask_res");
         sum.render_s += res_timer.seconds();
       }
-      res_masks[k] =
-          MVGSR_TRY_CTX(residual_mask(photo, own_render ? fr.rgb : supported, o.residual),
-                        "Mask_res of " + v.name);
+      res_masks[k] = MVGSR_TRY_CTX(residual_mask(photo, own_render ? fr.rgb : supported, o.residual,
+                                                 own_render ? &supported : nullptr),
+                                   "Mask_res of " + v.name);
       vr.res_pixels = count_set(res_masks[k]);
     }
     progress.update(n_views + k + 1, "Mask_mv " + v.name,
@@ -437,7 +437,8 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         {"min_residual", o.residual.min_residual},
         {"open_px", o.residual.open_px},
         {"min_area", o.residual.min_area},
-        {"sh_degree", o.residual.sh_degree}}},
+        {"sh_degree", o.residual.sh_degree},
+        {"view_dependent_exempt", o.residual.view_dependent_exempt}}},
       {"max_hole", o.max_hole},
       {"render_background", "black"}};
   std::size_t mv_total = 0, sam_total = 0, vetoed_total = 0;

@@ -199,6 +199,15 @@ struct ResidualMaskOptions {
   /// "explains" them; its view-independent colour does not. On DTU scan24 at r = 1.0 the degree-0
   /// render raises Mask_sam recall from 0.969 to 0.98 (README).
   int sh_degree = 0;
+  /// With a lowered sh_degree (and the full-SH render passed to residual_mask()): a pixel is not
+  /// unexplained where the full-SH render explains the photo (largest channel difference ≤
+  /// min_residual) and the photo departs from the lowered render only as view-dependent colour
+  /// does: darker in every channel by more than 0.02 (Gaussians whose higher bands hide them in
+  /// this view, such as another view's baked-in distractor or a floater: this photo shows empty
+  /// space there, the evidence that removes them) or brighter by a near-grey offset (channel
+  /// spread < 0.1: a specular highlight). On DTU scan24 this drops 70 % (r = 0.3) and 82 %
+  /// (r = 1.0) of the false-positive pixels the degree-0 render adds (README).
+  bool view_dependent_exempt = true;
   [[nodiscard]] Result<void> validate() const;
 };
 
@@ -211,9 +220,12 @@ struct ResidualMaskOptions {
 /// r = 1.0 it raises Mask_sam IoU from 0.888 to 0.948, at r = 0.3 from 0.916 to 0.936. With a
 /// 0.5 % area floor its false positives (static table edges few views see) cost 1.5 dB of 7k
 /// test PSNR at r = 0.3; the 2 % floor drops them (README). With enabled = false the mask is empty.
-/// Sizes must match (both RGB). Errors: kInvalidArgument.
+/// `full_rgb`: the same Gaussians rendered at their full SH degree, when `supported_rgb` is at a
+/// lowered one (ResidualMaskOptions::view_dependent_exempt; null: no exemption).
+/// Sizes must match (all RGB). Errors: kInvalidArgument.
 [[nodiscard]] Result<ImageU8> residual_mask(const ImageF& photo, const ImageF& supported_rgb,
-                                            const ResidualMaskOptions& options = {});
+                                            const ResidualMaskOptions& options = {},
+                                            const ImageF* full_rgb = nullptr);
 
 /// Sets the holes of `mask` (1 channel): 4-connected regions of unset pixels that do not touch
 /// the image border and cover at most `max_area` × the image area (in [0, 1]; 0: none). A hole
