@@ -205,8 +205,8 @@ struct ResidualMaskOptions {
   /// does: darker in every channel by more than 0.02 (Gaussians whose higher bands hide them in
   /// this view, such as another view's baked-in distractor or a floater: this photo shows empty
   /// space there, the evidence that removes them) or brighter by a near-grey offset (channel
-  /// spread < 0.1: a specular highlight). On DTU scan24 this drops 70 % (r = 0.3) and 82 %
-  /// (r = 1.0) of the false-positive pixels the degree-0 render adds (README).
+  /// spread < 0.1: a specular highlight). On DTU scan24 the mask stage's Mask_res false-positive
+  /// pixels fall from 11,585 to 1,900 at r = 0.3 and from 12,790 to 5,652 at r = 1.0 (README).
   bool view_dependent_exempt = true;
   [[nodiscard]] Result<void> validate() const;
 };
