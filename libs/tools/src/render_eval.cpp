@@ -217,6 +217,18 @@ Result<RenderSummary> run_render(const RenderToolOptions& o, const ToolContext& 
                        frames.empty() ? 0.0 : 1000 * render_s / static_cast<double>(frames.size())};
 }
 
+ViewScore score_image(std::string name, const ImageF& render, const ImageF& photo,
+                      const ImageU8* object, int threads) {
+  ViewScore s{std::move(name),
+              psnr(render, photo, nullptr, threads),
+              ssim(render, photo, threads),
+              {},
+              {},
+              {}};
+  if (object != nullptr) s.psnr_object = psnr(render, photo, object, threads);
+  return s;
+}
+
 Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const ToolContext& ctx) {
   const RunDir run(o.run_dir);
   const Scene scene = MVGSR_TRY(load_scene(run));
@@ -282,11 +294,11 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
                                     .threads = o.threads,
                                     .geometry = has_maps},
                                    f));
-    ViewScore score{v.name, psnr(f.rgb, gt, nullptr, o.threads), ssim(f.rgb, gt, o.threads), {}, {},
-                    {}};
-    if (v.has_object_mask) {
-      const ImageU8 object = MVGSR_TRY(read_mask(run.scene().mask(MaskKind::kObject, v.name)));
-      score.psnr_object = psnr(f.rgb, gt, &object, o.threads);
+    std::optional<ImageU8> object;
+    if (v.has_object_mask)
+      object = MVGSR_TRY(read_mask(run.scene().mask(MaskKind::kObject, v.name)));
+    ViewScore score = score_image(v.name, f.rgb, gt, object ? &*object : nullptr, o.threads);
+    if (score.psnr_object) {
       object_sum += *score.psnr_object;
       ++object_views;
     }

@@ -13,10 +13,10 @@
 #include "mvgsr/core/progress.h"
 #include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/io/image_io.h"
-#include "mvgsr/metrics/image_metrics.h"
 #include "mvgsr/splat/rasterizer.h"
 #include "mvgsr/tools/distractor_masks.h"
 #include "mvgsr/tools/import.h"
+#include "mvgsr/tools/render_eval.h"
 
 namespace mvgsr::tools {
 
@@ -149,10 +149,11 @@ Result<Json> score_heldout(splat::Rasterizer& raster, const GaussianSet& model,
         model, v.camera,
         {.background = Eigen::Vector3f::Zero(), .sh_degree = model.sh_degree, .threads = threads},
         f));
-    psnr_sum += psnr(f.rgb, v.photo, nullptr, threads);
-    ssim_sum += ssim(f.rgb, v.photo, threads);
-    if (v.object) {
-      object_sum += psnr(f.rgb, v.photo, &*v.object, threads);
+    const ViewScore s = score_image({}, f.rgb, v.photo, v.object ? &*v.object : nullptr, threads);
+    psnr_sum += s.psnr;
+    ssim_sum += s.ssim;
+    if (s.psnr_object) {
+      object_sum += *s.psnr_object;
       ++objects;
     }
   }

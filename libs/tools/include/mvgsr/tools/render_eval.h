@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "mvgsr/core/image.h"
 #include "mvgsr/core/result.h"
 #include "mvgsr/geometry/camera.h"
 #include "mvgsr/tools/tool.h"
@@ -92,6 +93,12 @@ struct EvalImagesSummary {
 
 [[nodiscard]] Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& options,
                                                         const ToolContext& ctx);
+
+/// The image figures of one view as `mvgsr-eval images` reports them: PSNR and SSIM of the render
+/// against the photo, and PSNR inside `object` when given. `mvgsr-train --eval-every` scores its
+/// held-out views with the same function, so its log and eval/images.json agree.
+[[nodiscard]] ViewScore score_image(std::string name, const ImageF& render, const ImageF& photo,
+                                    const ImageU8* object, int threads);
 
 struct EvalGeometryOptions {
   std::filesystem::path run_dir;
