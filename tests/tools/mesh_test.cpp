@@ -393,3 +393,53 @@ TEST_CASE("tools/train: --eval-every scores the test views as mvgsr-eval does, m
   o.eval_every = -1;
   CHECK_FALSE(tools::run_train(o, kQuiet));
 }
+
+TEST_CASE("tools/train: --eval-every scores before an opacity reset, not the transparent model") {
+  test::ScratchDir dir("train_eval_reset");
+  const fs::path run = dir / "run";
+  import_sample(run, 4);
+  tools::TrainToolOptions o;
+  o.run_dir = run;
+  o.train.iterations = 50;
+  o.train.densify_from = 10;
+  o.train.densify_every = 10;
+  o.train.densify_until = 40;
+  o.train.opacity_reset_every = 30;  // the reset ends iteration 30; none at 60 or in the last 10
+  o.train.normal_from_iteration = 20;
+  o.train.threads = 2;
+  o.checkpoint_every = 0;
+  o.snapshot_every = 0;
+  o.eval_every = 30;
+  o.stage = "scored";
+  CHECK(train::resets_opacity_at(o.train, 30));
+  CHECK_FALSE(train::resets_opacity_at(o.train, 29));
+  CHECK_FALSE(train::resets_opacity_at(o.train, 45));  // final stretch
+  o.train.opacity_reset_every = 20;
+  CHECK_FALSE(train::resets_opacity_at(o.train, 40));  // not before densify_until
+  o.train.opacity_reset_every = 30;
+  REQUIRE(tools::run_train(o, kQuiet));
+  const auto read_lines = [&](const char* stage) {
+    std::vector<Json> lines;
+    for (std::istringstream in(read_text(run / stage / "heldout.jsonl")); !in.eof();) {
+      std::string line;
+      std::getline(in, line);
+      if (!line.empty()) lines.push_back(Json::parse(line));
+    }
+    return lines;
+  };
+  const auto lines = read_lines("scored");
+  REQUIRE(lines.size() == 2);
+  CHECK(lines[0]["iteration"] == 29);
+  CHECK(lines[1]["iteration"] == 50);
+  // Scoring every iteration: 29 is scored after its step, 30 (the transparent model) not at all.
+  // The score taken before step 30 above is that same model's.
+  o.eval_every = 1;
+  o.stage = "every";
+  REQUIRE(tools::run_train(o, kQuiet));
+  const auto every = read_lines("every");
+  REQUIRE(every.size() == 49);
+  CHECK(every[28]["iteration"] == 29);
+  CHECK(every[29]["iteration"] == 31);
+  CHECK(every[28] == lines[0]);
+  CHECK(every.back() == lines[1]);
+}

@@ -259,7 +259,32 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   std::deque<double> recent_psnr;
   Stopwatch rate_timer;
   int rate_start = trainer.iteration();
+  // Held-out scores: a log line, <stage>/heldout.jsonl, a progress.jsonl event. An iteration that
+  // ends with the opacity reset leaves every Gaussian nearly transparent (a 6 dB render that says
+  // nothing of the model): its score is taken before that step, under the iteration before.
+  const auto score_and_log = [&](int it, bool before_reset) -> Result<void> {
+    Json h =
+        MVGSR_TRY(score_heldout(*heldout_raster, trainer.model(), heldout, o.train.threads, it));
+    char object_note[64] = "";
+    if (h.contains("psnr_object"))
+      std::snprintf(object_note, sizeof object_note, " (inside the object masks %.2f)",
+                    h["psnr_object"].get<double>());
+    log::info("{}: held-out at {}{}: PSNR {:.2f} dB{}, SSIM {:.4f} over {} test views", ctx.tool,
+              it, before_reset ? " (before the opacity reset)" : "", h["psnr"].get<double>(),
+              std::string(object_note), h["ssim"].get<double>(), heldout.size());
+    append_json_line(heldout_log, h);
+    Json event = h;
+    event["stage"] = o.stage;
+    event["event"] = "heldout";
+    append_json_line(run.progress_jsonl(), event);
+    sum.last_heldout = std::move(h);
+    return ok();
+  };
   while (trainer.iteration() < o.train.iterations) {
+    const int next = trainer.iteration() + 1;
+    // (With --eval-every 1 the iteration before was scored already.)
+    if (o.eval_every > 1 && next % o.eval_every == 0 && resets_opacity_at(o.train, next))
+      MVGSR_TRY_VOID(score_and_log(trainer.iteration(), true));
     const auto st = MVGSR_TRY(trainer.step());
     recent_psnr.push_back(st.psnr);
     if (recent_psnr.size() > 100) recent_psnr.pop_front();
@@ -293,23 +318,9 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
     if (st.observe_pruned)
       log::info("{}: observation trim at {}: {} Gaussians seen in < {} views removed", ctx.tool, it,
                 *st.observe_pruned, o.train.observe_prune_views);
-    if (o.eval_every > 0 && (it % o.eval_every == 0 || it == o.train.iterations)) {
-      Json h =
-          MVGSR_TRY(score_heldout(*heldout_raster, trainer.model(), heldout, o.train.threads, it));
-      char object_note[64] = "";
-      if (h.contains("psnr_object"))
-        std::snprintf(object_note, sizeof object_note, " (inside the object masks %.2f)",
-                      h["psnr_object"].get<double>());
-      log::info("{}: held-out at {}: PSNR {:.2f} dB{}, SSIM {:.4f} over {} test views", ctx.tool,
-                it, h["psnr"].get<double>(), std::string(object_note), h["ssim"].get<double>(),
-                heldout.size());
-      append_json_line(heldout_log, h);
-      Json event = h;
-      event["stage"] = o.stage;
-      event["event"] = "heldout";
-      append_json_line(run.progress_jsonl(), event);
-      sum.last_heldout = std::move(h);
-    }
+    if (o.eval_every > 0 && (it % o.eval_every == 0 || it == o.train.iterations) &&
+        !resets_opacity_at(o.train, it))
+      MVGSR_TRY_VOID(score_and_log(it, false));
     if (o.snapshot_every > 0 && it % o.snapshot_every == 0)
       MVGSR_TRY_VOID(write_gaussian_ply(out_dir / "latest.ply", trainer.model()));
     if (o.checkpoint_every > 0 && it % o.checkpoint_every == 0 && it < o.train.iterations) {

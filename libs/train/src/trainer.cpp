@@ -329,9 +329,6 @@ Result<IterationStats> Trainer::step() {
       Rng rng = Rng::for_item(o.seed ^ 0xDE45ull, static_cast<std::uint64_t>(it));
       st.densified = densify_and_prune(state_, o.densify, extent_, it > o.opacity_reset_every, rng);
     }
-    // 3DGS resets opacities every 3,000 iterations while densifying; a reset in the last stretch
-    // of a short run would leave the saved model nearly transparent, so none happens there.
-    const bool final_stretch = it + std::min(1000, o.iterations / 5) > o.iterations;
     // The observation trim runs before a reset of the same iteration (after it every Gaussian
     // would be nearly transparent, hence seen wherever it lands).
     if (o.observe_prune_views > 0 && it % o.observe_prune_every == 0) {
@@ -345,7 +342,7 @@ Result<IterationStats> Trainer::step() {
       if (kept > 0 && kept < counts.size()) keep_only(state_, keep);  // never empty the model
       st.observe_pruned = kept > 0 ? counts.size() - kept : 0;
     }
-    if (it % o.opacity_reset_every == 0 && !final_stretch) reset_opacity(state_);
+    if (resets_opacity_at(o, it)) reset_opacity(state_);
   }
   const bool last_stretch = it + std::min(1000, o.iterations / 5) > o.iterations;
   if (o.mv_prune != MvPrune::kOff && !last_stretch && it >= o.mv_prune_from &&
@@ -373,6 +370,11 @@ Result<IterationStats> Trainer::step() {
   st.backward_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
   st.step_ms = std::chrono::duration<double, std::milli>(t3 - t2).count();
   return st;
+}
+
+bool resets_opacity_at(const TrainOptions& o, int it) {
+  const bool final_stretch = it + std::min(1000, o.iterations / 5) > o.iterations;
+  return it < o.densify_until && it % o.opacity_reset_every == 0 && !final_stretch;
 }
 
 Result<std::vector<std::uint32_t>> Trainer::multiview_contribution(int sh_degree) {

@@ -104,6 +104,11 @@ struct TrainOptions {
   [[nodiscard]] Result<void> validate() const;
 };
 
+/// Whether iteration `iteration` (1-based) ends with 3DGS's periodic opacity reset: every
+/// opacity_reset_every iterations while densifying, never in the final stretch of the run (a reset
+/// there would leave the saved model nearly transparent).
+[[nodiscard]] bool resets_opacity_at(const TrainOptions& options, int iteration);
+
 /// One training image with its optional ignore mask (255 = pixel gives no gradient) and its
 /// multi-view neighbours (indices into the trainer's view list; empty: no multi-view terms).
 struct TrainView {
