@@ -169,9 +169,11 @@ Result<Json> score_heldout(splat::Rasterizer& raster, const GaussianSet& model,
 
 /// Keeps the lines of <stage>/heldout.jsonl up to `iteration` (a resumed run repeats what the
 /// killed one evaluated after its last checkpoint); a fresh run (iteration 0) starts it empty.
-Result<void> trim_heldout_log(const fs::path& path, int iteration) {
-  if (!fs::exists(path)) return ok();
+/// Returns the last iteration kept (0: none).
+Result<int> trim_heldout_log(const fs::path& path, int iteration) {
+  if (!fs::exists(path)) return 0;
   std::string kept;
+  int last = 0;
   if (iteration > 0) {
     const std::string text = MVGSR_TRY(read_file_text(path));
     std::size_t start = 0;
@@ -181,10 +183,14 @@ Result<void> trim_heldout_log(const fs::path& path, int iteration) {
       const std::string line = text.substr(start, end - start);
       start = end + 1;
       const Json j = Json::parse(line, nullptr, false);
-      if (j.is_object() && j.value("iteration", iteration + 1) <= iteration) kept += line + "\n";
+      if (j.is_object() && j.value("iteration", iteration + 1) <= iteration) {
+        kept += line + "\n";
+        last = std::max(last, j["iteration"].get<int>());
+      }
     }
   }
-  return write_file_atomic(path, kept);
+  MVGSR_TRY_VOID(write_file_atomic(path, kept));
+  return last;
 }
 
 }  // namespace
@@ -251,7 +257,9 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
     heldout = MVGSR_TRY(load_heldout(run, scene));
     heldout_raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
   }
-  MVGSR_TRY_VOID(trim_heldout_log(heldout_log, trainer.iteration()));
+  // The last iteration scored: a run killed just after its pre-reset score (taken after the
+  // checkpoint of the iteration it is filed under) must not file it twice on resume.
+  int last_scored = MVGSR_TRY(trim_heldout_log(heldout_log, trainer.iteration()));
 
   Progress progress(
       o.stage, static_cast<std::size_t>(o.train.iterations),
@@ -263,6 +271,8 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   // ends with the opacity reset leaves every Gaussian nearly transparent (a 6 dB render that says
   // nothing of the model): its score is taken before that step, under the iteration before.
   const auto score_and_log = [&](int it, bool before_reset) -> Result<void> {
+    if (it <= last_scored) return ok();
+    last_scored = it;
     Json h =
         MVGSR_TRY(score_heldout(*heldout_raster, trainer.model(), heldout, o.train.threads, it));
     char object_note[64] = "";

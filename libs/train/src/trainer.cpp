@@ -88,6 +88,12 @@ Result<Trainer> Trainer::create(std::vector<TrainView> views, GaussianSet initia
 
 namespace {
 
+/// The last min(1000, iterations / 5) iterations: no opacity reset and no MV-Prune there (the
+/// saved model would be left nearly transparent, or without time to regain what they remove).
+bool in_final_stretch(const TrainOptions& o, int it) {
+  return it + std::min(1000, o.iterations / 5) > o.iterations;
+}
+
 /// View order: a fresh seeded permutation per epoch, a pure function of (seed, iteration).
 std::size_t view_for_iteration(std::uint64_t seed, int iteration, std::size_t n) {
   const auto epoch = static_cast<std::uint64_t>(iteration) / n;
@@ -344,8 +350,7 @@ Result<IterationStats> Trainer::step() {
     }
     if (resets_opacity_at(o, it)) reset_opacity(state_);
   }
-  const bool last_stretch = it + std::min(1000, o.iterations / 5) > o.iterations;
-  if (o.mv_prune != MvPrune::kOff && !last_stretch && it >= o.mv_prune_from &&
+  if (o.mv_prune != MvPrune::kOff && !in_final_stretch(o, it) && it >= o.mv_prune_from &&
       it <= o.densify_until && (it - o.mv_prune_from) % o.mv_prune_every == 0) {
     const auto counts = MVGSR_TRY(multiview_contribution(active_sh_));
     IterationStats::MvPruneReport rep;
@@ -373,8 +378,7 @@ Result<IterationStats> Trainer::step() {
 }
 
 bool resets_opacity_at(const TrainOptions& o, int it) {
-  const bool final_stretch = it + std::min(1000, o.iterations / 5) > o.iterations;
-  return it < o.densify_until && it % o.opacity_reset_every == 0 && !final_stretch;
+  return it < o.densify_until && it % o.opacity_reset_every == 0 && !in_final_stretch(o, it);
 }
 
 Result<std::vector<std::uint32_t>> Trainer::multiview_contribution(int sh_degree) {
