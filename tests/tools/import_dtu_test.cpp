@@ -7,6 +7,7 @@
 #include "mvgsr/io/npz.h"
 #include "mvgsr/io/source.h"
 #include "mvgsr/tools/import.h"
+#include "fixtures.h"
 #include "test_util.h"
 
 using namespace mvgsr;
@@ -47,7 +48,8 @@ TEST_CASE(
     const Vec3 c = v.camera.center_in_world();
     const double cosang = v.camera.view_dir_in_world().dot(-c.normalized());
     max_angle = std::max(max_angle, std::acos(std::min(1.0, cosang)) * 180 / M_PI);
-    // Same projection as P · scale_mat (for 1600x1200) scaled to 400x300.
+    // Same projection as P · scale_mat (for 1600x1200, pixel centres at integers) in mvgsr's
+    // convention (pixel centres at +0.5), scaled to 400x300: x_ours = (x_P + 0.5) / 4.
     Mat4 world = Mat4::Identity(), scale = Mat4::Identity();
     for (int k = 0; k < 16; ++k) {
       world(k / 4, k % 4) =
@@ -58,7 +60,7 @@ TEST_CASE(
     const Mat4 P = world * scale;
     for (const Vec3& p : {Vec3(0, 0, 0), Vec3(0.3, -0.2, 0.1), Vec3(-0.5, 0.4, -0.3)}) {
       const Vec4 h = P * p.homogeneous();
-      const Vec2 ref = Vec2(h.x() / h.z(), h.y() / h.z()) * 0.25;
+      const Vec2 ref = (Vec2(h.x() / h.z(), h.y() / h.z()) + Vec2(0.5, 0.5)) * 0.25;
       const Vec3 ours = v.camera.project(p);
       max_reproj = std::max(max_reproj, (ours.head<2>() - ref).norm());
     }
@@ -125,4 +127,34 @@ TEST_CASE("tools/import: the split is configurable") {
   REQUIRE_MESSAGE(s, s.error().what());
   CHECK(s->test == 10);  // views 0, 5, ..., 45
   CHECK(s->train == 39);
+}
+
+TEST_CASE("tools/import: NeuS cameras move to mvgsr's pixel-centre convention") {
+  // NeuS casts the ray of pixel (i, j) through K⁻¹(i, j, 1): pixel centres at integers. mvgsr's
+  // rasterizer samples pixel (i, j) at (i + 0.5, j + 0.5). So a point that P maps to x lands at
+  // x + 0.5 in the import, and at (x + 0.5) / s after a downscale by s (area averaging).
+  for (const int downscale : {1, 2}) {
+    CAPTURE(downscale);
+    test::ScratchDir dir("neus_centre");
+    test::make_neus_dataset(dir / "data", 3, 3, 32, 24);
+    tools::ImportOptions o;
+    o.input = dir / "data";
+    o.run_dir = dir / "run";
+    o.downscale = downscale;
+    const auto s =
+        tools::run_import(o, {.tool = "test", .progress_style = ProgressOptions::Style::kSilent});
+    REQUIRE_MESSAGE(s, s.error().what());
+    const auto scene = tools::load_scene(RunDir(o.run_dir)).value();
+    REQUIRE(scene.views.size() == 3);
+    for (int i = 0; i < 3; ++i) {
+      const Camera neus = test::circle_camera(i, 3, 32, 24);  // what the npz holds, K·[R|t]
+      const Camera& ours = scene.views[static_cast<std::size_t>(i)].camera;
+      // The import normalises the frame; map the test point into it.
+      const Vec3 p_world(0.2, -0.1, 0.3);
+      const Vec3 p = scene.normalization.normalized_from_world * p_world;
+      const Vec2 x = neus.project(p_world).head<2>();
+      const Vec2 expect = (x + Vec2(0.5, 0.5)) / downscale;
+      CHECK((ours.project(p).head<2>() - expect).norm() < 1e-9);
+    }
+  }
 }

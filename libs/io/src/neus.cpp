@@ -77,6 +77,12 @@ Result<SourceScene> read_neus_source(const std::filesystem::path& dir,
     const Mat34 P = (world * scale).topRows<3>();
     // The calibration size: decompose once with a placeholder size, then infer it.
     auto cam = MVGSR_TRY_CTX(decompose_projection(P, 1, 1), npz_path.string() + ": camera " + idx);
+    // IDR/NeuS (and DTU's calibration) put the centre of pixel (0, 0) at (0, 0): NeuS casts its
+    // rays through integer pixel coordinates. mvgsr, like COLMAP, puts it at (0.5, 0.5), so the
+    // principal point moves by half a pixel of the calibration size (before any resize, which
+    // then scales the corner-based coordinates exactly).
+    cam.intrinsics.cx += 0.5;
+    cam.intrinsics.cy += 0.5;
     SourceView v;
     v.name = images[i].stem().string();
     v.image_path = images[i];
