@@ -3,11 +3,11 @@
 
 #include <cmath>
 
+#include "fixtures.h"
 #include "mvgsr/io/image_io.h"
 #include "mvgsr/io/npz.h"
 #include "mvgsr/io/source.h"
 #include "mvgsr/tools/import.h"
-#include "fixtures.h"
 #include "test_util.h"
 
 using namespace mvgsr;

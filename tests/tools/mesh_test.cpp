@@ -442,4 +442,24 @@ TEST_CASE("tools/train: --eval-every scores before an opacity reset, not the tra
   CHECK(every[29]["iteration"] == 31);
   CHECK(every[28] == lines[0]);
   CHECK(every.back() == lines[1]);
+  // A run that dies after its pre-reset score: checkpoint 29 is written after step 29 and the
+  // score filed under 29 is taken before step 30. A crash at 40 (latest.ply cannot be written:
+  // a folder is in its way) leaves both; the resumed run starts at 29 and must not file 29 again.
+  o.eval_every = 30;
+  o.checkpoint_every = 29;
+  o.snapshot_every = 40;
+  o.stage = "crashed";
+  fs::create_directories(run / "crashed" / "latest.ply" / "blocker");
+  CHECK_FALSE(tools::run_train(o, kQuiet));
+  REQUIRE(fs::exists(run / "crashed" / "checkpoints" / "ckpt_000029.bin"));
+  REQUIRE(read_lines("crashed").size() == 1);
+  fs::remove_all(run / "crashed" / "latest.ply");
+  o.resume = true;
+  const auto resumed = tools::run_train(o, kQuiet);
+  REQUIRE_MESSAGE(resumed, resumed.error().what());
+  CHECK(resumed->resumed_from == 29);
+  const auto after = read_lines("crashed");
+  REQUIRE(after.size() == 2);
+  CHECK(after[0] == lines[0]);
+  CHECK(after[1] == lines[1]);  // and the resumed training is the uninterrupted one
 }
