@@ -613,15 +613,27 @@ inline M mask_from_bits(std::uint32_t bits) {
   return {_mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(b, lo), lo)),
           _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(b, hi), hi))};
 }
+// Masked moves only where a half is partial: AMD's VMASKMOVPS store is microcoded (Zen 2/3:
+// about one per 12 cycles, against one plain store per cycle), and most calls move whole vectors.
 inline F load_first(const float* p, int n) {
+  if (n >= 16) return {_mm256_loadu_ps(p), _mm256_loadu_ps(p + 8)};
   const M k = first_lanes(n);  // masked-off lanes are not read (no fault past the end)
-  return {_mm256_maskload_ps(p, _mm256_castps_si256(k.lo)),
-          _mm256_maskload_ps(p + 8, _mm256_castps_si256(k.hi))};
+  if (n >= 8) return {_mm256_loadu_ps(p), _mm256_maskload_ps(p + 8, _mm256_castps_si256(k.hi))};
+  return {_mm256_maskload_ps(p, _mm256_castps_si256(k.lo)), _mm256_setzero_ps()};
 }
 inline void store_first(float* p, F a, int n) {
+  if (n >= 16) {
+    _mm256_storeu_ps(p, a.lo);
+    _mm256_storeu_ps(p + 8, a.hi);
+    return;
+  }
   const M k = first_lanes(n);
-  _mm256_maskstore_ps(p, _mm256_castps_si256(k.lo), a.lo);
-  _mm256_maskstore_ps(p + 8, _mm256_castps_si256(k.hi), a.hi);
+  if (n >= 8) {
+    _mm256_storeu_ps(p, a.lo);
+    _mm256_maskstore_ps(p + 8, _mm256_castps_si256(k.hi), a.hi);
+  } else {
+    _mm256_maskstore_ps(p, _mm256_castps_si256(k.lo), a.lo);
+  }
 }
 inline float lane(F a, int l) {
   alignas(32) float t[16];
