@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
+#include <map>
 #include <thread>
 
 #include "mvgsr/core/fs.h"
@@ -154,6 +156,49 @@ TEST_CASE("train/trainer: deterministic for a seed and bit-identical after a che
   CHECK(t2.state() == t1.state());
   while (t2.iteration() < o.iterations) REQUIRE(t2.step());
   CHECK(t2.model() == a);
+  // Checkpoints written before the per-item step counts held one count per entry: rewrite c.bin
+  // in that layout (every array is a u64 count and 4-byte values; the Adam step arrays are the
+  // 3rd of each group's m, v, steps after the 5 parameter arrays, and the last one: exposure's).
+  {
+    const auto cur = read_file_bytes(dir / "c.bin").value();
+    const std::size_t sh_entries = static_cast<std::size_t>(t1.model().coeffs()) * 3;
+    const std::map<int, std::size_t> steps_stride = {{7, 3},  {10, 3},          {13, 4},
+                                                     {16, 1}, {19, sh_entries}, {27, 2}};
+    std::vector<std::uint8_t> old(cur.begin(), cur.begin() + 20);
+    std::size_t at = 20;
+    for (int k = 0; at < cur.size(); ++k) {
+      std::uint64_t n = 0;
+      std::memcpy(&n, cur.data() + at, 8);
+      const std::uint8_t* data = cur.data() + at + 8;
+      at += 8 + 4 * n;
+      const auto it = steps_stride.find(k);
+      const std::uint64_t rep = it == steps_stride.end() ? 1 : it->second;
+      const std::uint64_t out_n = n * rep;
+      const auto* np = reinterpret_cast<const std::uint8_t*>(&out_n);
+      old.insert(old.end(), np, np + 8);
+      for (std::uint64_t i = 0; i < n; ++i)
+        for (std::uint64_t r = 0; r < rep; ++r)
+          old.insert(old.end(), data + 4 * i, data + 4 * i + 4);
+    }
+    REQUIRE(at == cur.size());
+    REQUIRE(write_file_atomic(dir / "old.bin", old));
+    auto s3 = make_setup();
+    auto t3 = train::Trainer::create(std::move(s3.views), std::move(s3.init), s3.extent, o).value();
+    const auto loaded = t3.load_checkpoint(dir / "old.bin");
+    REQUIRE_MESSAGE(loaded, loaded.error().what());
+    CHECK(t3.state() == t1.state());
+    // An item whose entries disagree fits neither layout: refused. (The first group's first
+    // item: its three step counts follow the 5 parameter arrays and its m and v.)
+    std::size_t pos = 20;
+    for (int k = 0; k < 7; ++k) {
+      std::uint64_t n = 0;
+      std::memcpy(&n, old.data() + pos, 8);
+      pos += 8 + 4 * n;
+    }
+    old[pos + 8 + 4] ^= 1;  // entry 1 of item 0
+    REQUIRE(write_file_atomic(dir / "old_bad.bin", old));
+    CHECK_FALSE(t3.load_checkpoint(dir / "old_bad.bin"));
+  }
   // A damaged checkpoint is refused with the file named.
   auto bytes = read_file_bytes(dir / "c.bin").value();
   bytes.resize(bytes.size() / 2);

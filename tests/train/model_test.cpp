@@ -35,18 +35,22 @@ TEST_CASE("train/adam: matches the closed form of the first steps and minimises 
   // Untouched Gaussians keep parameters and moments.
   std::vector<float> q = {1.f, 1.f, 2.f, 2.f};
   AdamState s3;
-  s3.resize(4);
+  s3.resize(2, 2);  // two items of two entries
+  REQUIRE(s3.steps.size() == 2);
   const std::vector<std::uint8_t> touched = {0, 1};
   adam_step(q, std::vector<float>{1.f, 1.f, 1.f, 1.f}, s3, 0.1f, {}, touched, 2);
   CHECK(q[0] == 1.f);
-  CHECK(s3.steps[1] == 0);
+  CHECK(s3.steps[0] == 0);
+  CHECK(s3.steps[1] == 1);
+  CHECK(s3.m[0] == 0.f);
   CHECK(q[2] == doctest::Approx(1.9f));
 }
 
 TEST_CASE("train/adam: the flat dense path gives the per-item path's bits") {
   // 3000 items × stride 48 spans several 16k-element chunks; one chunk gets mixed step counts
-  // (the per-item path), the others share theirs (the flat path). touched = all ones forces the
-  // per-item path everywhere: both runs must agree bit for bit, with and without column rates.
+  // (items 416-418: the per-item path), the others share theirs (the flat path). touched = all
+  // ones forces the per-item path everywhere: both runs must agree bit for bit, with and without
+  // column rates.
   for (const bool columns : {false, true}) {
     const std::size_t items = 3000, S = 48, n = items * S;
     std::vector<float> p(n), g(n);
@@ -55,8 +59,9 @@ TEST_CASE("train/adam: the flat dense path gives the per-item path's bits") {
       g[i] = std::cos(0.11f * static_cast<float>(i)) * (i % 7 == 0 ? 1e-6f : 1.f);
     }
     AdamState a;
-    a.resize(n);
-    for (std::size_t i = 0; i < n; ++i) a.steps[i] = i >= 20000 && i < 20100 ? 3 : 5;
+    a.resize(items, S);
+    REQUIRE(a.steps.size() == items);
+    for (std::size_t i = 0; i < items; ++i) a.steps[i] = i >= 416 && i <= 418 ? 3 : 5;
     a.m.assign(n, 0.01f);
     a.v.assign(n, 0.02f);
     AdamState b = a;
@@ -73,7 +78,8 @@ TEST_CASE("train/adam: the flat dense path gives the per-item path's bits") {
     CHECK(pa == pb);
     CHECK(a == b);
     CHECK(a.steps[0] == 8);
-    CHECK(a.steps[20050] == 6);
+    CHECK(a.steps[417] == 6);
+    CHECK(a.steps[419] == 8);
   }
 }
 

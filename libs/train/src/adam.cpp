@@ -11,15 +11,13 @@ namespace mvgsr::train {
 
 namespace {
 
-/// Adam over `count` elements that share the step count t (bias corrections c1, c2). Restrict
+/// Adam over `count` elements that share the step count (bias corrections c1, c2). Restrict
 /// parameters, not locals: GCC honours them only here, and without them the loop needs more
 /// run-time alias checks than it allows and stays scalar.
 void adam_run(float* __restrict p, const float* __restrict g, float* __restrict m,
-              float* __restrict v, std::uint32_t* __restrict steps, const float* __restrict rate,
-              std::size_t count, std::uint32_t t, float b1, float b2, float eps, float c1,
-              float c2) {
+              float* __restrict v, const float* __restrict rate, std::size_t count, float b1,
+              float b2, float eps, float c1, float c2) {
   for (std::size_t k = 0; k < count; ++k) {
-    steps[k] = t;
     const float mk = b1 * m[k] + (1 - b1) * g[k];
     const float vk = b2 * v[k] + (1 - b2) * g[k] * g[k];
     m[k] = mk;
@@ -36,9 +34,12 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
   MVGSR_CHECK(stride >= 1, "adam: stride");
   MVGSR_CHECK(column_lr_scale.empty() || column_lr_scale.size() == static_cast<std::size_t>(stride),
               "adam: lr scale size");
-  MVGSR_CHECK(params.size() == grads.size() && params.size() == state.size(),
+  MVGSR_CHECK(params.size() == grads.size() && params.size() == state.size() &&
+                  state.v.size() == state.size(),
               "adam: size mismatch");
   MVGSR_CHECK(params.size() % static_cast<std::size_t>(stride) == 0, "adam: stride");
+  MVGSR_CHECK(state.steps.size() * static_cast<std::size_t>(stride) == params.size(),
+              "adam: one step count per item");
   MVGSR_CHECK(touched.empty() || touched.size() * static_cast<std::size_t>(stride) == params.size(),
               "adam: touched size");
   const auto stride_sz = static_cast<std::size_t>(stride);
@@ -57,10 +58,8 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
     // after every store (possible aliasing), which stops the loops from vectorising.
     const float b1 = o.beta1, b2 = o.beta2, eps = o.eps;
     const std::size_t S = stride_sz;
-    // Bias corrections depend on the element's step count; neighbouring elements almost always
-    // share it (Gaussians created together and updated together), so the two pow() calls are
-    // memoised per item (the first entry's count; entries of one item whose counts differ are
-    // handled one by one).
+    // Bias corrections depend on the item's step count; neighbouring items almost always share
+    // it (Gaussians created together and updated together), so the two pow() calls are memoised.
     std::uint32_t memo_t = 0;
     float inv1 = 1, inv2 = 1;
     const auto corrections = [&](std::uint32_t t) {
@@ -73,47 +72,31 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
     const std::size_t begin = static_cast<std::size_t>(c) * chunk_items,
                       end = std::min(items, begin + chunk_items);
     const float* __restrict rates = rate.data();
-    // Dense steps over a chunk whose elements all share one step count (the usual case: the
-    // chunk's Gaussians were created together): one flat loop over the chunk's elements, with the
-    // same expressions as below, so the same bits.
+    std::uint32_t* __restrict steps = state.steps.data();
+    // Dense steps over a chunk whose items all share one step count (the usual case: the chunk's
+    // Gaussians were created together): one flat loop over the chunk's elements, with the same
+    // expressions as below, so the same bits.
     if (touched.empty()) {
-      const std::uint32_t* st = state.steps.data() + begin * S;
-      const std::size_t count = (end - begin) * S;
-      const std::uint32_t t0 = st[0];
+      const std::uint32_t t0 = steps[begin];
       std::uint32_t diff = 0;
-      for (std::size_t k = 0; k < count; ++k) diff |= st[k] ^ t0;
+      for (std::size_t it = begin; it < end; ++it) diff |= steps[it] ^ t0;
       if (diff == 0) {
         const std::uint32_t t = t0 + 1;
         corrections(t);
         const std::size_t e0 = begin * S;
         adam_run(params.data() + e0, grads.data() + e0, state.m.data() + e0, state.v.data() + e0,
-                 state.steps.data() + e0, rate_full.data(), count, t, b1, b2, eps, inv1, inv2);
+                 rate_full.data(), (end - begin) * S, b1, b2, eps, inv1, inv2);
+        std::fill(steps + begin, steps + end, t);
         return;
       }
     }
     for (std::size_t it = begin; it < end; ++it) {
       if (!touched.empty() && !touched[it]) continue;
       const std::size_t base = it * S;
-      float* __restrict p = params.data() + base;
-      const float* __restrict g = grads.data() + base;
-      float* __restrict m = state.m.data() + base;
-      float* __restrict v = state.v.data() + base;
-      std::uint32_t* __restrict steps = state.steps.data() + base;
-      bool same = true;
-      for (std::size_t k = 1; k < S; ++k) same = same && steps[k] == steps[0];
-      if (same) {
-        const std::uint32_t t = steps[0] + 1;
-        corrections(t);
-        adam_run(p, g, m, v, steps, rates, S, t, b1, b2, eps, inv1, inv2);
-      } else {
-        for (std::size_t k = 0; k < S; ++k) {
-          const std::uint32_t t = ++steps[k];
-          corrections(t);
-          m[k] = b1 * m[k] + (1 - b1) * g[k];
-          v[k] = b2 * v[k] + (1 - b2) * g[k] * g[k];
-          p[k] -= rates[k] * (m[k] * inv1) / (std::sqrt(v[k] * inv2) + eps);
-        }
-      }
+      const std::uint32_t t = ++steps[it];
+      corrections(t);
+      adam_run(params.data() + base, grads.data() + base, state.m.data() + base,
+               state.v.data() + base, rates, S, b1, b2, eps, inv1, inv2);
     }
   });
 }

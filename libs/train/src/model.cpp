@@ -22,7 +22,7 @@ void append_rows(std::vector<T>& v, std::span<const std::uint32_t> idx, std::siz
 void keep_adam(AdamState& a, std::span<const std::uint8_t> keep, std::size_t stride) {
   keep_rows(a.m, keep, stride);
   keep_rows(a.v, keep, stride);
-  keep_rows(a.steps, keep, stride);
+  keep_rows(a.steps, keep, 1);  // one count per item
 }
 
 std::size_t sh_stride(const GaussianSet& g) {
@@ -33,11 +33,11 @@ std::size_t sh_stride(const GaussianSet& g) {
 
 void TrainState::sync_sizes() {
   const std::size_t n = size();
-  means.resize(3 * n);
-  log_scales.resize(3 * n);
-  quats.resize(4 * n);
+  means.resize(n, 3);
+  log_scales.resize(n, 3);
+  quats.resize(n, 4);
   opacity.resize(n);
-  sh.resize(n * sh_stride(params));
+  sh.resize(n, sh_stride(params));
   grad_accum.resize(n, 0.f);
   abs_grad_accum.resize(n, 0.f);
   max_radius.resize(n, 0.f);

@@ -81,7 +81,7 @@ Result<Trainer> Trainer::create(std::vector<TrainView> views, GaussianSet initia
     t.sh_lr_columns_[static_cast<std::size_t>(c)] =
         sh_lr > 0 ? static_cast<float>(options.lr_sh_dc / sh_lr) : 0.f;
   t.exposure_.assign(2 * t.views_.size(), 0.f);
-  t.exposure_adam_.resize(t.exposure_.size());
+  t.exposure_adam_.resize(t.views_.size(), 2);  // (a, b) per view
   t.exposure_grad_.assign(t.exposure_.size(), 0.f);
   return t;
 }
@@ -498,6 +498,23 @@ void for_each_array(TrainState& s, F&& f) {
     f(a->m), f(a->v), f(a->steps);
   f(s.grad_accum), f(s.abs_grad_accum), f(s.max_radius), f(s.denom);
 }
+/// One step count per item. Checkpoints written before that held one per entry (all entries of
+/// an item equal): they load as one per item. False when the counts fit neither layout.
+bool per_item_steps(AdamState& a, std::size_t stride) {
+  if (a.m.size() % stride != 0 || a.v.size() != a.m.size()) return false;
+  const std::size_t items = a.m.size() / stride;
+  if (a.steps.size() == items) return true;
+  if (a.steps.size() != a.m.size()) return false;
+  std::vector<std::uint32_t> per_item(items);
+  for (std::size_t i = 0; i < items; ++i) {
+    per_item[i] = a.steps[i * stride];
+    for (std::size_t k = 1; k < stride; ++k)
+      if (a.steps[i * stride + k] != per_item[i]) return false;
+  }
+  a.steps = std::move(per_item);
+  return true;
+}
+
 }  // namespace
 
 Result<void> Trainer::save_checkpoint(const std::filesystem::path& path) const {
@@ -531,10 +548,15 @@ Result<void> Trainer::load_checkpoint(const std::filesystem::path& path) {
   if (!good || !in.empty())
     return fail(ErrorCode::kParse, path.string() + ": truncated or corrupt checkpoint");
   const std::size_t n = s.params.opacity_logits.size();
-  if (s.params.means.size() != 3 * n || s.means.size() != 3 * n || s.denom.size() != n)
+  const std::size_t sh_entries = static_cast<std::size_t>(s.params.coeffs()) * 3;
+  if (s.params.means.size() != 3 * n || s.means.size() != 3 * n || s.log_scales.size() != 3 * n ||
+      s.quats.size() != 4 * n || s.opacity.size() != n || s.sh.size() != sh_entries * n ||
+      s.params.sh.size() != sh_entries * n || s.denom.size() != n || !per_item_steps(s.means, 3) ||
+      !per_item_steps(s.log_scales, 3) || !per_item_steps(s.quats, 4) ||
+      !per_item_steps(s.opacity, 1) || !per_item_steps(s.sh, sh_entries))
     return fail(ErrorCode::kParse, path.string() + ": inconsistent array sizes");
   if (exposure.size() != exposure_.size() || exposure_adam.m.size() != exposure.size() ||
-      exposure_adam.v.size() != exposure.size() || exposure_adam.steps.size() != exposure.size())
+      !per_item_steps(exposure_adam, 2))
     return fail(ErrorCode::kInconsistent,
                 path.string() + ": checkpoint was written for a different number of views");
   state_ = std::move(s);
