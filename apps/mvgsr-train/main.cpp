@@ -130,6 +130,10 @@ int main(int argc, char** argv) {
       ->default_val(o.snapshot_every);
   app.add_option("--checkpoint-every", o.checkpoint_every, "Checkpoint every N iterations (0: off)")
       ->default_val(o.checkpoint_every);
+  app.add_option("--checkpoint-minutes", o.checkpoint_minutes,
+                 "Also checkpoint once M minutes have passed since the last checkpoint (0: off)")
+      ->default_val(o.checkpoint_minutes)
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--log-every", o.log_every, "progress.jsonl line every N iterations")
       ->default_val(o.log_every);
   app.add_option("--eval-every", o.eval_every,

@@ -463,3 +463,49 @@ TEST_CASE("tools/train: --eval-every scores before an opacity reset, not the tra
   CHECK(after[0] == lines[0]);
   CHECK(after[1] == lines[1]);  // and the resumed training is the uninterrupted one
 }
+
+TEST_CASE("tools/train: --checkpoint-minutes checkpoints by time, and the resume is exact") {
+  test::ScratchDir dir("train_ckpt_minutes");
+  const fs::path run = dir / "run";
+  import_sample(run, 4);
+  tools::TrainToolOptions o;
+  o.run_dir = run;
+  o.train.iterations = 60;
+  o.train.densify_from = 10;
+  o.train.densify_every = 10;
+  o.train.densify_until = 50;
+  o.train.normal_from_iteration = 20;
+  o.train.threads = 2;
+  o.checkpoint_every = 0;
+  o.snapshot_every = 0;
+  o.stage = "straight";
+  REQUIRE(tools::run_train(o, kQuiet));
+  // Every iteration is "15 minutes after the last checkpoint" at this setting; a crash at 40
+  // (latest.ply cannot be written: a folder is in its way) leaves the two newest: 38 and 39.
+  o.checkpoint_minutes = 1e-9;
+  o.snapshot_every = 40;
+  o.stage = "timed";
+  fs::create_directories(run / "timed" / "latest.ply" / "blocker");
+  CHECK_FALSE(tools::run_train(o, kQuiet));
+  const fs::path ckpts = run / "timed" / "checkpoints";
+  CHECK(fs::exists(ckpts / "ckpt_000038.bin"));
+  CHECK(fs::exists(ckpts / "ckpt_000039.bin"));
+  CHECK_FALSE(fs::exists(ckpts / "ckpt_000037.bin"));
+  fs::remove_all(run / "timed" / "latest.ply");
+  o.resume = true;
+  const auto resumed = tools::run_train(o, kQuiet);
+  REQUIRE_MESSAGE(resumed, resumed.error().what());
+  CHECK(resumed->resumed_from == 39);
+  CHECK(read_file_bytes(run / "timed" / "point_cloud.ply").value() ==
+        read_file_bytes(run / "straight" / "point_cloud.ply").value());
+  // Neither by count nor by time: no checkpoint at all.
+  o.checkpoint_minutes = 0;
+  o.snapshot_every = 40;
+  o.resume = false;
+  o.stage = "none";
+  fs::create_directories(run / "none" / "latest.ply" / "blocker");
+  CHECK_FALSE(tools::run_train(o, kQuiet));
+  CHECK(fs::is_empty(run / "none" / "checkpoints"));
+  o.checkpoint_minutes = -1;
+  CHECK_FALSE(tools::run_train(o, kQuiet));
+}

@@ -27,6 +27,9 @@ PipelineOptions PipelineOptions::mvgsr_defaults() {
   // them (Gaussians that one view sees), and the masks were measured without it.
   o.coarse.train.observe_prune_views = 0;
   o.coarse.checkpoint_every = 1000;
+  // A kill loses at most 15 minutes of a stage however slow its iterations (800×600 on two
+  // cores: 2,000 final-training iterations take hours).
+  o.coarse.checkpoint_minutes = 15;
   o.coarse.snapshot_every = 1000;
   o.coarse.log_every = 50;
   o.masks.model_stage = "coarse";
@@ -35,6 +38,7 @@ PipelineOptions PipelineOptions::mvgsr_defaults() {
   o.train.train.iterations = 30000;
   o.train.train.mv_prune = train::MvPrune::kReset;
   o.train.checkpoint_every = 2000;
+  o.train.checkpoint_minutes = 15;
   o.train.snapshot_every = 1000;
   o.train.log_every = 50;
   // The held-out curve of the final training (a few renders per 1,000 iterations; no effect on

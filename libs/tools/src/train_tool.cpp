@@ -1,6 +1,7 @@
 #include "mvgsr/tools/train_tool.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <deque>
 #include <memory>
@@ -25,7 +26,8 @@ Result<void> TrainToolOptions::validate() const {
   if (stage.empty() || stage == "scene")
     return fail(ErrorCode::kInvalidArgument, "stage name must not be empty or 'scene'");
   if (mask_dilate_px < 0) return fail(ErrorCode::kInvalidArgument, "--masks.dilate must be >= 0");
-  if (snapshot_every < 0 || checkpoint_every < 0 || log_every < 1 || eval_every < 0)
+  if (snapshot_every < 0 || checkpoint_every < 0 || log_every < 1 || eval_every < 0 ||
+      !(checkpoint_minutes >= 0) || !std::isfinite(checkpoint_minutes))
     return fail(ErrorCode::kInvalidArgument, "bad snapshot/checkpoint/log/eval interval");
   MVGSR_TRY_VOID(train.validate());
   return init.validate();
@@ -290,6 +292,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
     sum.last_heldout = std::move(h);
     return ok();
   };
+  Stopwatch since_checkpoint;
   while (trainer.iteration() < o.train.iterations) {
     const int next = trainer.iteration() + 1;
     // (With --eval-every 1 the iteration before was scored already.)
@@ -333,7 +336,11 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
       MVGSR_TRY_VOID(score_and_log(it, false));
     if (o.snapshot_every > 0 && it % o.snapshot_every == 0)
       MVGSR_TRY_VOID(write_gaussian_ply(out_dir / "latest.ply", trainer.model()));
-    if (o.checkpoint_every > 0 && it % o.checkpoint_every == 0 && it < o.train.iterations) {
+    const bool due_by_count = o.checkpoint_every > 0 && it % o.checkpoint_every == 0;
+    const bool due_by_time =
+        o.checkpoint_minutes > 0 && since_checkpoint.seconds() >= 60 * o.checkpoint_minutes;
+    if ((due_by_count || due_by_time) && it < o.train.iterations) {
+      since_checkpoint = Stopwatch();
       // The record first: a checkpoint file never exists without its record.
       const fs::path ckpt = checkpoint_path(ckpt_dir, it);
       const Json rec{{"iteration", it},

@@ -2,7 +2,8 @@
 /// `mvgsr-train`: trains planar Gaussians on an imported run dir and writes `<run>/<stage>/`:
 ///   point_cloud.ply           final model (standard 3DGS .ply)
 ///   latest.ply                snapshot every `snapshot_every` iterations (atomic: viewers poll it)
-///   checkpoints/ckpt_NNNNNN.bin  full optimisation state every `checkpoint_every` (last 2 kept)
+///   checkpoints/ckpt_NNNNNN.bin  full optimisation state every `checkpoint_every` iterations
+///                                and every `checkpoint_minutes` (last 2 kept)
 ///   heldout.jsonl             with `eval_every`: one line per evaluation of the test views
 ///   manifest.json             written last
 /// and appends to `<run>/progress.jsonl`. `resume` continues from the newest checkpoint.
@@ -37,6 +38,10 @@ struct TrainToolOptions {
   int mask_dilate_px = 0;
   int snapshot_every = 500;
   int checkpoint_every = 2000;
+  /// Also a checkpoint once this many minutes have passed since the last one (or the start), so
+  /// that a kill loses at most that much work on a slow machine or a large scene (0: only
+  /// every `checkpoint_every`). Checkpoints do not change the training.
+  double checkpoint_minutes = 0;
   int log_every = 10;  ///< progress.jsonl line every N iterations
   /// Every N iterations (0: never) the current model renders the scene's test views, and their
   /// mean PSNR and SSIM against the photos (as `mvgsr-eval images` scores them: full SH degree,
