@@ -1,6 +1,8 @@
 // `mvgsr run` end to end on the sample at 64x48 with distractors: every stage runs through the real
 // binary, a second run skips every finished stage, a changed option reruns that stage and what
 // depends on it, and a bad input fails without leaving a run dir.
+#include "mvgsr/tools/pipeline.h"
+
 #include <doctest/doctest.h>
 #include <unistd.h>
 
@@ -89,4 +91,18 @@ TEST_CASE("tools/pipeline: mvgsr run chains every stage, resumes and reruns what
                           (dir / "err.txt").string()) != 0);
   CHECK(read_file_text(dir / "err.txt").value().find("no_such_dataset") != std::string::npos);
   CHECK_FALSE(fs::exists(dir / "bad_run"));
+}
+
+TEST_CASE("tools/pipeline: the timing table's total is the run's, not the invocation's") {
+  tools::PipelineSummary s;
+  s.stages = {{"coarse", 100.0, true, "", 2'000'000'000},
+              {"train", 250.0, false, "", 1'000'000'000}};
+  s.seconds = 60.0;  // this invocation resumed the training and skipped the coarse stage
+  s.peak_rss_bytes = 1'000'000'000;
+  const std::string table = tools::format_timings(s);
+  CHECK(table.find("total          350.0     2.00") != std::string::npos);
+  CHECK(table.find("(this invocation: 60.0 s; the rest ran earlier)") != std::string::npos);
+  s.stages[0].skipped = false;
+  s.seconds = 350.2;  // everything ran now
+  CHECK(tools::format_timings(s).find("this invocation") == std::string::npos);
 }

@@ -1,6 +1,8 @@
 #include "mvgsr/tools/pipeline.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <optional>
 
@@ -425,9 +427,23 @@ std::string format_timings(const PipelineSummary& s) {
                   st.skipped ? "skipped" : "ran", paper(st.stage).c_str(), st.note.c_str());
     out += line;
   }
-  std::snprintf(line, sizeof line, "%-12s %7.1f  %7.2f  %-8s  %-24s\n", "total", s.seconds,
-                static_cast<double>(s.peak_rss_bytes) / 1e9, "", "2394 s (39.9 min), 4.45 GB");
+  // The run's total is the sum of its stages (each as recorded: a skipped stage's time from when
+  // it ran, a resumed training's over all its invocations), and its peak the largest stage peak;
+  // this invocation's wall time differs when stages were skipped or resumed.
+  double stage_sum = 0;
+  std::size_t peak = s.peak_rss_bytes;
+  for (const auto& st : s.stages) {
+    stage_sum += st.seconds;
+    peak = std::max(peak, st.peak_rss_bytes);
+  }
+  std::snprintf(line, sizeof line, "%-12s %7.1f  %7.2f  %-8s  %-24s\n", "total", stage_sum,
+                static_cast<double>(peak) / 1e9, "", "2394 s (39.9 min), 4.45 GB");
   out += line;
+  if (std::abs(stage_sum - s.seconds) > 1.0) {
+    std::snprintf(line, sizeof line, "(this invocation: %.1f s; the rest ran earlier)\n",
+                  s.seconds);
+    out += line;
+  }
   return out;
 }
 

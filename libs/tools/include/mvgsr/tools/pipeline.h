@@ -75,7 +75,10 @@ struct PipelineSummary {
 [[nodiscard]] Result<PipelineSummary> run_pipeline(const PipelineOptions& options,
                                                    const ToolContext& ctx);
 
-/// The timing table (with the paper's times where it reports them), one line per stage.
+/// The timing table (with the paper's times where it reports them), one line per stage; the
+/// total row is the run's: the sum of the stages' seconds (skipped stages as recorded when they
+/// ran, a resumed training over all its invocations) and their largest peak, followed by this
+/// invocation's wall time when that differs.
 [[nodiscard]] std::string format_timings(const PipelineSummary& summary);
 
 }  // namespace mvgsr::tools
