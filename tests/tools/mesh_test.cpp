@@ -340,20 +340,31 @@ TEST_CASE("tools/eval: --sh-degree renders and scores below the model's SH degre
   CHECK(Json::parse(read_text(run / "render_sh0" / "manifest.json"))["summary"]["sh_degree"] == 0);
 }
 
+namespace {
+/// A short training of the 4×-downscaled sample in `run`: `iterations`, densifying every `every`
+/// from `every` until `until`, the normal loss from `normal_from`, two threads, no checkpoints or
+/// snapshots (each test turns on what it exercises).
+tools::TrainToolOptions short_training(const fs::path& run, int iterations, int every, int until,
+                                       int normal_from) {
+  tools::TrainToolOptions o;
+  o.run_dir = run;
+  o.train.iterations = iterations;
+  o.train.densify_from = every;
+  o.train.densify_every = every;
+  o.train.densify_until = until;
+  o.train.normal_from_iteration = normal_from;
+  o.train.threads = 2;
+  o.checkpoint_every = 0;
+  o.snapshot_every = 0;
+  return o;
+}
+}  // namespace
+
 TEST_CASE("tools/train: --eval-every scores the test views as mvgsr-eval does, model unchanged") {
   test::ScratchDir dir("train_eval_every");
   const fs::path run = dir / "run";
   import_sample(run, 4);
-  tools::TrainToolOptions o;
-  o.run_dir = run;
-  o.train.iterations = 120;
-  o.train.densify_from = 30;
-  o.train.densify_every = 30;
-  o.train.densify_until = 90;
-  o.train.normal_from_iteration = 60;
-  o.train.threads = 2;
-  o.checkpoint_every = 0;
-  o.snapshot_every = 0;
+  tools::TrainToolOptions o = short_training(run, 120, 30, 90, 60);
   o.stage = "plain";
   REQUIRE(tools::run_train(o, kQuiet));
   // A stale line from an earlier run of the stage: a fresh run starts the curve anew.
@@ -398,17 +409,8 @@ TEST_CASE("tools/train: --eval-every scores before an opacity reset, not the tra
   test::ScratchDir dir("train_eval_reset");
   const fs::path run = dir / "run";
   import_sample(run, 4);
-  tools::TrainToolOptions o;
-  o.run_dir = run;
-  o.train.iterations = 50;
-  o.train.densify_from = 10;
-  o.train.densify_every = 10;
-  o.train.densify_until = 40;
+  tools::TrainToolOptions o = short_training(run, 50, 10, 40, 20);
   o.train.opacity_reset_every = 30;  // the reset ends iteration 30; none at 60 or in the last 10
-  o.train.normal_from_iteration = 20;
-  o.train.threads = 2;
-  o.checkpoint_every = 0;
-  o.snapshot_every = 0;
   o.eval_every = 30;
   o.stage = "scored";
   CHECK(train::resets_opacity_at(o.train, 30));
@@ -468,16 +470,7 @@ TEST_CASE("tools/train: --checkpoint-minutes checkpoints by time, and the resume
   test::ScratchDir dir("train_ckpt_minutes");
   const fs::path run = dir / "run";
   import_sample(run, 4);
-  tools::TrainToolOptions o;
-  o.run_dir = run;
-  o.train.iterations = 60;
-  o.train.densify_from = 10;
-  o.train.densify_every = 10;
-  o.train.densify_until = 50;
-  o.train.normal_from_iteration = 20;
-  o.train.threads = 2;
-  o.checkpoint_every = 0;
-  o.snapshot_every = 0;
+  tools::TrainToolOptions o = short_training(run, 60, 10, 50, 20);
   o.stage = "straight";
   REQUIRE(tools::run_train(o, kQuiet));
   // Every iteration is "15 minutes after the last checkpoint" at this setting; a crash at 40
