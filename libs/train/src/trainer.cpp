@@ -537,6 +537,8 @@ Result<void> Trainer::load_checkpoint(const std::filesystem::path& path) {
   std::int32_t header[3];
   std::memcpy(header, in.data() + 8, sizeof header);
   in = in.subspan(20);
+  if (header[2] < 0 || header[2] > 3 || header[1] < 0 || header[1] > header[2] || header[0] < 0)
+    return fail(ErrorCode::kParse, path.string() + ": corrupt checkpoint header");
   TrainState s;
   s.params.sh_degree = header[2];
   bool good = true;
