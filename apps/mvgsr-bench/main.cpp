@@ -73,6 +73,15 @@ int main(int argc, char** argv) {
   train->add_option("--iterations", to.iterations, "Timed iterations (median)")
       ->default_val(to.iterations);
   train->add_option("--warmup", to.warmup, "Untimed iterations")->default_val(to.warmup);
+  train->add_option("--run", to.run_dir,
+                    "A real scene: an imported run dir (its training views; with --model)");
+  train->add_option("--model", to.model,
+                    "A model trained on --run's scene (.ply): its Gaussians are the fixed set");
+  train
+      ->add_option("--orders", to.orders,
+                   "Gaussian orders timed per row: sorted (Morton, the trainer's default), "
+                   "stored")
+      ->default_str("sorted");
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     if (train->parsed()) {
       const auto rows = MVGSR_TRY(run_train_bench(to));

@@ -122,6 +122,10 @@ int main(int argc, char** argv) {
                "Adam updates only the Gaussians visible in the step's view (3DGS sparse Adam; "
                "0.5 dB lower on the sample) or all of them every step (--dense-adam, the default, "
                "PGSR)");
+  app.add_flag("--spatial-sort,!--no-spatial-sort", t.spatial_sort,
+               "Keep the Gaussians in Morton order of their means (default; the rasterizer then "
+               "skips whole batches outside the view) or in creation order")
+      ->default_val(t.spatial_sort);
   app.add_flag("--exposure", t.exposure,
                "Optimise a per-image exposure exp(a)·I + b (PGSR); test views render without it");
   app.add_option("--lr.exposure", t.lr_exposure, "Exposure learning rate")

@@ -209,3 +209,64 @@ TEST_CASE(
   CHECK(grads[0].mean2d == grads[1].mean2d);
   CHECK(grads[0].mean2d_abs == grads[1].mean2d_abs);
 }
+
+TEST_CASE(
+    "splat/rasterizer: a model in Morton order renders the same bits, and batches off the image "
+    "get exact zeros") {
+  // Zoomed in on the sheet's centre: most of it is off the image, so in Morton order whole
+  // 16-Gaussian batches are (the forward skips their colour, the backward their chain rule).
+  const int W = 96, H = 72;
+  Camera cam = oblique_camera(W, H);
+  cam.intrinsics.fx = cam.intrinsics.fy = 3.0 * W;
+  const GaussianSet stored = surface_scene(6000);
+  const std::vector<std::uint32_t> order = morton_order(stored);
+  GaussianSet sorted = stored;
+  permute_gaussians(sorted, order);
+  const MapGradients mg = all_map_gradients(W, H, 77);
+  ForwardOutput a, b;
+  GaussianGradients ga, gb;
+  auto rast = make_rasterizer(Backend::kCpu).value();
+  REQUIRE(rast->forward(stored, cam, RenderOptions{}, a));
+  REQUIRE(rast->backward(mg, ga));
+  REQUIRE(rast->forward(sorted, cam, RenderOptions{}, b));
+  REQUIRE(rast->backward(mg, gb));
+  CHECK(a.rgb == b.rgb);
+  CHECK(a.alpha == b.alpha);
+  CHECK(a.normal == b.normal);
+  CHECK(a.distance == b.distance);
+  CHECK(a.depth == b.depth);
+  CHECK(a.expected_depth == b.expected_depth);
+  const std::size_t n = stored.size();
+  std::size_t empty_batches = 0, mixed_batches = 0, visible = 0;
+  for (std::size_t i0 = 0; i0 < n; i0 += 16) {
+    int on = 0;
+    for (std::size_t i = i0; i < std::min(n, i0 + 16); ++i) on += b.visible[i];
+    empty_batches += on == 0;
+    mixed_batches += on > 0 && on < 16;
+  }
+  MESSAGE("sorted: " << empty_batches << " of " << (n + 15) / 16 << " batches off the image, "
+                     << mixed_batches << " partly");
+  CHECK(empty_batches > n / 16 / 4);
+  CHECK(mixed_batches > 0);
+  const std::size_t k3 = static_cast<std::size_t>(stored.coeffs()) * 3;
+  std::size_t mismatches = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::size_t i = order[k];
+    visible += a.visible[i];
+    bool same = a.visible[i] == b.visible[k] && a.radius[i] == b.radius[k] &&
+                a.max_weight[i] == b.max_weight[k] && ga.opacity_logits[i] == gb.opacity_logits[k];
+    for (int c = 0; c < 3; ++c)
+      same = same && ga.means[3 * i + c] == gb.means[3 * k + c] &&
+             ga.log_scales[3 * i + c] == gb.log_scales[3 * k + c];
+    for (int c = 0; c < 4; ++c) same = same && ga.quats[4 * i + c] == gb.quats[4 * k + c];
+    for (int c = 0; c < 2; ++c)
+      same = same && ga.mean2d[2 * i + c] == gb.mean2d[2 * k + c] &&
+             ga.mean2d_abs[2 * i + c] == gb.mean2d_abs[2 * k + c];
+    for (std::size_t c = 0; c < k3; ++c) same = same && ga.sh[k3 * i + c] == gb.sh[k3 * k + c];
+    if (!a.visible[i]) same = same && ga.means[3 * i] == 0 && ga.sh[k3 * i] == 0;
+    mismatches += !same;
+  }
+  CHECK(visible > 100);
+  CHECK(visible < n / 2);
+  CHECK(mismatches == 0);
+}

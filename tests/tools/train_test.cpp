@@ -15,6 +15,7 @@
 #include "mvgsr/io/image_io.h"
 #include "mvgsr/io/mesh_io.h"
 #include "mvgsr/splat/surface_gaussians.h"
+#include "mvgsr/tools/bench_train.h"
 #include "mvgsr/tools/import.h"
 #include "mvgsr/train/trainer.h"
 #include "test_util.h"
@@ -231,6 +232,82 @@ Setup invert_inside_mask(Setup setup, int inset) {
   return setup;
 }
 }  // namespace
+
+TEST_CASE("train/trainer: the spatial sort changes only the order of the Gaussians") {
+  // Without densification (whose split offsets are drawn in Gaussian order) a sorted training is
+  // the unsorted one permuted: each Gaussian's gradient is a fixed-order sum over its pixels,
+  // pixels blend in depth order, Adam is element-wise. The one exception: two overlapping
+  // Gaussians at exactly the same float depth blend in model order (here first in iteration 21),
+  // after which the two runs differ by rounding.
+  auto o = quick_options(40);
+  o.densify_from = o.iterations + 1;
+  auto s1 = make_setup(), s2 = make_setup();
+  const auto order = morton_order(s1.init);
+  bool reordered = false;
+  for (std::size_t k = 0; k < order.size(); ++k) reordered = reordered || order[k] != k;
+  CHECK(reordered);
+  o.spatial_sort = false;
+  auto stored = train::Trainer::create(std::move(s1.views), std::move(s1.init), s1.extent, o);
+  o.spatial_sort = true;
+  auto sorted = train::Trainer::create(std::move(s2.views), std::move(s2.init), s2.extent, o);
+  REQUIRE(stored);
+  REQUIRE(sorted);
+  GaussianSet expected;
+  for (int it = 1; it <= o.iterations; ++it) {
+    REQUIRE(stored->step());
+    REQUIRE(sorted->step());
+    expected = stored->model();
+    permute_gaussians(expected, order);
+    if (it <= 20) {
+      CAPTURE(it);
+      REQUIRE(sorted->model() == expected);
+    }
+  }
+  const GaussianSet& m = sorted->model();
+  float worst = 0;
+  for (const auto& [a, b] : {std::pair{&m.means, &expected.means},
+                             {&m.log_scales, &expected.log_scales},
+                             {&m.quats, &expected.quats},
+                             {&m.opacity_logits, &expected.opacity_logits},
+                             {&m.sh, &expected.sh}})
+    for (std::size_t k = 0; k < a->size(); ++k)
+      worst = std::max(worst, std::abs((*a)[k] - (*b)[k]));
+  MESSAGE("largest parameter difference after 40 iterations: " << worst);
+  CHECK(worst < 0.02f);
+}
+
+TEST_CASE("tools/bench: mvgsr-bench train times a real scene's model in both orders") {
+  const auto setup = make_setup();
+  test::ScratchDir dir("bench_real");
+  REQUIRE(write_gaussian_ply(dir / "model.ply", setup.init));
+  tools::TrainBenchOptions o;
+  o.run_dir = small_run();
+  o.model = dir / "model.ply";
+  o.threads = {1};
+  o.iterations = 2;
+  o.warmup = 3;
+  o.orders = {"stored", "sorted"};
+  const auto rows = tools::run_train_bench(o);
+  REQUIRE(rows);
+  REQUIRE(rows->size() == 2);
+  for (const auto& r : *rows) {
+    CHECK(r.width == 64);
+    CHECK(r.height == 48);
+    CHECK(r.gaussians == setup.init.size());
+    CHECK(r.ms_per_iteration > 0);
+    CHECK(r.opensplat_ms == 0);  // no reference figure for a real scene
+  }
+  CHECK((*rows)[0].order == "stored");
+  CHECK((*rows)[1].order == "sorted");
+  CHECK(tools::format_train_bench(*rows).find("| stored |") != std::string::npos);
+  o.orders = {"random"};
+  const auto bad = tools::run_train_bench(o);
+  REQUIRE(!bad);
+  CHECK(bad.error().message().find("random") != std::string::npos);
+  o.orders = {"sorted"};
+  o.model.clear();
+  CHECK(!tools::run_train_bench(o));  // --run without --model
+}
 
 TEST_CASE("train/trainer: pixels under an ignore mask give no gradient") {
   // Changing the target deep inside ignored regions (beyond the 5 px SSIM window and the 1 px

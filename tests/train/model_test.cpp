@@ -149,3 +149,52 @@ TEST_CASE("train/densify: clone, split and prune keep parameters and optimiser s
   for (std::size_t i = 0; i < s.size(); ++i)
     CHECK(1 / (1 + std::exp(-s.params.opacity_logits[i])) <= doctest::Approx(0.01f));
 }
+
+TEST_CASE("train/reorder: parameters, moments, step counts and statistics move together") {
+  GaussianSet g;
+  g.sh_degree = 1;
+  g.resize(5);
+  auto s = make_train_state(g);
+  const std::size_t k3 = 12;
+  for (std::size_t i = 0; i < 5; ++i) {
+    const auto v = static_cast<float>(i);
+    s.params.means[3 * i + 2] = v;
+    s.params.log_scales[3 * i] = -v;
+    s.params.quats[4 * i + 3] = 2 * v;
+    s.params.opacity_logits[i] = 3 * v;
+    s.params.sh[k3 * i + 11] = 4 * v;
+    s.means.m[3 * i + 1] = 5 * v;
+    s.sh.v[k3 * i + 7] = 6 * v;
+    s.quats.steps[i] = static_cast<std::uint32_t>(10 + i);
+    s.opacity.m[i] = 7 * v;
+    s.grad_accum[i] = 8 * v;
+    s.abs_grad_accum[i] = 9 * v;
+    s.max_radius[i] = 11 * v;
+    s.denom[i] = static_cast<std::uint32_t>(20 + i);
+  }
+  const std::vector<std::uint32_t> order{3, 0, 4, 1, 2};
+  auto r = s;
+  reorder(r, order);
+  for (std::size_t k = 0; k < 5; ++k) {
+    CAPTURE(k);
+    const auto v = static_cast<float>(order[k]);
+    CHECK(r.params.means[3 * k + 2] == v);
+    CHECK(r.params.log_scales[3 * k] == -v);
+    CHECK(r.params.quats[4 * k + 3] == 2 * v);
+    CHECK(r.params.opacity_logits[k] == 3 * v);
+    CHECK(r.params.sh[k3 * k + 11] == 4 * v);
+    CHECK(r.means.m[3 * k + 1] == 5 * v);
+    CHECK(r.sh.v[k3 * k + 7] == 6 * v);
+    CHECK(r.quats.steps[k] == 10 + order[k]);
+    CHECK(r.opacity.m[k] == 7 * v);
+    CHECK(r.grad_accum[k] == 8 * v);
+    CHECK(r.abs_grad_accum[k] == 9 * v);
+    CHECK(r.max_radius[k] == 11 * v);
+    CHECK(r.denom[k] == 20 + order[k]);
+  }
+  // The inverse permutation restores the state.
+  std::vector<std::uint32_t> inverse(5);
+  for (std::uint32_t k = 0; k < 5; ++k) inverse[order[k]] = k;
+  reorder(r, inverse);
+  CHECK(r == s);
+}

@@ -1,3 +1,9 @@
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <utility>
+
 #include "mvgsr/core/check.h"
 #include "mvgsr/geometry/mesh.h"
 
@@ -27,6 +33,66 @@ GaussianSet gather_gaussians(const GaussianSet& g, std::span<const std::size_t> 
     std::copy_n(&g.sh[k3 * i], k3, &out.sh[k3 * j]);
   }
   return out;
+}
+
+void permute_gaussians(GaussianSet& g, std::span<const std::uint32_t> order) {
+  MVGSR_CHECK(order.size() == g.size(), "permute_gaussians: one index per Gaussian");
+  permute_rows(g.means, order, 3);
+  permute_rows(g.log_scales, order, 3);
+  permute_rows(g.quats, order, 4);
+  permute_rows(g.opacity_logits, order, 1);
+  permute_rows(g.sh, order, static_cast<std::size_t>(g.coeffs()) * 3);
+}
+
+namespace {
+
+/// The 21 low bits of x spread to every third bit.
+std::uint64_t spread_bits(std::uint64_t x) {
+  x &= 0x1fffffull;
+  x = (x | x << 32) & 0x1f00000000ffffull;
+  x = (x | x << 16) & 0x1f0000ff0000ffull;
+  x = (x | x << 8) & 0x100f00f00f00f00full;
+  x = (x | x << 4) & 0x10c30c30c30c30c3ull;
+  x = (x | x << 2) & 0x1249249249249249ull;
+  return x;
+}
+
+}  // namespace
+
+std::vector<std::uint32_t> morton_order(const GaussianSet& g) {
+  const std::size_t n = g.size();
+  MVGSR_CHECK(n < (std::size_t{1} << 32), "morton_order: too many Gaussians");
+  std::array<float, 3> lo{}, hi{};
+  lo.fill(std::numeric_limits<float>::infinity());
+  hi.fill(-std::numeric_limits<float>::infinity());
+  for (std::size_t i = 0; i < n; ++i)
+    for (int a = 0; a < 3; ++a) {
+      const float x = g.means[3 * i + a];
+      if (!std::isfinite(x)) continue;
+      lo[a] = std::min(lo[a], x);
+      hi[a] = std::max(hi[a], x);
+    }
+  constexpr double kMaxCell = (1 << 21) - 1;
+  std::array<double, 3> scale{};
+  for (int a = 0; a < 3; ++a)
+    scale[a] = hi[a] > lo[a] ? kMaxCell / (static_cast<double>(hi[a]) - lo[a]) : 0.0;
+  // (key, index) pairs: sorting them orders by key, ties by index.
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    std::uint64_t key = 0;
+    bool finite = true;
+    for (int a = 0; a < 3; ++a) {
+      const float x = g.means[3 * i + a];
+      finite = finite && std::isfinite(x);
+      const double cell = finite ? std::clamp((x - lo[a]) * scale[a], 0.0, kMaxCell) : 0.0;
+      key |= spread_bits(static_cast<std::uint64_t>(cell)) << a;
+    }
+    keyed[i] = {finite ? key : ~std::uint64_t{0}, static_cast<std::uint32_t>(i)};
+  }
+  std::sort(keyed.begin(), keyed.end());
+  std::vector<std::uint32_t> order(n);
+  for (std::size_t i = 0; i < n; ++i) order[i] = keyed[i].second;
+  return order;
 }
 
 }  // namespace mvgsr

@@ -724,7 +724,7 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
         for (std::size_t bi = static_cast<std::size_t>(task) * kBatchesPerTask; bi < b_end; ++bi) {
           const std::size_t i0 = bi * kBatch;
           const int count = static_cast<int>(std::min<std::size_t>(kBatch, n - i0));
-          detail::project_batch(model, i0, count, cam, near_plane, degree, b);
+          detail::project_geometry(model, i0, count, cam, near_plane, b);
           // 3σ box in pixels and 3DGS's radius.
           const F ex = set1(3.0f) * sqrt(b.A), ey = set1(3.0f) * sqrt(b.C);
           const F lo_w = set1(-1.0f), hi_w = set1(static_cast<float>(W)),
@@ -745,26 +745,9 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
           store(a_yhi, y_hi);
           store(a_rad, radius);
           store(a_tz, b.tz);
-          // Records: 16 fields × 16 lanes, transposed into one cache line per Gaussian.
-          const F l2e = set1(kLog2e);
-          const F log2_opacity = log2(max(b.opacity, set1(1e-30f)));
-          F rec[16] = {b.u,
-                       b.v,
-                       -(half * b.ca * l2e),
-                       -(b.cb * l2e),
-                       -(half * b.cc * l2e),
-                       log2_opacity,
-                       b.color[0],
-                       b.color[1],
-                       b.color[2],
-                       b.n[0],
-                       b.n[1],
-                       b.n[2],
-                       b.dist,
-                       b.tz,
-                       ey,
-                       zero()};
-          transpose16(rec);
+          // The footprint of each lane first; a batch with no Gaussian on the image (about half
+          // of them in a spatially sorted model) skips the colour and the records.
+          std::uint32_t on_image = 0;
           for (int l = 0; l < count; ++l) {
             const std::size_t i = i0 + static_cast<std::size_t>(l);
             ws.tile_counts[i] = 0;
@@ -786,9 +769,35 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
             std::memcpy(&ws.depth_keys[i], &a_tz[l], sizeof(float));
             out.radius[i] = a_rad[l];
             out.visible[i] = 1;
+            on_image |= 1u << l;
+          }
+          if (on_image == 0) continue;
+          detail::project_colour(model, i0, count, cam, degree, b);
+          // Records: 16 fields × 16 lanes, transposed into one cache line per Gaussian.
+          const F l2e = set1(kLog2e);
+          const F log2_opacity = log2(max(b.opacity, set1(1e-30f)));
+          F rec[16] = {b.u,
+                       b.v,
+                       -(half * b.ca * l2e),
+                       -(b.cb * l2e),
+                       -(half * b.cc * l2e),
+                       log2_opacity,
+                       b.color[0],
+                       b.color[1],
+                       b.color[2],
+                       b.n[0],
+                       b.n[1],
+                       b.n[2],
+                       b.dist,
+                       b.tz,
+                       ey,
+                       zero()};
+          transpose16(rec);
+          for (int l = 0; l < count; ++l) {
+            if ((on_image >> l & 1u) == 0) continue;
             alignas(64) float line[16];
             store(line, rec[l]);
-            std::memcpy(&ws.records[i], line, sizeof(Record));
+            std::memcpy(&ws.records[i0 + static_cast<std::size_t>(l)], line, sizeof(Record));
           }
         }
       },
@@ -1083,6 +1092,26 @@ Result<void> CpuRasterizer::backward(const MapGradients& grads, GaussianGradient
         for (std::size_t bi = static_cast<std::size_t>(task) * kBatchesPerTask; bi < b_end; ++bi) {
           const std::size_t i0 = bi * kBatch;
           const int count = static_cast<int>(std::min<std::size_t>(kBatch, n - i0));
+          // Gaussians that touched no tile get exactly zero (their lanes may still be "valid");
+          // a batch without any (about half of them in a spatially sorted model) is written as
+          // zeros without projecting it.
+          std::uint32_t touched = 0;
+          for (int l = 0; l < count; ++l)
+            if (ws.tile_counts[i0 + static_cast<std::size_t>(l)] != 0) touched |= 1u << l;
+          if (touched == 0) {
+            const auto zero_rows = [&](std::vector<float>& v, std::size_t width) {
+              std::fill_n(v.begin() + static_cast<std::ptrdiff_t>(width * i0),
+                          width * static_cast<std::size_t>(count), 0.0f);
+            };
+            zero_rows(out.means, 3);
+            zero_rows(out.log_scales, 3);
+            zero_rows(out.quats, 4);
+            zero_rows(out.opacity_logits, 1);
+            zero_rows(out.sh, static_cast<std::size_t>(stride));
+            zero_rows(out.mean2d, 2);
+            zero_rows(out.mean2d_abs, 2);
+            continue;
+          }
           F sums[16];
           for (int l = 0; l < 16; ++l) {
             sums[l] = zero();
@@ -1107,10 +1136,6 @@ Result<void> CpuRasterizer::backward(const MapGradients& grads, GaussianGradient
                               sums[kDist],
                               sums[kDepth]};
           detail::project_batch(model, i0, count, ws.cam, ws.options.near_plane, ws.degree, b);
-          // Gaussians that touched no tile get exactly zero (their lanes may still be "valid").
-          std::uint32_t touched = 0;
-          for (int l = 0; l < count; ++l)
-            if (ws.tile_counts[i0 + static_cast<std::size_t>(l)] != 0) touched |= 1u << l;
           b.valid = mask_and(b.valid, mask_from_bits(touched));
           detail::backward_batch(model, i0, count, ws.cam, ws.degree, b, s, gr);
           store_stride3(&out.means[3 * i0], count, gr.mean[0], gr.mean[1], gr.mean[2]);

@@ -132,9 +132,12 @@ inline void load_sh(const GaussianSet& g, std::size_t i0, int count, int nk, F* 
   }
 }
 
-/// Projects Gaussians [i0, i0 + count), count ≤ 16.
-inline void project_batch(const GaussianSet& g, std::size_t i0, int count, const CameraF& cam,
-                          float near_plane, int degree, Batch& b) {
+/// Projects Gaussians [i0, i0 + count), count ≤ 16: everything but the colour (the 2D
+/// footprint, validity, normal, plane distance, opacity). project_colour completes the batch;
+/// the two are split so that a caller can skip the SH work of a batch none of whose Gaussians
+/// reaches the image.
+inline void project_geometry(const GaussianSet& g, std::size_t i0, int count, const CameraF& cam,
+                             float near_plane, Batch& b) {
   using namespace simd;
   F mx, my, mz, l0, l1, l2, qw, qx, qy, qz;
   load_stride3(g.means.data() + 3 * i0, count, mx, my, mz);
@@ -240,7 +243,16 @@ inline void project_batch(const GaussianSet& g, std::size_t i0, int count, const
   for (int r = 0; r < 3; ++r) b.n[r] = select(b.flip, -nc[r], nc[r]);
   b.dist = -fmadd(b.n[0], b.tx, fmadd(b.n[1], b.ty, b.n[2] * b.tz));
   b.opacity = one / (one + exp(-logit));
-  // Colour: SH at the view direction.
+}
+
+/// The colour of a batch project_geometry projected: SH at the view direction.
+inline void project_colour(const GaussianSet& g, std::size_t i0, int count, const CameraF& cam,
+                           int degree, Batch& b) {
+  using namespace simd;
+  F mx, my, mz;
+  load_stride3(g.means.data() + 3 * i0, count, mx, my, mz);
+  const F one = set1(1.0f);
+  const M valid = b.valid;
   const F dx = mx - set1(cam.center[0]), dy = my - set1(cam.center[1]),
           dz = mz - set1(cam.center[2]);
   b.dir_len = sqrt(dx * dx + dy * dy + dz * dz);
@@ -258,6 +270,13 @@ inline void project_batch(const GaussianSet& g, std::size_t i0, int count, const
     b.color_clamped[c] = cmp_lt(acc, zero());
     b.color[c] = max(acc, zero());
   }
+}
+
+/// project_geometry then project_colour.
+inline void project_batch(const GaussianSet& g, std::size_t i0, int count, const CameraF& cam,
+                          float near_plane, int degree, Batch& b) {
+  project_geometry(g, i0, count, cam, near_plane, b);
+  project_colour(g, i0, count, cam, degree, b);
 }
 
 /// Per-Gaussian sums over pixels produced by the backward blend kernel (lanes = Gaussians).

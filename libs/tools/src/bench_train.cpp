@@ -4,14 +4,81 @@
 #include <chrono>
 #include <cstdio>
 
+#include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/splat/surface_gaussians.h"
 #include "mvgsr/synth/synth.h"
+#include "mvgsr/tools/import.h"
+#include "mvgsr/tools/train_tool.h"
 #include "mvgsr/train/trainer.h"
 
 namespace mvgsr::tools {
 
+namespace {
+
+/// One row: `iterations` timed steps after `warmup` untimed ones, Gaussian count fixed.
+Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const GaussianSet& init,
+                                    double extent, int threads, const std::string& order,
+                                    const TrainBenchOptions& o) {
+  if (order != "sorted" && order != "stored")
+    return fail(ErrorCode::kInvalidArgument,
+                "--orders: \"" + order + "\" is neither \"sorted\" nor \"stored\"");
+  const int w = views.front().camera.intrinsics.width, h = views.front().camera.intrinsics.height;
+  train::TrainOptions to;
+  to.iterations = o.warmup + o.iterations;
+  to.densify_from = to.iterations + 1;  // fixed Gaussian count
+  to.normal_from_iteration = to.iterations + 1;
+  to.mv_from_iteration = to.iterations + 1;
+  to.mv_prune = train::MvPrune::kOff;
+  to.observe_prune_views = 0;
+  to.max_sh_degree = init.sh_degree;
+  if (!o.model.empty()) to.sh_increase_every = 1;  // the model's degree from iteration 3 on
+  to.spatial_sort = order == "sorted";
+  to.threads = threads;
+  auto trainer = MVGSR_TRY(train::Trainer::create(std::move(views), init, extent, to));
+  std::vector<double> total, fwd, bwd, upd;
+  for (int it = 0; it < to.iterations; ++it) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto st = MVGSR_TRY(trainer.step());
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    if (it < o.warmup) continue;
+    total.push_back(ms);
+    fwd.push_back(st.forward_ms);
+    bwd.push_back(st.backward_ms);
+    upd.push_back(st.step_ms);
+  }
+  const auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  };
+  TrainBenchRow r{
+      w,           h,           threads,    order, trainer.state().size(), median(total),
+      median(fwd), median(bwd), median(upd)};
+  if (o.model.empty() && w == 256) r.opensplat_ms = 167, r.target_ms = 8;
+  if (o.model.empty() && w == 512) r.opensplat_ms = 543, r.target_ms = 27;
+  return r;
+}
+
+}  // namespace
+
 Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
+  if (o.iterations < 1 || o.warmup < 0)
+    return fail(ErrorCode::kInvalidArgument, "--iterations must be ≥ 1 and --warmup ≥ 0");
+  if (o.run_dir.empty() != o.model.empty())
+    return fail(ErrorCode::kInvalidArgument, "--run and --model go together");
   std::vector<TrainBenchRow> rows;
+  if (!o.model.empty()) {
+    const RunDir run(o.run_dir);
+    const Scene scene = MVGSR_TRY(load_scene(run));
+    const auto views = MVGSR_TRY(load_train_views(run, scene, TrainMasks::kNone, 0));
+    const GaussianSet model = MVGSR_TRY(read_gaussian_ply(o.model));
+    // Orders alternate inside each thread count, so that drift of the machine hits both.
+    for (const int threads : o.threads)
+      for (const auto& order : o.orders)
+        rows.push_back(MVGSR_TRY(
+            time_training(views, model, scene.normalization.camera_radius, threads, order, o)));
+    return rows;
+  }
   for (const int w : o.widths) {
     const int h = w * 3 / 4;
     SynthOptions so;
@@ -23,54 +90,29 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     splat::SurfaceGaussianOptions go;
     go.count = o.gaussians;
     const GaussianSet init = MVGSR_TRY(splat::sample_surface_gaussians(scene.mesh, go));
-    for (const int threads : o.threads) {
-      std::vector<train::TrainView> views;
-      for (std::size_t i = 0; i < scene.cameras.size(); ++i)
-        views.push_back({scene.cameras[i], scene.images[i], std::nullopt});
-      train::TrainOptions to;
-      to.iterations = o.warmup + o.iterations;
-      to.densify_from = to.iterations + 1;  // fixed Gaussian count
-      to.normal_from_iteration = to.iterations + 1;
-      to.threads = threads;
-      auto trainer = MVGSR_TRY(train::Trainer::create(std::move(views), init, 1.0, to));
-      std::vector<double> total, fwd, bwd, upd;
-      for (int it = 0; it < to.iterations; ++it) {
-        const auto t0 = std::chrono::steady_clock::now();
-        const auto st = MVGSR_TRY(trainer.step());
-        const double ms =
-            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
-                .count();
-        if (it < o.warmup) continue;
-        total.push_back(ms);
-        fwd.push_back(st.forward_ms);
-        bwd.push_back(st.backward_ms);
-        upd.push_back(st.step_ms);
+    for (const int threads : o.threads)
+      for (const auto& order : o.orders) {
+        std::vector<train::TrainView> views;
+        for (std::size_t i = 0; i < scene.cameras.size(); ++i)
+          views.push_back({scene.cameras[i], scene.images[i], std::nullopt});
+        rows.push_back(MVGSR_TRY(time_training(std::move(views), init, 1.0, threads, order, o)));
       }
-      const auto median = [](std::vector<double> v) {
-        std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-        return v[v.size() / 2];
-      };
-      TrainBenchRow r{w,           h,           threads,    trainer.state().size(), median(total),
-                      median(fwd), median(bwd), median(upd)};
-      if (w == 256) r.opensplat_ms = 167, r.target_ms = 8;
-      if (w == 512) r.opensplat_ms = 543, r.target_ms = 27;
-      rows.push_back(r);
-    }
   }
   return rows;
 }
 
 std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
   std::string out =
-      "| size | Gaussians | threads | ms/iteration | forward ms | loss + backward ms | update ms "
+      "| size | Gaussians | order | threads | ms/iteration | forward ms | loss + backward ms | "
+      "update ms "
       "| OpenSplat --cpu ms | speed-up | target ms |\n"
-      "|---|---|---|---|---|---|---|---|---|---|\n";
+      "|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : rows) {
     char line[256];
     std::snprintf(
-        line, sizeof line, "| %dx%d | %zu | %d | %.2f | %.2f | %.2f | %.2f | %s | %s | %s |\n",
-        r.width, r.height, r.gaussians, r.threads, r.ms_per_iteration, r.forward_ms, r.backward_ms,
-        r.update_ms,
+        line, sizeof line, "| %dx%d | %zu | %s | %d | %.2f | %.2f | %.2f | %.2f | %s | %s | %s |\n",
+        r.width, r.height, r.gaussians, r.order.c_str(), r.threads, r.ms_per_iteration,
+        r.forward_ms, r.backward_ms, r.update_ms,
         r.opensplat_ms > 0 ? std::to_string(static_cast<int>(r.opensplat_ms)).c_str() : "-",
         r.opensplat_ms > 0
             ? (std::to_string(r.opensplat_ms / r.ms_per_iteration).substr(0, 5) + "x").c_str()

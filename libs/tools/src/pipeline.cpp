@@ -87,6 +87,7 @@ Json train_key(const TrainToolOptions& o) {
        {t.lr_position_init, t.lr_position_final, t.lr_sh_dc, t.lr_sh_rest, t.lr_opacity,
         t.lr_scaling, t.lr_rotation, t.lr_exposure}},
       {"exposure", t.exposure},
+      {"spatial_sort", t.spatial_sort},
       {"loss",
        {t.lambda_dssim, t.flatten_weight, t.normal_weight,
         static_cast<double>(t.normal_from_iteration), t.mv_weight, t.mv_geometric_weight,

@@ -65,8 +65,10 @@ std::vector<fs::path> list_checkpoints(const fs::path& dir) {
   return out;
 }
 
-Result<std::vector<train::TrainView>> load_views(const RunDir& run, const Scene& scene,
-                                                 TrainMasks masks, int dilate_px) {
+}  // namespace
+
+Result<std::vector<train::TrainView>> load_train_views(const RunDir& run, const Scene& scene,
+                                                       TrainMasks masks, int dilate_px) {
   std::vector<train::TrainView> views;
   for (const auto idx : scene.indices(Split::kTrain)) {
     const View& v = scene.view(idx);
@@ -111,6 +113,8 @@ Result<std::vector<train::TrainView>> load_views(const RunDir& run, const Scene&
       if (position[nb.value()]) views[k].neighbors.push_back(*position[nb.value()]);
   return views;
 }
+
+namespace {
 
 /// A test view for the held-out evaluation (`eval_every`): its photo and object mask, loaded once.
 struct HeldOutView {
@@ -202,7 +206,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   const Stopwatch timer;
   const RunDir run(o.run_dir);
   const Scene scene = MVGSR_TRY(load_scene(run));
-  auto views = MVGSR_TRY(load_views(run, scene, o.masks, o.mask_dilate_px));
+  auto views = MVGSR_TRY(load_train_views(run, scene, o.masks, o.mask_dilate_px));
   const fs::path out_dir = run.stage_dir(o.stage);
   const fs::path ckpt_dir = out_dir / "checkpoints";
   MVGSR_TRY_VOID(ensure_dir(ckpt_dir));
@@ -400,6 +404,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                {"max_gaussians", t.densify.max_gaussians},
                {"exposure", t.exposure},
                {"sparse_adam", t.sparse_adam},
+               {"spatial_sort", t.spatial_sort},
                {"masks", o.masks == TrainMasks::kNone           ? "none"
                          : o.masks == TrainMasks::kIgnore       ? "ignore"
                          : o.masks == TrainMasks::kDistractorGt ? "distractor_gt"

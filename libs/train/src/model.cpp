@@ -73,6 +73,30 @@ void keep_only(TrainState& s, std::span<const std::uint8_t> keep) {
   keep_rows(s.denom, keep, 1);
 }
 
+void reorder(TrainState& s, std::span<const std::uint32_t> order) {
+  MVGSR_CHECK(order.size() == s.size(), "reorder: one index per Gaussian");
+  const std::size_t shs = sh_stride(s.params);
+  permute_gaussians(s.params, order);
+  const auto adam = [&](AdamState& a, std::size_t stride) {
+    permute_rows(a.m, order, stride);
+    permute_rows(a.v, order, stride);
+    permute_rows(a.steps, order, 1);  // one count per item
+  };
+  adam(s.means, 3);
+  adam(s.log_scales, 3);
+  adam(s.quats, 4);
+  adam(s.opacity, 1);
+  adam(s.sh, shs);
+  permute_rows(s.grad_accum, order, 1);
+  permute_rows(s.abs_grad_accum, order, 1);
+  permute_rows(s.max_radius, order, 1);
+  permute_rows(s.denom, order, 1);
+}
+
+void sort_spatially(TrainState& s) {
+  reorder(s, morton_order(s.params));
+}
+
 void clone_gaussians(TrainState& s, std::span<const std::uint32_t> idx) {
   auto& g = s.params;
   append_rows(g.means, idx, 3);

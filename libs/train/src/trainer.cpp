@@ -59,6 +59,7 @@ Result<Trainer> Trainer::create(std::vector<TrainView> views, GaussianSet initia
   Trainer t;
   t.views_ = std::move(views);
   t.state_ = make_train_state(std::move(initial));
+  if (options.spatial_sort) sort_spatially(t.state_);
   t.options_ = options;
   t.extent_ = extent;
   t.raster_ = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
@@ -334,6 +335,7 @@ Result<IterationStats> Trainer::step() {
     if (it > o.densify_from && it % o.densify_every == 0) {
       Rng rng = Rng::for_item(o.seed ^ 0xDE45ull, static_cast<std::uint64_t>(it));
       st.densified = densify_and_prune(state_, o.densify, extent_, it > o.opacity_reset_every, rng);
+      if (o.spatial_sort) sort_spatially(state_);
     }
     // The observation trim runs before a reset of the same iteration (after it every Gaussian
     // would be nearly transparent, hence seen wherever it lands).

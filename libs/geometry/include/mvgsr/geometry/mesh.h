@@ -77,6 +77,26 @@ void keep_gaussians(GaussianSet& g, std::span<const std::uint8_t> keep);
 /// The Gaussians `idx` of `g`, in that order (an index may repeat).
 [[nodiscard]] GaussianSet gather_gaussians(const GaussianSet& g, std::span<const std::size_t> idx);
 
+/// Reorders the rows of a row-major array (`stride` values per row): row k becomes old row
+/// order[k]. `order` is a permutation of the rows.
+template <typename T>
+void permute_rows(std::vector<T>& v, std::span<const std::uint32_t> order, std::size_t stride) {
+  std::vector<T> out(v.size());
+  for (std::size_t k = 0; k < order.size(); ++k)
+    std::copy_n(v.begin() + static_cast<std::ptrdiff_t>(order[k] * stride), stride,
+                out.begin() + static_cast<std::ptrdiff_t>(k * stride));
+  v.swap(out);
+}
+
+/// Reorders the Gaussians: Gaussian k becomes old Gaussian order[k] (a permutation).
+void permute_gaussians(GaussianSet& g, std::span<const std::uint32_t> order);
+
+/// The Gaussians' order along a Morton (Z-order) curve of their means, quantised to 21 bits per
+/// axis in the means' bounding box; ties keep index order, non-finite means go last. Gaussians
+/// near each other in space are then near each other in memory: a view's frustum holds whole
+/// runs of them, so a 16-Gaussian batch is mostly all in or all out.
+[[nodiscard]] std::vector<std::uint32_t> morton_order(const GaussianSet& g);
+
 /// SH band-0 constant: colour = 0.5 + kShC0 * f_dc.
 inline constexpr float kShC0 = 0.28209479177387814f;
 

@@ -4,6 +4,7 @@
 /// off, so every iteration does the same work), side by side with OpenSplat `--cpu` (libtorch)
 /// figures measured on this machine: 167 ms at 256×192 and 543 ms at 512×384 with ~28k Gaussians.
 
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -17,10 +18,20 @@ struct TrainBenchOptions {
   std::vector<int> threads = {1, 2};
   int iterations = 60;  ///< timed
   int warmup = 10;
+  /// A real scene instead of the synthetic one (both or neither): an imported run dir, whose
+  /// training views are used at their imported size, and a model trained on it (`.ply`), whose
+  /// Gaussians are the fixed set; `widths` and `gaussians` are then unused. The SH degree rises
+  /// to the model's within the first 3 warm-up iterations (the synthetic rows stay at degree 0,
+  /// as OpenSplat's first iterations do).
+  std::filesystem::path run_dir, model;
+  /// Gaussian orders timed in each row: "sorted" (Morton order of the means, the trainer's
+  /// default) and "stored" (the order the Gaussians were created or stored in).
+  std::vector<std::string> orders = {"sorted"};
 };
 
 struct TrainBenchRow {
   int width = 0, height = 0, threads = 0;
+  std::string order;
   std::size_t gaussians = 0;
   double ms_per_iteration = 0;  ///< median
   double forward_ms = 0, backward_ms = 0;

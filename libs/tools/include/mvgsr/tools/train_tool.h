@@ -13,6 +13,8 @@
 
 #include "mvgsr/core/json.h"
 #include "mvgsr/core/result.h"
+#include "mvgsr/core/run_dir.h"
+#include "mvgsr/scene/scene.h"
 #include "mvgsr/tools/tool.h"
 #include "mvgsr/train/trainer.h"
 
@@ -69,6 +71,13 @@ struct TrainSummary {
   Json last_heldout;
   int resumed_from = 0;
 };
+
+/// The training views of a run dir's scene as the trainer takes them: photos, masks chosen by
+/// `masks` (grown by `dilate_px`), neighbour lists for the multi-view terms.
+[[nodiscard]] Result<std::vector<train::TrainView>> load_train_views(const RunDir& run,
+                                                                     const Scene& scene,
+                                                                     TrainMasks masks,
+                                                                     int dilate_px);
 
 [[nodiscard]] Result<TrainSummary> run_train(const TrainToolOptions& options,
                                              const ToolContext& ctx);

@@ -39,6 +39,12 @@ void clone_gaussians(TrainState& s, std::span<const std::uint32_t> idx);
 /// scales are divided by 1.6 (3DGS split). New entries get fresh optimiser state.
 void split_gaussians(TrainState& s, std::span<const std::uint32_t> idx, int n, Rng& rng);
 
+/// Reorders the Gaussians (parameters, moments, statistics): Gaussian k becomes old Gaussian
+/// order[k].
+void reorder(TrainState& s, std::span<const std::uint32_t> order);
+/// Reorders the Gaussians along the Morton curve of their means (geometry's morton_order).
+void sort_spatially(TrainState& s);
+
 struct DensifyOptions {
   float grad_threshold = 0.0002f;  ///< mean ‖∂L/∂μ2d‖ (NDC units as 3DGS) to clone/split
   float abs_grad_threshold = 0.0008f;  ///< PGSR's absolute-gradient split threshold

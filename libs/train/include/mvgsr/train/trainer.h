@@ -62,6 +62,12 @@ struct TrainOptions {
   /// exact. Off (default, PGSR): every Gaussian moves with its momentum every iteration. Measured
   /// on the sample, 3k iterations (scripts/bench_adam.sh): sparse 30.74 dB vs dense 31.21 dB.
   bool sparse_adam = false;
+  /// Keeps the Gaussians in Morton order of their means (sorted at the start and after every
+  /// densification): a view's frustum then holds whole runs of them, and the rasterizer skips the
+  /// colour, the records and the chain rule of every 16-Gaussian batch with none on the image.
+  /// Changes only the order (and so the floating-point sums over Gaussians in the densification
+  /// and the sampling of split offsets), not the method.
+  bool spatial_sort = true;
   int sh_increase_every = 1000;  ///< active SH degree +1 every this many iterations
   int max_sh_degree = 3;
   double lambda_dssim = 0.2;
