@@ -23,13 +23,17 @@ MapGradients all_map_gradients(int w, int h, std::uint64_t seed) {
   return g;
 }
 
-void check_same(const ForwardOutput& a, const ForwardOutput& b) {
+void check_same_maps(const ForwardOutput& a, const ForwardOutput& b) {
   CHECK(a.rgb == b.rgb);
   CHECK(a.alpha == b.alpha);
   CHECK(a.normal == b.normal);
   CHECK(a.distance == b.distance);
   CHECK(a.depth == b.depth);
   CHECK(a.expected_depth == b.expected_depth);
+}
+
+void check_same(const ForwardOutput& a, const ForwardOutput& b) {
+  check_same_maps(a, b);
   CHECK(a.radius == b.radius);
   CHECK(a.visible == b.visible);
   CHECK(a.max_weight == b.max_weight);
@@ -230,12 +234,7 @@ TEST_CASE(
   REQUIRE(rast->backward(mg, ga));
   REQUIRE(rast->forward(sorted, cam, RenderOptions{}, b));
   REQUIRE(rast->backward(mg, gb));
-  CHECK(a.rgb == b.rgb);
-  CHECK(a.alpha == b.alpha);
-  CHECK(a.normal == b.normal);
-  CHECK(a.distance == b.distance);
-  CHECK(a.depth == b.depth);
-  CHECK(a.expected_depth == b.expected_depth);
+  check_same_maps(a, b);
   const std::size_t n = stored.size();
   std::size_t empty_batches = 0, mixed_batches = 0, visible = 0;
   for (std::size_t i0 = 0; i0 < n; i0 += 16) {

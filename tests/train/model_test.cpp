@@ -46,41 +46,53 @@ TEST_CASE("train/adam: matches the closed form of the first steps and minimises 
   CHECK(q[2] == doctest::Approx(1.9f));
 }
 
-TEST_CASE("train/adam: the flat dense path gives the per-item path's bits") {
-  // 3000 items × stride 48 spans several 16k-element chunks; one chunk gets mixed step counts
-  // (items 416-418: the per-item path), the others share theirs (the flat path). touched = all
-  // ones forces the per-item path everywhere: both runs must agree bit for bit, with and without
-  // column rates.
-  for (const bool columns : {false, true}) {
-    const std::size_t items = 3000, S = 48, n = items * S;
-    std::vector<float> p(n), g(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      p[i] = std::sin(0.37f * static_cast<float>(i));
-      g[i] = std::cos(0.11f * static_cast<float>(i)) * (i % 7 == 0 ? 1e-6f : 1.f);
+TEST_CASE("train/adam: the flat dense paths give the per-item path's bits") {
+  // touched = all ones forces the per-item path everywhere; the dense call (no touched list) takes
+  // the flat path with one correction pair for chunks whose items share their step count and
+  // the per-element path for the others. Both must agree bit for bit, with and without column
+  // rates. (a) 3000 items × stride 48 over several 16k-element chunks, one chunk mixed (items
+  // 416-418); (b) strides 3 and 1 with a step count per item as a spatially sorted model has
+  // them (1..700: counts 512 apart share a slot of the correction table).
+  struct Case {
+    std::size_t items, stride;
+    bool per_item_counts;
+  };
+  for (const Case cs : {Case{3000, 48, false}, Case{20000, 3, true}, Case{40000, 1, true}})
+    for (const bool columns : {false, true}) {
+      CAPTURE(cs.stride);
+      CAPTURE(columns);
+      const std::size_t items = cs.items, S = cs.stride, n = items * S;
+      std::vector<float> p(n), g(n);
+      for (std::size_t i = 0; i < n; ++i) {
+        p[i] = std::sin(0.37f * static_cast<float>(i));
+        g[i] = std::cos(0.11f * static_cast<float>(i)) * (i % 7 == 0 ? 1e-6f : 1.f);
+      }
+      AdamState a;
+      a.resize(items, S);
+      REQUIRE(a.steps.size() == items);
+      for (std::size_t i = 0; i < items; ++i)
+        a.steps[i] = cs.per_item_counts ? static_cast<std::uint32_t>(1 + i * 37 % 700)
+                     : i >= 416 && i <= 418 ? 3
+                                            : 5;
+      a.m.assign(n, 0.01f);
+      a.v.assign(n, 0.02f);
+      AdamState b = a;
+      const auto steps0 = a.steps;
+      std::vector<float> pa = p, pb = p;
+      std::vector<float> scale(S, 1.f);
+      scale[0] = 20.f;
+      const std::span<const float> cols =
+          columns ? std::span<const float>(scale) : std::span<const float>();
+      const std::vector<std::uint8_t> all(items, 1);
+      for (int rep = 0; rep < 3; ++rep) {
+        adam_step(pa, g, a, 0.01f, {}, {}, static_cast<int>(S), cols, 2);
+        adam_step(pb, g, b, 0.01f, {}, all, static_cast<int>(S), cols, 2);
+      }
+      CHECK(pa == pb);
+      CHECK(a == b);
+      CHECK(pa != p);
+      for (std::size_t i = 0; i < items; i += 97) CHECK(a.steps[i] == steps0[i] + 3);
     }
-    AdamState a;
-    a.resize(items, S);
-    REQUIRE(a.steps.size() == items);
-    for (std::size_t i = 0; i < items; ++i) a.steps[i] = i >= 416 && i <= 418 ? 3 : 5;
-    a.m.assign(n, 0.01f);
-    a.v.assign(n, 0.02f);
-    AdamState b = a;
-    std::vector<float> pa = p, pb = p;
-    std::vector<float> scale(S, 1.f);
-    scale[0] = scale[1] = scale[2] = 20.f;
-    const std::span<const float> cols =
-        columns ? std::span<const float>(scale) : std::span<const float>();
-    const std::vector<std::uint8_t> all(items, 1);
-    for (int rep = 0; rep < 3; ++rep) {
-      adam_step(pa, g, a, 0.01f, {}, {}, static_cast<int>(S), cols, 2);
-      adam_step(pb, g, b, 0.01f, {}, all, static_cast<int>(S), cols, 2);
-    }
-    CHECK(pa == pb);
-    CHECK(a == b);
-    CHECK(a.steps[0] == 8);
-    CHECK(a.steps[417] == 6);
-    CHECK(a.steps[419] == 8);
-  }
 }
 
 TEST_CASE("train/schedule: exponential learning rate hits both ends log-linearly") {

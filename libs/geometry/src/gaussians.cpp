@@ -9,13 +9,23 @@
 
 namespace mvgsr {
 
+namespace {
+
+/// f(array, values per Gaussian) for each per-Gaussian array of g.
+template <typename F>
+void for_each_array(GaussianSet& g, F&& f) {
+  f(g.means, 3);
+  f(g.log_scales, 3);
+  f(g.quats, 4);
+  f(g.opacity_logits, 1);
+  f(g.sh, static_cast<std::size_t>(g.coeffs()) * 3);
+}
+
+}  // namespace
+
 void keep_gaussians(GaussianSet& g, std::span<const std::uint8_t> keep) {
   MVGSR_CHECK(keep.size() == g.size(), "keep_gaussians: one keep flag per Gaussian");
-  keep_rows(g.means, keep, 3);
-  keep_rows(g.log_scales, keep, 3);
-  keep_rows(g.quats, keep, 4);
-  keep_rows(g.opacity_logits, keep, 1);
-  keep_rows(g.sh, keep, static_cast<std::size_t>(g.coeffs()) * 3);
+  for_each_array(g, [&](std::vector<float>& v, std::size_t stride) { keep_rows(v, keep, stride); });
 }
 
 GaussianSet gather_gaussians(const GaussianSet& g, std::span<const std::size_t> idx) {
@@ -37,11 +47,8 @@ GaussianSet gather_gaussians(const GaussianSet& g, std::span<const std::size_t> 
 
 void permute_gaussians(GaussianSet& g, std::span<const std::uint32_t> order) {
   MVGSR_CHECK(order.size() == g.size(), "permute_gaussians: one index per Gaussian");
-  permute_rows(g.means, order, 3);
-  permute_rows(g.log_scales, order, 3);
-  permute_rows(g.quats, order, 4);
-  permute_rows(g.opacity_logits, order, 1);
-  permute_rows(g.sh, order, static_cast<std::size_t>(g.coeffs()) * 3);
+  for_each_array(g,
+                 [&](std::vector<float>& v, std::size_t stride) { permute_rows(v, order, stride); });
 }
 
 namespace {

@@ -1,6 +1,7 @@
 #include "mvgsr/train/adam.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <vector>
 
@@ -25,6 +26,45 @@ void adam_run(float* __restrict p, const float* __restrict g, float* __restrict 
     p[k] -= rate[k] * (mk * c1) / (std::sqrt(vk * c2) + eps);
   }
 }
+
+/// adam_run with a bias-correction pair per element (an item's repeated over its entries): the
+/// same expression, so the same bits as adam_run item by item.
+void adam_run_corrected(float* __restrict p, const float* __restrict g, float* __restrict m,
+                        float* __restrict v, const float* __restrict rate, std::size_t count,
+                        float b1, float b2, float eps, const float* __restrict c1,
+                        const float* __restrict c2) {
+  for (std::size_t k = 0; k < count; ++k) {
+    const float mk = b1 * m[k] + (1 - b1) * g[k];
+    const float vk = b2 * v[k] + (1 - b2) * g[k] * g[k];
+    m[k] = mk;
+    v[k] = vk;
+    p[k] -= rate[k] * (mk * c1[k]) / (std::sqrt(vk * c2[k]) + eps);
+  }
+}
+
+/// Bias corrections 1 / (1 − β^t) by step count, memoised in a small direct-mapped table: a
+/// chunk of a spatially sorted model mixes Gaussians of every densification step (a few hundred
+/// distinct counts, each recurring often).
+class CorrectionCache {
+ public:
+  CorrectionCache(float b1, float b2) : b1_(b1), b2_(b2) { slots_.fill({0, 1, 1}); }
+  void get(std::uint32_t t, float& inv1, float& inv2) {
+    Slot& s = slots_[t % kSlots];
+    if (s.t != t) s = {t, 1 / (1 - std::pow(b1_, static_cast<float>(t))),
+                       1 / (1 - std::pow(b2_, static_cast<float>(t)))};
+    inv1 = s.inv1;
+    inv2 = s.inv2;
+  }
+
+ private:
+  struct Slot {
+    std::uint32_t t;  // 0: empty (step counts start at 1)
+    float inv1, inv2;
+  };
+  static constexpr std::size_t kSlots = 512;
+  float b1_, b2_;
+  std::array<Slot, kSlots> slots_;
+};
 
 }  // namespace
 
@@ -58,43 +98,45 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
     // after every store (possible aliasing), which stops the loops from vectorising.
     const float b1 = o.beta1, b2 = o.beta2, eps = o.eps;
     const std::size_t S = stride_sz;
-    // Bias corrections depend on the item's step count; neighbouring items almost always share
-    // it (Gaussians created together and updated together), so the two pow() calls are memoised.
-    std::uint32_t memo_t = 0;
+    // Bias corrections depend on the item's step count (its creation time in a dense run).
+    CorrectionCache corrections(b1, b2);
     float inv1 = 1, inv2 = 1;
-    const auto corrections = [&](std::uint32_t t) {
-      if (t != memo_t) {
-        memo_t = t;
-        inv1 = 1 / (1 - std::pow(b1, static_cast<float>(t)));
-        inv2 = 1 / (1 - std::pow(b2, static_cast<float>(t)));
-      }
-    };
     const std::size_t begin = static_cast<std::size_t>(c) * chunk_items,
                       end = std::min(items, begin + chunk_items);
     const float* __restrict rates = rate.data();
     std::uint32_t* __restrict steps = state.steps.data();
-    // Dense steps over a chunk whose items all share one step count (the usual case: the chunk's
-    // Gaussians were created together): one flat loop over the chunk's elements, with the same
-    // expressions as below, so the same bits.
+    const std::size_t e0 = begin * S, count = (end - begin) * S;
     if (touched.empty()) {
+      // Dense: every item steps. One flat loop over the chunk's elements, with one correction
+      // pair when the chunk's items share their step count (Gaussians created together, in
+      // creation order) or a pair per element otherwise (a spatially sorted model); the same
+      // expressions as the per-item loop below, so the same bits.
       const std::uint32_t t0 = steps[begin];
       std::uint32_t diff = 0;
       for (std::size_t it = begin; it < end; ++it) diff |= steps[it] ^ t0;
       if (diff == 0) {
         const std::uint32_t t = t0 + 1;
-        corrections(t);
-        const std::size_t e0 = begin * S;
+        corrections.get(t, inv1, inv2);
         adam_run(params.data() + e0, grads.data() + e0, state.m.data() + e0, state.v.data() + e0,
-                 rate_full.data(), (end - begin) * S, b1, b2, eps, inv1, inv2);
+                 rate_full.data(), count, b1, b2, eps, inv1, inv2);
         std::fill(steps + begin, steps + end, t);
         return;
       }
+      std::vector<float> c1(count), c2(count);
+      for (std::size_t it = begin; it < end; ++it) {
+        corrections.get(++steps[it], inv1, inv2);
+        std::fill_n(c1.begin() + static_cast<std::ptrdiff_t>((it - begin) * S), S, inv1);
+        std::fill_n(c2.begin() + static_cast<std::ptrdiff_t>((it - begin) * S), S, inv2);
+      }
+      adam_run_corrected(params.data() + e0, grads.data() + e0, state.m.data() + e0,
+                         state.v.data() + e0, rate_full.data(), count, b1, b2, eps, c1.data(),
+                         c2.data());
+      return;
     }
     for (std::size_t it = begin; it < end; ++it) {
-      if (!touched.empty() && !touched[it]) continue;
+      if (!touched[it]) continue;
       const std::size_t base = it * S;
-      const std::uint32_t t = ++steps[it];
-      corrections(t);
+      corrections.get(++steps[it], inv1, inv2);
       adam_run(params.data() + base, grads.data() + base, state.m.data() + base,
                state.v.data() + base, rates, S, b1, b2, eps, inv1, inv2);
     }
