@@ -1137,7 +1137,7 @@ Result<void> CpuRasterizer::backward(const MapGradients& grads, GaussianGradient
                               sums[kDepth]};
           detail::project_batch(model, i0, count, ws.cam, ws.options.near_plane, ws.degree, b);
           b.valid = mask_and(b.valid, mask_from_bits(touched));
-          detail::backward_batch(model, i0, count, ws.cam, ws.degree, b, s, gr);
+          detail::backward_batch(ws.cam, ws.degree, b, s, gr);
           store_stride3(&out.means[3 * i0], count, gr.mean[0], gr.mean[1], gr.mean[2]);
           store_stride3(&out.log_scales[3 * i0], count, gr.log_scale[0], gr.log_scale[1],
                         gr.log_scale[2]);

@@ -59,6 +59,9 @@ struct Batch {
   F Y[16];            // SH basis at dir (first sh_coeff_count(degree) set)
   F color[3];
   M color_clamped[3];
+  /// The SH coefficients project_colour loaded (transposed, [k·3 + c], k below the degree's
+  /// count), kept for backward_batch.
+  F sh[48];
 };
 
 inline void sh_basis(const F& x, const F& y, const F& z, int degree, F* Y) {
@@ -262,11 +265,10 @@ inline void project_colour(const GaussianSet& g, std::size_t i0, int count, cons
   b.dir[2] = dz * inv_len;
   sh_basis(b.dir[0], b.dir[1], b.dir[2], degree, b.Y);
   const int nk = sh_coeff_count(degree);
-  F sh[48];
-  load_sh(g, i0, count, nk, sh);
+  load_sh(g, i0, count, nk, b.sh);
   for (int c = 0; c < 3; ++c) {
     F acc = set1(0.5f);
-    for (int k = 0; k < nk; ++k) acc = fmadd(b.Y[k], sh[3 * k + c], acc);
+    for (int k = 0; k < nk; ++k) acc = fmadd(b.Y[k], b.sh[3 * k + c], acc);
     b.color_clamped[c] = cmp_lt(acc, zero());
     b.color[c] = max(acc, zero());
   }
@@ -294,8 +296,8 @@ struct BatchGrads {
 };
 
 /// Chain rule from the pixel sums to the parameters for a projected batch. Invalid lanes are zero.
-inline void backward_batch(const GaussianSet& g, std::size_t i0, int count, const CameraF& cam,
-                           int degree, const Batch& b, const BatchSums& s, BatchGrads& out) {
+inline void backward_batch(const CameraF& cam, int degree, const Batch& b, const BatchSums& s,
+                           BatchGrads& out) {
   using namespace simd;
   const F zero_v = zero(), half = set1(0.5f), two = set1(2.0f);
   const auto wr = [&](int k) { return set1(cam.R[k]); };
@@ -407,8 +409,8 @@ inline void backward_batch(const GaussianSet& g, std::size_t i0, int count, cons
   for (int k = 0; k < nk; ++k)
     for (int c = 0; c < 3; ++c) out.sh[3 * k + c] = b.Y[k] * gcol[c];
   if (degree > 0) {
-    F sh[48], e[16];
-    load_sh(g, i0, count, nk, sh);
+    F e[16];
+    const F* sh = b.sh;  // project_colour's load
     for (int k = 0; k < nk; ++k)
       e[k] = fmadd(gcol[0], sh[3 * k], fmadd(gcol[1], sh[3 * k + 1], gcol[2] * sh[3 * k + 2]));
     F gd[3];
