@@ -71,7 +71,7 @@ TEST_CASE("train/adam: the flat dense paths give the per-item path's bits") {
       a.resize(items, S);
       REQUIRE(a.steps.size() == items);
       for (std::size_t i = 0; i < items; ++i)
-        a.steps[i] = cs.per_item_counts ? static_cast<std::uint32_t>(1 + i * 37 % 700)
+        a.steps[i] = cs.per_item_counts     ? static_cast<std::uint32_t>(1 + i * 37 % 700)
                      : i >= 416 && i <= 418 ? 3
                                             : 5;
       a.m.assign(n, 0.01f);

@@ -47,8 +47,8 @@ GaussianSet gather_gaussians(const GaussianSet& g, std::span<const std::size_t> 
 
 void permute_gaussians(GaussianSet& g, std::span<const std::uint32_t> order) {
   MVGSR_CHECK(order.size() == g.size(), "permute_gaussians: one index per Gaussian");
-  for_each_array(g,
-                 [&](std::vector<float>& v, std::size_t stride) { permute_rows(v, order, stride); });
+  for_each_array(
+      g, [&](std::vector<float>& v, std::size_t stride) { permute_rows(v, order, stride); });
 }
 
 namespace {

@@ -50,8 +50,9 @@ class CorrectionCache {
   CorrectionCache(float b1, float b2) : b1_(b1), b2_(b2) { slots_.fill({0, 1, 1}); }
   void get(std::uint32_t t, float& inv1, float& inv2) {
     Slot& s = slots_[t % kSlots];
-    if (s.t != t) s = {t, 1 / (1 - std::pow(b1_, static_cast<float>(t))),
-                       1 / (1 - std::pow(b2_, static_cast<float>(t)))};
+    if (s.t != t)
+      s = {t, 1 / (1 - std::pow(b1_, static_cast<float>(t))),
+           1 / (1 - std::pow(b2_, static_cast<float>(t)))};
     inv1 = s.inv1;
     inv2 = s.inv2;
   }
