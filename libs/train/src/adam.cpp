@@ -123,15 +123,31 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
         std::fill(steps + begin, steps + end, t);
         return;
       }
-      std::vector<float> c1(count), c2(count);
-      for (std::size_t it = begin; it < end; ++it) {
-        corrections.get(++steps[it], inv1, inv2);
-        std::fill_n(c1.begin() + static_cast<std::ptrdiff_t>((it - begin) * S), S, inv1);
-        std::fill_n(c2.begin() + static_cast<std::ptrdiff_t>((it - begin) * S), S, inv2);
+      // Blocks of whole items of at most kBlock elements, their corrections in L1.
+      constexpr std::size_t kBlock = 1024;
+      alignas(64) float c1[kBlock], c2[kBlock];
+      const std::size_t block_items = std::max<std::size_t>(1, kBlock / S);
+      if (S > kBlock) {  // an item wider than a block (no such group): per item below
+        for (std::size_t it = begin; it < end; ++it) {
+          const std::size_t base = it * S;
+          corrections.get(++steps[it], inv1, inv2);
+          adam_run(params.data() + base, grads.data() + base, state.m.data() + base,
+                   state.v.data() + base, rates, S, b1, b2, eps, inv1, inv2);
+        }
+        return;
       }
-      adam_run_corrected(params.data() + e0, grads.data() + e0, state.m.data() + e0,
-                         state.v.data() + e0, rate_full.data(), count, b1, b2, eps, c1.data(),
-                         c2.data());
+      for (std::size_t b0 = begin; b0 < end; b0 += block_items) {
+        const std::size_t block_end = std::min(end, b0 + block_items);
+        for (std::size_t it = b0; it < block_end; ++it) {
+          corrections.get(++steps[it], inv1, inv2);
+          std::fill_n(c1 + (it - b0) * S, S, inv1);
+          std::fill_n(c2 + (it - b0) * S, S, inv2);
+        }
+        const std::size_t e = b0 * S;
+        adam_run_corrected(params.data() + e, grads.data() + e, state.m.data() + e,
+                           state.v.data() + e, rate_full.data() + (e - e0), (block_end - b0) * S,
+                           b1, b2, eps, c1, c2);
+      }
       return;
     }
     for (std::size_t it = begin; it < end; ++it) {
