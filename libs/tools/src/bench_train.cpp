@@ -19,9 +19,6 @@ namespace {
 Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const GaussianSet& init,
                                     double extent, int threads, const std::string& order,
                                     const TrainBenchOptions& o) {
-  if (order != "sorted" && order != "stored")
-    return fail(ErrorCode::kInvalidArgument,
-                "--orders: \"" + order + "\" is neither \"sorted\" nor \"stored\"");
   const int w = views.front().camera.intrinsics.width, h = views.front().camera.intrinsics.height;
   train::TrainOptions to;
   to.iterations = o.warmup + o.iterations;
@@ -66,6 +63,10 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     return fail(ErrorCode::kInvalidArgument, "--iterations must be ≥ 1 and --warmup ≥ 0");
   if (o.run_dir.empty() != o.model.empty())
     return fail(ErrorCode::kInvalidArgument, "--run and --model go together");
+  for (const auto& order : o.orders)
+    if (order != "sorted" && order != "stored")
+      return fail(ErrorCode::kInvalidArgument,
+                  "--orders: \"" + order + "\" is neither \"sorted\" nor \"stored\"");
   std::vector<TrainBenchRow> rows;
   if (!o.model.empty()) {
     const RunDir run(o.run_dir);

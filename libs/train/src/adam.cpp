@@ -42,6 +42,11 @@ void adam_run_corrected(float* __restrict p, const float* __restrict g, float* _
   }
 }
 
+/// Adam's bias correction 1 / (1 − β^t) after t steps.
+float bias_correction(float beta, std::uint32_t t) {
+  return 1 / (1 - std::pow(beta, static_cast<float>(t)));
+}
+
 /// Bias corrections 1 / (1 − β^t) by step count, memoised in a small direct-mapped table: a
 /// chunk of a spatially sorted model mixes Gaussians of every densification step (a few hundred
 /// distinct counts, each recurring often).
@@ -50,9 +55,7 @@ class CorrectionCache {
   CorrectionCache(float b1, float b2) : b1_(b1), b2_(b2) { slots_.fill({0, 1, 1}); }
   void get(std::uint32_t t, float& inv1, float& inv2) {
     Slot& s = slots_[t % kSlots];
-    if (s.t != t)
-      s = {t, 1 / (1 - std::pow(b1_, static_cast<float>(t))),
-           1 / (1 - std::pow(b2_, static_cast<float>(t)))};
+    if (s.t != t) s = {t, bias_correction(b1_, t), bias_correction(b2_, t)};
     inv1 = s.inv1;
     inv2 = s.inv2;
   }
@@ -99,43 +102,36 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
     // after every store (possible aliasing), which stops the loops from vectorising.
     const float b1 = o.beta1, b2 = o.beta2, eps = o.eps;
     const std::size_t S = stride_sz;
-    // Bias corrections depend on the item's step count (its creation time in a dense run).
-    CorrectionCache corrections(b1, b2);
-    float inv1 = 1, inv2 = 1;
     const std::size_t begin = static_cast<std::size_t>(c) * chunk_items,
                       end = std::min(items, begin + chunk_items);
     const float* __restrict rates = rate.data();
     std::uint32_t* __restrict steps = state.steps.data();
     const std::size_t e0 = begin * S, count = (end - begin) * S;
+    constexpr std::size_t kBlock = 1024;
     if (touched.empty()) {
       // Dense: every item steps. One flat loop over the chunk's elements, with one correction
       // pair when the chunk's items share their step count (Gaussians created together, in
-      // creation order) or a pair per element otherwise (a spatially sorted model); the same
-      // expressions as the per-item loop below, so the same bits.
+      // creation order); the same expressions as the per-item loop below, so the same bits.
       const std::uint32_t t0 = steps[begin];
       std::uint32_t diff = 0;
       for (std::size_t it = begin; it < end; ++it) diff |= steps[it] ^ t0;
       if (diff == 0) {
         const std::uint32_t t = t0 + 1;
-        corrections.get(t, inv1, inv2);
         adam_run(params.data() + e0, grads.data() + e0, state.m.data() + e0, state.v.data() + e0,
-                 rate_full.data(), count, b1, b2, eps, inv1, inv2);
+                 rate_full.data(), count, b1, b2, eps, bias_correction(b1, t),
+                 bias_correction(b2, t));
         std::fill(steps + begin, steps + end, t);
         return;
       }
-      // Blocks of whole items of at most kBlock elements, their corrections in L1.
-      constexpr std::size_t kBlock = 1024;
+    }
+    // Bias corrections depend on the item's step count (its creation time in a dense run).
+    CorrectionCache corrections(b1, b2);
+    float inv1 = 1, inv2 = 1;
+    if (touched.empty() && S <= kBlock) {
+      // Mixed counts (a spatially sorted model): flat loops over blocks of whole items of at
+      // most kBlock elements, with a correction pair per element (in L1).
       alignas(64) float c1[kBlock], c2[kBlock];
-      const std::size_t block_items = std::max<std::size_t>(1, kBlock / S);
-      if (S > kBlock) {  // an item wider than a block (no such group): per item below
-        for (std::size_t it = begin; it < end; ++it) {
-          const std::size_t base = it * S;
-          corrections.get(++steps[it], inv1, inv2);
-          adam_run(params.data() + base, grads.data() + base, state.m.data() + base,
-                   state.v.data() + base, rates, S, b1, b2, eps, inv1, inv2);
-        }
-        return;
-      }
+      const std::size_t block_items = kBlock / S;
       for (std::size_t b0 = begin; b0 < end; b0 += block_items) {
         const std::size_t block_end = std::min(end, b0 + block_items);
         for (std::size_t it = b0; it < block_end; ++it) {
@@ -150,8 +146,9 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
       }
       return;
     }
+    // Item by item: the sparse steps (only `touched` items), or items wider than a block.
     for (std::size_t it = begin; it < end; ++it) {
-      if (!touched[it]) continue;
+      if (!touched.empty() && !touched[it]) continue;
       const std::size_t base = it * S;
       corrections.get(++steps[it], inv1, inv2);
       adam_run(params.data() + base, grads.data() + base, state.m.data() + base,
