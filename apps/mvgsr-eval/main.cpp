@@ -36,7 +36,7 @@ int main(int argc, char** argv) {
                    "view-dependent colour helps or overfits)")
       ->check(CLI::Range(-1, 3))
       ->default_val(io.sh_degree);
-  images->add_option("-j,--threads", io.threads, "Threads (0: all cores)");
+  add_threads_option(*images, io.threads);
   EvalGeometryOptions go;
   auto* geometry = app.add_subcommand(
       "geometry", "Chamfer distance and F1 of a mesh against the GT mesh -> eval/geometry.json");
@@ -48,7 +48,7 @@ int main(int argc, char** argv) {
   geometry->add_option("--max-distance", go.max_distance, "Distance clamp")
       ->default_val(go.max_distance);
   geometry->add_option("--tau", go.f1_threshold, "F1 threshold")->default_val(go.f1_threshold);
-  geometry->add_option("-j,--threads", go.threads, "Threads (0: all cores)");
+  add_threads_option(*geometry, go.threads);
   EvalConsistencyOptions co;
   auto* consistency = app.add_subcommand(
       "consistency",
@@ -63,7 +63,7 @@ int main(int argc, char** argv) {
       ->default_val(co.neighbors);
   consistency->add_flag("--object-masks,!--no-object-masks", co.object_masks,
                         "Only pixels inside the views' object masks (where they have one)");
-  consistency->add_option("-j,--threads", co.threads, "Threads (0: all cores)");
+  add_threads_option(*consistency, co.threads);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     if (images->parsed()) {
       io.views = image_views == "train" ? ViewSet::kTrain

@@ -47,7 +47,7 @@ int main(int argc, char** argv) {
       ->default_val(1.5);
   app.add_option("--neus.calib-width", o.neus.calib_width, "NeuS calibration width (0: infer)");
   app.add_option("--neus.calib-height", o.neus.calib_height, "NeuS calibration height (0: infer)");
-  app.add_option("-j,--threads", o.threads, "Threads (0: all cores)");
+  add_threads_option(app, o.threads);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     o.format = format == "colmap"       ? InputFormat::kColmap
                : format == "neus"       ? InputFormat::kNeus

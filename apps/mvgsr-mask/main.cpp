@@ -145,7 +145,7 @@ int main(int argc, char** argv) {
   app.add_option("--grabcut.point-radius", o.grabcut.point_radius,
                  "Radius of the sure-foreground/background disks at prompt points (pixels)")
       ->default_val(o.grabcut.point_radius);
-  app.add_option("-j,--threads", o.threads, "Threads (0: all cores)");
+  add_threads_option(app, o.threads);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     mv.visibility = visibility == "depth" ? Visibility::kDepth : Visibility::kReprojection;
     mv.absolute_cosine = !signed_cosine;

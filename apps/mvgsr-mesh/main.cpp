@@ -32,7 +32,7 @@ int main(int argc, char** argv) {
       ->default_val(o.min_alpha);
   app.add_option("--components", o.components, "Largest connected components to keep (0: all)")
       ->default_val(o.components);
-  app.add_option("-j,--threads", o.threads, "Threads (0: all cores)");
+  add_threads_option(app, o.threads);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     o.all_views = views == "all";
     const auto s = MVGSR_TRY(run_mesh(o, ctx));

@@ -27,7 +27,7 @@ int main(int argc, char** argv) {
   app.add_option("--sh-degree", o.sh_degree, "SH degree of the renders (-1: the model's)")
       ->check(CLI::Range(-1, 3))
       ->default_val(o.sh_degree);
-  app.add_option("-j,--threads", o.threads, "Threads (0: all cores)");
+  add_threads_option(app, o.threads);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     o.views = views == "train"   ? ViewSet::kTrain
               : views == "all"   ? ViewSet::kAll

@@ -31,7 +31,7 @@ int main(int argc, char** argv) {
       ->default_val(o.min_sprites);
   app.add_option("--sprites.max", o.max_sprites, "Max sprites per image")
       ->default_val(o.max_sprites);
-  app.add_option("-j,--threads", o.threads, "Threads (0: all cores)");
+  add_threads_option(app, o.threads);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     o.mode = mode == "sprites" ? DistractorMode::kSprites : DistractorMode::kShapes;
     const auto s = MVGSR_TRY(run_robustify(o, ctx));

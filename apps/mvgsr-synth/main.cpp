@@ -34,7 +34,7 @@ int main(int argc, char** argv) {
       ->default_val(s.background);
   app.add_flag("!--no-gt-maps", o.gt_maps, "Do not write gt/NNNN.npz depth/normal maps");
   app.add_flag("--colmap-binary", o.colmap_binary, "Write the COLMAP model as .bin");
-  app.add_option("-j,--threads", s.threads, "Threads (0: all cores)");
+  add_threads_option(app, s.threads);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     const auto r = MVGSR_TRY(run_synth(o, ctx));
     log::info(

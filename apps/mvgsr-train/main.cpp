@@ -145,7 +145,7 @@ int main(int argc, char** argv) {
                  "progress.jsonl and <stage>/heldout.jsonl; 0: off)")
       ->default_val(o.eval_every);
   app.add_flag("--resume", o.resume, "Continue from the newest checkpoint");
-  app.add_option("-j,--threads", t.threads, "Threads (0: all cores)");
+  add_threads_option(app, t.threads);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     o.masks = masks == "none"            ? TrainMasks::kNone
               : masks == "ignore"        ? TrainMasks::kIgnore

@@ -68,7 +68,7 @@ int main(int argc, char** argv) {
   app.add_option("--max-gaussians", max_gaussians, "Keep an evenly strided subset of this size");
   app.add_flag("--watch", watch, "Window: follow the run (reload latest.ply, plot progress.jsonl)");
   app.add_option("--frames", frames, "Window: exit after this many frames");
-  app.add_option("-j,--threads", threads, "CPU rasterizer threads (0: all cores)");
+  add_threads_option(app, threads, "CPU rasterizer threads");
   return run_cli(app, argc, argv, flags, [&](const ToolContext&) -> Result<void> {
     const view::RenderMode m = MVGSR_TRY(view::parse_render_mode(mode));
     if (!headless) {

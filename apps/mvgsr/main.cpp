@@ -69,7 +69,7 @@ int main(int argc, char** argv) {
   run->add_option("--seed", seed, "Random seed (training)")->default_val(seed);
   run->add_flag("!--no-report", o.report, "Skip the HTML report");
   run->add_option("--web-dir", o.web_dirs, "Folder(s) with the built web bundle");
-  run->add_option("-j,--threads", o.threads, "Threads (0: all cores)");
+  add_threads_option(*run, o.threads);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     if (o.run_dir.empty()) o.run_dir = o.input;
     o.final_masks = masks == "gt"     ? PipelineMasks::kGroundTruth

@@ -19,7 +19,7 @@ TEST_CASE("core/progress: progress.jsonl gets whole JSON lines and a final finis
         "stage", 50,
         {.jsonl_path = jsonl, .min_interval_s = 0.0, .style = ProgressOptions::Style::kSilent});
     for (std::size_t i = 1; i <= 50; ++i)
-      p.update(i, "item", Json{{"loss", 1.0 / static_cast<double>(i)}});
+      CHECK(p.update(i, "item", Json{{"loss", 1.0 / static_cast<double>(i)}}));
   }  // destructor finishes
   std::istringstream in(read_file_text(jsonl).value());
   std::size_t lines = 0;
@@ -34,6 +34,17 @@ TEST_CASE("core/progress: progress.jsonl gets whole JSON lines and a final finis
   CHECK(lines == 51);
   CHECK(last.at("finished") == true);
   CHECK(last.at("done") == 50);
+}
+
+TEST_CASE("core/progress: update says whether the throttle let it through") {
+  test::ScratchDir dir("progress_throttle");
+  Progress p("stage", 10,
+             {.jsonl_path = dir / "progress.jsonl",
+              .min_interval_s = 3600.0,
+              .style = ProgressOptions::Style::kSilent});
+  CHECK(p.update(1));        // the first update is written
+  CHECK_FALSE(p.update(2));  // within the interval: dropped
+  CHECK(p.update(10));       // the last one always
 }
 
 TEST_CASE("core/run_dir: manifests round-trip and name the stage folder") {

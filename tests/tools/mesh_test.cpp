@@ -400,6 +400,22 @@ TEST_CASE("tools/train: --eval-every scores the test views as mvgsr-eval does, m
   const std::string progress = read_text(RunDir(run).progress_jsonl());
   CHECK(progress.find("\"event\":\"heldout\"") != std::string::npos);
   CHECK(progress.find("\"stage\":\"scored\"") != std::string::npos);
+  // Each training line's window covers the iterations since the line before: together all 120,
+  // and the loop's time per iteration holds the trainer's parts.
+  int windowed = 0;
+  for (std::istringstream in(progress); !in.eof();) {
+    std::string line;
+    std::getline(in, line);
+    if (line.empty()) continue;
+    const Json j = Json::parse(line);
+    if (j["stage"] != "scored" || !j.contains("iteration") || j.contains("event")) continue;
+    windowed += j["window_iterations"].get<int>();
+    CHECK(j["window_iteration_ms"].get<double>() >= j["window_forward_ms"].get<double>() +
+                                                        j["window_backward_ms"].get<double>() +
+                                                        j["window_update_ms"].get<double>());
+    CHECK(j.contains("update_ms"));
+  }
+  CHECK(windowed == 120);
   // A negative interval is refused.
   o.eval_every = -1;
   CHECK_FALSE(tools::run_train(o, kQuiet));

@@ -39,13 +39,14 @@ double Progress::elapsed_s() const {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
 }
 
-void Progress::update(std::size_t done, std::string_view note, const Json& fields) {
+bool Progress::update(std::size_t done, std::string_view note, const Json& fields) {
   const auto now = std::chrono::steady_clock::now();
   if (done < total_ &&
       std::chrono::duration<double>(now - last_emit_).count() < options_.min_interval_s)
-    return;
+    return false;
   last_emit_ = now;
   emit(done, note, fields, false);
+  return true;
 }
 
 void Progress::finish(std::string_view note) {

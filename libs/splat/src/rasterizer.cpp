@@ -17,8 +17,9 @@ Result<void> RenderOptions::validate() const {
   if (!background.allFinite())
     return fail(ErrorCode::kInvalidArgument, "background colour must be finite");
   if (threads < 0)
-    return fail(ErrorCode::kInvalidArgument,
-                "threads must be >= 0 (0 = all cores), got " + std::to_string(threads));
+    return fail(
+        ErrorCode::kInvalidArgument,
+        "threads must be >= 0 (0 = OMP_NUM_THREADS or all cores), got " + std::to_string(threads));
   return ok();
 }
 

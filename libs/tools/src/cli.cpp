@@ -14,6 +14,12 @@ void add_common_flags(CLI::App& app, CommonFlags& flags) {
   app.set_config("--config", "", "Read options from a TOML/INI file");
 }
 
+CLI::Option* add_threads_option(CLI::App& app, int& threads, const std::string& what) {
+  return app
+      .add_option("-j,--threads", threads, what + " (0: OMP_NUM_THREADS when set, else all cores)")
+      ->check(CLI::NonNegativeNumber);
+}
+
 int run_cli(CLI::App& app, int argc, char** argv, CommonFlags& flags,
             const std::function<Result<void>(const ToolContext&)>& body) {
   try {

@@ -297,36 +297,57 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
     return ok();
   };
   Stopwatch since_checkpoint;
+  // Where the time between two log lines went (means per iteration): the trainer's forward,
+  // loss + backward and update, and the whole loop (the rest: held-out scores, snapshots,
+  // checkpoints, logging).
+  struct Window {
+    int n = 0;
+    double forward = 0, backward = 0, update = 0;
+    Stopwatch timer;
+  } window;
   while (trainer.iteration() < o.train.iterations) {
     const int next = trainer.iteration() + 1;
     // (With --eval-every 1 the iteration before was scored already.)
     if (o.eval_every > 1 && next % o.eval_every == 0 && resets_opacity_at(o.train, next))
       MVGSR_TRY_VOID(score_and_log(trainer.iteration(), true));
     const auto st = MVGSR_TRY(trainer.step());
+    ++window.n;
+    window.forward += st.forward_ms;
+    window.backward += st.backward_ms;
+    window.update += st.step_ms;
     recent_psnr.push_back(st.psnr);
     if (recent_psnr.size() > 100) recent_psnr.pop_front();
     const int it = st.iteration;
     if (it % o.log_every == 0 || it == o.train.iterations) {
+      const double k = std::max(1, window.n);
       const double its = (it - rate_start) / std::max(1e-9, rate_timer.seconds());
       char note[160];
       std::snprintf(note, sizeof note, "loss %.4f psnr %.2f gaussians %zu %.1f it/s", st.loss,
                     st.psnr, st.gaussians, its);
-      progress.update(static_cast<std::size_t>(it), note,
-                      Json{{"iteration", it},
-                           {"loss", st.loss},
-                           {"l1", st.l1},
-                           {"ssim", st.ssim},
-                           {"flatten", st.flatten},
-                           {"normal", st.normal},
-                           {"mv", st.mv},
-                           {"mv_geometric", st.mv_geometric},
-                           {"mv_samples", st.mv_samples},
-                           {"mv_ms", st.mv_ms},
-                           {"psnr", st.psnr},
-                           {"gaussians", st.gaussians},
-                           {"it_per_s", its},
-                           {"forward_ms", st.forward_ms},
-                           {"backward_ms", st.backward_ms}});
+      const bool written =
+          progress.update(static_cast<std::size_t>(it), note,
+                          Json{{"iteration", it},
+                               {"loss", st.loss},
+                               {"l1", st.l1},
+                               {"ssim", st.ssim},
+                               {"flatten", st.flatten},
+                               {"normal", st.normal},
+                               {"mv", st.mv},
+                               {"mv_geometric", st.mv_geometric},
+                               {"mv_samples", st.mv_samples},
+                               {"mv_ms", st.mv_ms},
+                               {"psnr", st.psnr},
+                               {"gaussians", st.gaussians},
+                               {"it_per_s", its},
+                               {"forward_ms", st.forward_ms},
+                               {"backward_ms", st.backward_ms},
+                               {"update_ms", st.step_ms},
+                               {"window_iterations", window.n},
+                               {"window_forward_ms", window.forward / k},
+                               {"window_backward_ms", window.backward / k},
+                               {"window_update_ms", window.update / k},
+                               {"window_iteration_ms", 1000 * window.timer.seconds() / k}});
+      if (written) window = Window();
     }
     if (st.mv_pruned)
       log::info("{}: MV-Prune at {}: {} Gaussians in > {} views, {} reset, {} removed", ctx.tool,

@@ -18,9 +18,13 @@ namespace mvgsr {
 /// Number of hardware threads (>= 1).
 int hardware_threads();
 
-/// Resolves a user thread option: 0 = all hardware threads.
+/// The thread count of a `0` (default) thread option: OpenMP's default team size, which is
+/// OMP_NUM_THREADS when the environment sets it and all hardware threads otherwise.
+int default_threads();
+
+/// Resolves a user thread option: 0 = default_threads().
 inline int resolve_threads(int requested) {
-  return requested > 0 ? requested : hardware_threads();
+  return requested > 0 ? requested : default_threads();
 }
 
 /// Calls fn(i) for i in [0, n) on `threads` threads with dynamic scheduling in chunks of `chunk`.

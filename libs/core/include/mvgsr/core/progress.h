@@ -30,8 +30,9 @@ class Progress {
   ~Progress();
 
   /// Reports `done` of `total` items; `note` is shown after the counter; `fields` are extra JSON
-  /// keys (losses, counts). Throttled; cheap to call every iteration.
-  void update(std::size_t done, std::string_view note = {}, const Json& fields = Json::object());
+  /// keys (losses, counts). Throttled; cheap to call every iteration. True when it wrote the
+  /// update (false: dropped by the throttle).
+  bool update(std::size_t done, std::string_view note = {}, const Json& fields = Json::object());
   /// Writes the final line (done = total) and the elapsed time.
   void finish(std::string_view note = {});
   [[nodiscard]] double elapsed_s() const;

@@ -22,6 +22,9 @@ struct CommonFlags {
 /// Adds --quiet/--verbose/--progress and --version to `app`.
 void add_common_flags(CLI::App& app, CommonFlags& flags);
 
+/// Adds -j/--threads (0: OMP_NUM_THREADS when set, else all cores) bound to `threads`.
+CLI::Option* add_threads_option(CLI::App& app, int& threads, const std::string& what = "Threads");
+
 /// Parses argv, configures logging, then calls `body(ctx)`; prints "<tool>: error: <what>" and
 /// returns 1 on failure.
 int run_cli(CLI::App& app, int argc, char** argv, CommonFlags& flags,

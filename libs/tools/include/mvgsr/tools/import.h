@@ -34,7 +34,7 @@ struct ImportOptions {
   SplitOptions split;
   NeighborOptions neighbors;
   NeusReadOptions neus;
-  int threads = 0;  ///< 0 = all cores
+  int threads = 0;  ///< 0 = OMP_NUM_THREADS or all cores
 
   [[nodiscard]] Result<void> validate() const;
 };

@@ -62,8 +62,8 @@ struct MaskToolOptions {
   GrabCutOptions grabcut;
   /// Skip the refinement: Mask_sam = Mask_mv.
   bool no_refine = false;
-  /// Threads for rendering and Mask_mv (0 = all cores); overrides mv.threads and features.threads
-  /// when they are 0.
+  /// Threads for rendering and Mask_mv (0 = OMP_NUM_THREADS or all cores); overrides mv.threads and
+  /// features.threads when they are 0.
   int threads = 0;
 
   /// Errors: kInvalidArgument naming the option.

@@ -40,7 +40,7 @@ struct MeshToolOptions {
   double min_alpha = 0.5;
   /// Connected components to keep (largest first, by face count); 0 = all.
   int components = 1;
-  /// Threads for rendering and fusion, 0 = all cores.
+  /// Threads for rendering and fusion, 0 = OMP_NUM_THREADS or all cores.
   int threads = 0;
 
   /// Errors: kInvalidArgument naming the option out of range.
