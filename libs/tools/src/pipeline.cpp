@@ -39,6 +39,10 @@ PipelineOptions PipelineOptions::mvgsr_defaults() {
   o.train.masks = TrainMasks::kMvgsrSam;
   o.train.train.iterations = 30000;
   o.train.train.mv_prune = train::MvPrune::kReset;
+  // PGSR's observation trim (off in the trainer's defaults): with masks at 7k it gained 0.64 dB
+  // at r = 1.0 (README, DTU-Robust coverage); at 30k on 200×150 it cost 0.2–0.9 dB. Kept on
+  // until the masked 400×300 30k A/B is measured.
+  o.train.train.observe_prune_views = 2;
   o.train.checkpoint_every = 2000;
   o.train.checkpoint_minutes = 15;
   o.train.snapshot_every = 1000;

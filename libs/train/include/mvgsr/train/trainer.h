@@ -94,8 +94,11 @@ struct TrainOptions {
   /// PGSR's multi-view observation trim: every `observe_prune_every` iterations while densifying,
   /// the Gaussians seen (blending into a pixel with transmittance > observe_transmittance in
   /// front) in fewer than `observe_prune_views` training views are removed: what only one view
-  /// sees is a floater or a baked-in distractor (REFERENCE.md, PGSR). 0: off.
-  int observe_prune_views = 2;
+  /// sees is a floater or a baked-in distractor (REFERENCE.md, PGSR). 0: off, the default: on
+  /// clean DTU scan24 (400×300, 30k schedule) the trim cost 2.1–2.8 dB of held-out PSNR at 6k–7k
+  /// iterations (it removes the background that one training view and the held-out views see);
+  /// `mvgsr run`'s final training sets 2 (PipelineOptions::mvgsr_defaults).
+  int observe_prune_views = 0;
   int observe_prune_every = 1000;
   double observe_transmittance = 0.5;
   // Densification (iterations inclusive ranges as 3DGS).
