@@ -1,5 +1,6 @@
 // mvgsr-bench: performance benchmarks. `mvgsr-bench raster`: the differentiable rasterizer's
-// forward and backward on Gaussians sampled on the mvgsr-synth ground-truth mesh.
+// forward and backward on Gaussians sampled on the mvgsr-synth ground-truth mesh. `train`: ms per
+// training iteration. `densify`: one densification step, the trainer's form vs the stepwise one.
 #include <algorithm>
 #include <fstream>
 #include <optional>
@@ -82,7 +83,22 @@ int main(int argc, char** argv) {
                    "Gaussian orders timed per row: sorted (Morton, the trainer's default), "
                    "stored")
       ->default_str("sorted");
+  CLI::App* densify = app.add_subcommand(
+      "densify", "One densification step: the trainer's one-gather form vs the stepwise form");
+  DensifyBenchOptions dbo;
+  densify->add_option("--gaussians", dbo.gaussians, "Gaussian counts")
+      ->default_str("280000 445000");
+  densify->add_option("--sh-degree", dbo.sh_degree, "SH degree of the model")
+      ->default_val(dbo.sh_degree);
+  densify->add_option("--threads", dbo.threads, "Thread counts")->default_str("1 2");
+  densify->add_option("--repeats", dbo.repeats, "Timed runs per row (median)")
+      ->default_val(dbo.repeats);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
+    if (densify->parsed()) {
+      const auto rows = MVGSR_TRY(run_densify_bench(dbo));
+      std::printf("%s", format_densify_bench(rows).c_str());
+      return ok();
+    }
     if (train->parsed()) {
       const auto rows = MVGSR_TRY(run_train_bench(to));
       // The figures depend on the SIMD form the build chose (README: CPUs without AVX-512).

@@ -210,3 +210,44 @@ TEST_CASE("train/reorder: parameters, moments, step counts and statistics move t
   reorder(r, inverse);
   CHECK(r == s);
 }
+
+TEST_CASE(
+    "train/densify: the one-gather densification equals clone, split, prune and sort in "
+    "turn, bit for bit, on any thread count") {
+  // 6000 Gaussians of degree 3 with every case: small/big, over/under either gradient
+  // threshold, transparent, too large on screen or in the world; moments, step counts and
+  // statistics all distinct so a misplaced row shows.
+  constexpr std::size_t n = 6000;
+  const TrainState tagged = random_train_state(n, 3, 7);
+  DensifyOptions o;
+  o.percent_dense = 0.01f;
+  for (const std::size_t cap : {std::size_t{3'000'000}, n + 700})
+    for (const bool prune_large : {false, true})
+      for (const bool sort : {false, true}) {
+        CAPTURE(cap);
+        CAPTURE(prune_large);
+        CAPTURE(sort);
+        o.max_gaussians = cap;
+        auto ref = tagged;
+        Rng rng_ref(11);
+        const auto want = densify_and_prune_stepwise(ref, o, 1.0, prune_large, rng_ref, sort);
+        CHECK(want.pruned > 100);
+        if (cap > 2 * n) {
+          CHECK(want.cloned > 100);
+          CHECK(want.split > 100);
+        } else {
+          CHECK(want.cloned + want.split == cap - n);  // the cap holds
+        }
+        for (const int threads : {1, 2, 3}) {
+          CAPTURE(threads);
+          auto got = tagged;
+          Rng rng(11);
+          const auto rep = densify_and_prune(got, o, 1.0, prune_large, rng, sort, threads);
+          CHECK(rep.cloned == want.cloned);
+          CHECK(rep.split == want.split);
+          CHECK(rep.pruned == want.pruned);
+          CHECK(got == ref);
+          CHECK(rng.next_u64() == Rng(rng_ref).next_u64());  // the same draws
+        }
+      }
+}

@@ -1,7 +1,9 @@
 #include "mvgsr/core/memory.h"
 
+#include <sys/mman.h>
 #include <sys/resource.h>
 
+#include <cstdint>
 #include <fstream>
 #include <string>
 
@@ -33,6 +35,16 @@ std::size_t peak_rss_since_reset_bytes() {
     f.ignore(1 << 12, '\n');
   }
   return peak_rss_bytes();
+}
+
+void advise_huge_pages(void* data, std::size_t bytes) {
+  constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;
+  const auto start = reinterpret_cast<std::uintptr_t>(data);
+  const std::uintptr_t begin = (start + kHuge - 1) & ~(kHuge - 1),
+                       end = (start + bytes) & ~(kHuge - 1);
+  // Advisory: an error (THP unsupported, say) leaves ordinary pages, which is still correct.
+  if (data != nullptr && end > begin)
+    (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
 }
 
 }  // namespace mvgsr

@@ -67,14 +67,19 @@ std::uint64_t spread_bits(std::uint64_t x) {
 }  // namespace
 
 std::vector<std::uint32_t> morton_order(const GaussianSet& g) {
-  const std::size_t n = g.size();
+  return morton_order(g.means);
+}
+
+std::vector<std::uint32_t> morton_order(std::span<const float> means) {
+  MVGSR_CHECK(means.size() % 3 == 0, "morton_order: three values per mean");
+  const std::size_t n = means.size() / 3;
   MVGSR_CHECK(n < (std::size_t{1} << 32), "morton_order: too many Gaussians");
   std::array<float, 3> lo{}, hi{};
   lo.fill(std::numeric_limits<float>::infinity());
   hi.fill(-std::numeric_limits<float>::infinity());
   for (std::size_t i = 0; i < n; ++i)
     for (int a = 0; a < 3; ++a) {
-      const float x = g.means[3 * i + a];
+      const float x = means[3 * i + a];
       if (!std::isfinite(x)) continue;
       lo[a] = std::min(lo[a], x);
       hi[a] = std::max(hi[a], x);
@@ -89,7 +94,7 @@ std::vector<std::uint32_t> morton_order(const GaussianSet& g) {
     std::uint64_t key = 0;
     bool finite = true;
     for (int a = 0; a < 3; ++a) {
-      const float x = g.means[3 * i + a];
+      const float x = means[3 * i + a];
       finite = finite && std::isfinite(x);
       const double cell = finite ? std::clamp((x - lo[a]) * scale[a], 0.0, kMaxCell) : 0.0;
       key |= spread_bits(static_cast<std::uint64_t>(cell)) << a;

@@ -3,12 +3,14 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <numeric>
 
 #include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/splat/surface_gaussians.h"
 #include "mvgsr/synth/synth.h"
 #include "mvgsr/tools/import.h"
 #include "mvgsr/tools/train_tool.h"
+#include "mvgsr/train/model.h"
 #include "mvgsr/train/trainer.h"
 
 namespace mvgsr::tools {
@@ -125,6 +127,61 @@ std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
     out +=
         "\nOpenSplat --cpu figures: measured on the 2-core AVX-512 development machine of issue 4; "
         "on another CPU the speed-up column compares across machines.\n";
+  return out;
+}
+
+Result<std::vector<DensifyBenchRow>> run_densify_bench(const DensifyBenchOptions& o) {
+  if (o.repeats < 1)
+    return fail(ErrorCode::kInvalidArgument, "densify bench: --repeats must be >= 1");
+  using Clock = std::chrono::steady_clock;
+  const auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  train::DensifyOptions dopt;
+  dopt.percent_dense = 0.01f;  // random_train_state's scales: clones and splits both occur
+  std::vector<DensifyBenchRow> rows;
+  for (const std::size_t n : o.gaussians) {
+    const train::TrainState model = train::random_train_state(n, o.sh_degree, 1);
+    std::vector<std::uint32_t> identity(n);
+    std::iota(identity.begin(), identity.end(), 0u);
+    for (const int threads : o.threads) {
+      DensifyBenchRow row{n, 0, threads};
+      std::vector<double> stepwise, gather;
+      for (int r = 0; r < o.repeats; ++r) {
+        for (const bool fused : {false, true}) {
+          train::TrainState s = model;
+          // Arrays as the trainer holds them after its first sort: gathered into huge pages.
+          train::reorder(s, identity, threads);
+          Rng rng(2);
+          const auto t0 = Clock::now();
+          if (fused)
+            (void)train::densify_and_prune(s, dopt, 1.0, true, rng, true, threads);
+          else
+            (void)train::densify_and_prune_stepwise(s, dopt, 1.0, true, rng, true);
+          const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+          (fused ? gather : stepwise).push_back(ms);
+          row.after = s.size();
+        }
+      }
+      row.stepwise_ms = median(stepwise);
+      row.gather_ms = median(gather);
+      rows.push_back(row);
+    }
+  }
+  return rows;
+}
+
+std::string format_densify_bench(const std::vector<DensifyBenchRow>& rows) {
+  std::string out =
+      "| Gaussians before | after | threads | stepwise ms | one gather ms | speed-up |\n"
+      "|---|---|---|---|---|---|\n";
+  for (const auto& r : rows) {
+    char line[160];
+    std::snprintf(line, sizeof line, "| %zu | %zu | %d | %.1f | %.1f | %.2fx |\n", r.gaussians,
+                  r.after, r.threads, r.stepwise_ms, r.gather_ms, r.stepwise_ms / r.gather_ms);
+    out += line;
+  }
   return out;
 }
 

@@ -59,7 +59,7 @@ Result<Trainer> Trainer::create(std::vector<TrainView> views, GaussianSet initia
   Trainer t;
   t.views_ = std::move(views);
   t.state_ = make_train_state(std::move(initial));
-  if (options.spatial_sort) sort_spatially(t.state_);
+  if (options.spatial_sort) sort_spatially(t.state_, options.threads);
   t.options_ = options;
   t.extent_ = extent;
   t.raster_ = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
@@ -256,8 +256,14 @@ Result<IterationStats> Trainer::step() {
     // L_geo's gradient through the neighbour's depth: parameters only (the densification
     // statistics stay those of the view being trained, as in PGSR).
     MVGSR_TRY_VOID(raster_nb_->backward(map_grads_nb_, grads_nb_));
-    const auto add = [](std::vector<float>& a, const std::vector<float>& b) {
-      for (std::size_t i = 0; i < a.size(); ++i) a[i] += b[i];
+    const auto add = [&](std::vector<float>& a, const std::vector<float>& b) {
+      constexpr std::int64_t kBlock = 16384;
+      const auto blocks = static_cast<std::int64_t>((a.size() + kBlock - 1) / kBlock);
+      parallel_for(blocks, o.threads, [&](std::int64_t c) {
+        const std::size_t begin = static_cast<std::size_t>(c * kBlock),
+                          end = std::min(a.size(), begin + kBlock);
+        for (std::size_t i = begin; i < end; ++i) a[i] += b[i];
+      });
     };
     add(grads_.means, grads_nb_.means), add(grads_.log_scales, grads_nb_.log_scales),
         add(grads_.quats, grads_nb_.quats), add(grads_.opacity_logits, grads_nb_.opacity_logits);
@@ -266,38 +272,60 @@ Result<IterationStats> Trainer::step() {
 
   auto& g = state_.params;
   const std::size_t n = g.size();
+  // Per-Gaussian loops in fixed chunks on the threads; sums per chunk, added in chunk order, so
+  // nothing depends on the thread count.
+  constexpr std::size_t kChunk = 8192;
+  const std::size_t chunks = (n + kChunk - 1) / kChunk;
+  const auto for_chunks = [&](auto&& fn) {
+    parallel_for(static_cast<std::int64_t>(chunks), o.threads, [&](std::int64_t c) {
+      const std::size_t begin = static_cast<std::size_t>(c) * kChunk;
+      fn(static_cast<std::size_t>(c), begin, std::min(n, begin + kChunk));
+    });
+  };
+  std::vector<std::size_t> visible_in(chunks, 0);
+  for_chunks([&](std::size_t c, std::size_t begin, std::size_t end) {
+    std::size_t count = 0;
+    for (std::size_t i = begin; i < end; ++i) count += fwd_.visible[i] != 0;
+    visible_in[c] = count;
+  });
+  const std::size_t n_visible =
+      std::accumulate(visible_in.begin(), visible_in.end(), std::size_t{0});
   // Flattening: mean over visible Gaussians of the smallest scale (gradient on its log-scale).
-  std::size_t n_visible = 0;
-  for (std::size_t i = 0; i < n; ++i) n_visible += fwd_.visible[i] != 0;
-  if (o.flatten_weight > 0 && n_visible > 0) {
-    double flat = 0;
-    const float k = static_cast<float>(o.flatten_weight / static_cast<double>(n_visible));
-    for (std::size_t i = 0; i < n; ++i) {
-      if (!fwd_.visible[i]) continue;
-      std::size_t a = 3 * i;
-      for (std::size_t b = 3 * i + 1; b < 3 * i + 3; ++b)
-        if (g.log_scales[b] < g.log_scales[a]) a = b;
-      const float s = std::exp(g.log_scales[a]);
-      flat += s;
-      grads_.log_scales[a] += k * s;
-    }
-    st.flatten = o.flatten_weight * flat / static_cast<double>(n_visible);
-    st.loss += st.flatten;
-  }
-
-  // Densification statistics in 3DGS's NDC units.
-  // (sqrt of the sum of squares, not std::hypot: the values are far from overflow and hypot's
-  // care costs ~20 ns per call, 15+ ms per iteration at 400k Gaussians.)
+  // Densification statistics in 3DGS's NDC units (sqrt of the sum of squares, not std::hypot:
+  // the values are far from overflow and hypot's care costs ~20 ns per call, 15+ ms per
+  // iteration at 400k Gaussians).
+  const bool flatten = o.flatten_weight > 0 && n_visible > 0;
+  const float k_flat =
+      flatten ? static_cast<float>(o.flatten_weight / static_cast<double>(n_visible)) : 0.f;
   const float half_w = 0.5f * static_cast<float>(fwd_.rgb.width()),
               half_h = 0.5f * static_cast<float>(fwd_.rgb.height());
-  const auto norm2 = [](float a, float b) { return std::sqrt(a * a + b * b); };
-  for (std::size_t i = 0; i < n; ++i) {
-    if (!fwd_.visible[i]) continue;
-    state_.grad_accum[i] += norm2(grads_.mean2d[2 * i] * half_w, grads_.mean2d[2 * i + 1] * half_h);
-    state_.abs_grad_accum[i] +=
-        norm2(grads_.mean2d_abs[2 * i] * half_w, grads_.mean2d_abs[2 * i + 1] * half_h);
-    state_.denom[i] += 1;
-    state_.max_radius[i] = std::max(state_.max_radius[i], fwd_.radius[i]);
+  std::vector<double> flat_in(chunks, 0.0);
+  for_chunks([&](std::size_t c, std::size_t begin, std::size_t end) {
+    const auto norm2 = [](float a, float b) { return std::sqrt(a * a + b * b); };
+    double flat = 0;
+    for (std::size_t i = begin; i < end; ++i) {
+      if (!fwd_.visible[i]) continue;
+      if (flatten) {
+        std::size_t a = 3 * i;
+        for (std::size_t b = 3 * i + 1; b < 3 * i + 3; ++b)
+          if (g.log_scales[b] < g.log_scales[a]) a = b;
+        const float sc = std::exp(g.log_scales[a]);
+        flat += sc;
+        grads_.log_scales[a] += k_flat * sc;
+      }
+      state_.grad_accum[i] +=
+          norm2(grads_.mean2d[2 * i] * half_w, grads_.mean2d[2 * i + 1] * half_h);
+      state_.abs_grad_accum[i] +=
+          norm2(grads_.mean2d_abs[2 * i] * half_w, grads_.mean2d_abs[2 * i + 1] * half_h);
+      state_.denom[i] += 1;
+      state_.max_radius[i] = std::max(state_.max_radius[i], fwd_.radius[i]);
+    }
+    flat_in[c] = flat;
+  });
+  if (flatten) {
+    const double flat = std::accumulate(flat_in.begin(), flat_in.end(), 0.0);
+    st.flatten = o.flatten_weight * flat / static_cast<double>(n_visible);
+    st.loss += st.flatten;
   }
 
   // Adam steps with the per-group learning rates.
@@ -334,8 +362,8 @@ Result<IterationStats> Trainer::step() {
   if (it < o.densify_until) {
     if (it > o.densify_from && it % o.densify_every == 0) {
       Rng rng = Rng::for_item(o.seed ^ 0xDE45ull, static_cast<std::uint64_t>(it));
-      st.densified = densify_and_prune(state_, o.densify, extent_, it > o.opacity_reset_every, rng);
-      if (o.spatial_sort) sort_spatially(state_);
+      st.densified = densify_and_prune(state_, o.densify, extent_, it > o.opacity_reset_every, rng,
+                                       o.spatial_sort, o.threads);
     }
     // The observation trim runs before a reset of the same iteration (after it every Gaussian
     // would be nearly transparent, hence seen wherever it lands).

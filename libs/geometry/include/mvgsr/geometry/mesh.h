@@ -96,6 +96,8 @@ void permute_gaussians(GaussianSet& g, std::span<const std::uint32_t> order);
 /// near each other in space are then near each other in memory: a view's frustum holds whole
 /// runs of them, so a 16-Gaussian batch is mostly all in or all out.
 [[nodiscard]] std::vector<std::uint32_t> morton_order(const GaussianSet& g);
+/// The same for bare means (x, y, z per Gaussian).
+[[nodiscard]] std::vector<std::uint32_t> morton_order(std::span<const float> means);
 
 /// SH band-0 constant: colour = 0.5 + kShC0 * f_dc.
 inline constexpr float kShC0 = 0.28209479177387814f;

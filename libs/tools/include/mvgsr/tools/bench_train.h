@@ -43,4 +43,25 @@ struct TrainBenchRow {
 [[nodiscard]] Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& options);
 [[nodiscard]] std::string format_train_bench(const std::vector<TrainBenchRow>& rows);
 
+/// `mvgsr-bench densify`: one densification step (clone, split, prune, reset of the statistics
+/// and the Morton re-sort of every parameter, moment and statistic) on a random model
+/// (train::random_train_state) in the one-gather form the trainer uses, side by side with the
+/// stepwise form it replaced (one pass over the model per change; same result, bit for bit).
+struct DensifyBenchOptions {
+  std::vector<std::size_t> gaussians = {280000, 445000};
+  int sh_degree = 3;
+  std::vector<int> threads = {1, 2};
+  int repeats = 5;  ///< timed runs per row (median), each on a fresh copy of the model
+};
+
+struct DensifyBenchRow {
+  std::size_t gaussians = 0, after = 0;
+  int threads = 0;
+  double stepwise_ms = 0, gather_ms = 0;  ///< medians
+};
+
+[[nodiscard]] Result<std::vector<DensifyBenchRow>> run_densify_bench(
+    const DensifyBenchOptions& options);
+[[nodiscard]] std::string format_densify_bench(const std::vector<DensifyBenchRow>& rows);
+
 }  // namespace mvgsr::tools

@@ -40,10 +40,10 @@ void clone_gaussians(TrainState& s, std::span<const std::uint32_t> idx);
 void split_gaussians(TrainState& s, std::span<const std::uint32_t> idx, int n, Rng& rng);
 
 /// Reorders the Gaussians (parameters, moments, statistics): Gaussian k becomes old Gaussian
-/// order[k].
-void reorder(TrainState& s, std::span<const std::uint32_t> order);
+/// order[k]. One gather per array on `threads` threads, into memory advised for huge pages.
+void reorder(TrainState& s, std::span<const std::uint32_t> order, int threads = 1);
 /// Reorders the Gaussians along the Morton curve of their means (geometry's morton_order).
-void sort_spatially(TrainState& s);
+void sort_spatially(TrainState& s, int threads = 1);
 
 struct DensifyOptions {
   float grad_threshold = 0.0002f;  ///< mean ‖∂L/∂μ2d‖ (NDC units as 3DGS) to clone/split
@@ -59,11 +59,34 @@ struct DensifyReport {
   std::size_t cloned = 0, split = 0, pruned = 0;
 };
 
+/// The Gaussians densification clones (small, mean gradient over the threshold) and splits
+/// (large, mean or absolute gradient over its threshold), in index order, within the cap.
+struct DensifyCandidates {
+  std::vector<std::uint32_t> clone, split;
+};
+[[nodiscard]] DensifyCandidates densify_candidates(const TrainState& s, const DensifyOptions& o,
+                                                   double scene_extent);
+
 /// One densification + pruning step from the accumulated statistics (thresholds in NDC units as
 /// 3DGS/PGSR state them). `prune_large` adds the screen-size / world-size pruning 3DGS enables
-/// after the first opacity reset. Resets the statistics.
+/// after the first opacity reset. Resets the statistics. With `spatial_sort` the result is
+/// sorted as sort_spatially() sorts it. The same result as clone_gaussians, split_gaussians,
+/// keep_only, reset_stats (and sort_spatially) in turn, bit for bit, in one gather of every
+/// array on `threads` threads (the result does not depend on the thread count).
 DensifyReport densify_and_prune(TrainState& s, const DensifyOptions& o, double scene_extent,
-                                bool prune_large, Rng& rng);
+                                bool prune_large, Rng& rng, bool spatial_sort = false,
+                                int threads = 1);
+/// densify_and_prune as the sequence it stands for (one pass over the model per change): the
+/// reference of its test and the baseline of `mvgsr-bench densify`.
+DensifyReport densify_and_prune_stepwise(TrainState& s, const DensifyOptions& o,
+                                         double scene_extent, bool prune_large, Rng& rng,
+                                         bool spatial_sort = false);
+
+/// A random model of `n` Gaussians of SH degree `sh_degree` in [-1, 1]³ with random moments,
+/// step counts and densification statistics in which every densification case occurs (with
+/// percent_dense 0.01 and extent 1: clones, splits, pruning by opacity, screen and world size):
+/// the input of the densification's test and benchmark.
+[[nodiscard]] TrainState random_train_state(std::size_t n, int sh_degree, std::uint64_t seed);
 
 /// Sets every opacity to min(current, reset_to) (3DGS opacity reset) and zeroes its moments;
 /// with `select` (one flag per Gaussian) only the selected ones.
