@@ -27,6 +27,17 @@ void keep_adam(AdamState& a, std::span<const std::uint8_t> keep, std::size_t str
   keep_rows(a.steps, keep, 1);  // one count per item
 }
 
+/// A split child's offset from its parent's mean: a sample of the parent's Gaussian (3DGS).
+Eigen::Vector3f split_offset(std::span<const float, 4> quat, std::span<const float, 3> log_scales,
+                             Rng& rng) {
+  const Eigen::Quaternionf q(quat[0], quat[1], quat[2], quat[3]);
+  const Eigen::Matrix3f R = q.normalized().toRotationMatrix();
+  Eigen::Vector3f offset;
+  for (int a = 0; a < 3; ++a)
+    offset[a] = static_cast<float>(rng.normal()) * std::exp(log_scales[a]);
+  return R * offset;
+}
+
 std::size_t sh_stride(const GaussianSet& g) {
   return static_cast<std::size_t>(g.coeffs()) * 3;
 }
@@ -155,14 +166,9 @@ void split_gaussians(TrainState& s, std::span<const std::uint32_t> idx, int n, R
   clone_gaussians(s, rep);
   for (std::size_t k = 0; k < rep.size(); ++k) {
     const std::size_t j = first_new + k;
-    const Eigen::Quaternionf q(g.quats[4 * j], g.quats[4 * j + 1], g.quats[4 * j + 2],
-                               g.quats[4 * j + 3]);
-    const Eigen::Matrix3f R = q.normalized().toRotationMatrix();
-    Eigen::Vector3f offset;
-    for (int a = 0; a < 3; ++a)
-      offset[a] = static_cast<float>(rng.normal()) *
-                  std::exp(g.log_scales[3 * j + static_cast<std::size_t>(a)]);
-    const Eigen::Vector3f delta = R * offset;
+    const Eigen::Vector3f delta =
+        split_offset(std::span<const float, 4>(&g.quats[4 * j], 4),
+                     std::span<const float, 3>(&g.log_scales[3 * j], 3), rng);
     for (int a = 0; a < 3; ++a) {
       g.means[3 * j + static_cast<std::size_t>(a)] += delta[a];
       g.log_scales[3 * j + static_cast<std::size_t>(a)] -=
@@ -256,14 +262,9 @@ DensifyReport densify_and_prune(TrainState& s, const DensifyOptions& o, double e
       child_log_scales(child_means.size());
   for (std::size_t c = 0; c < kChildren * split_idx.size(); ++c) {
     const std::size_t i = split_idx[c / kChildren];
-    const Eigen::Quaternionf q(p.quats[4 * i], p.quats[4 * i + 1], p.quats[4 * i + 2],
-                               p.quats[4 * i + 3]);
-    const Eigen::Matrix3f R = q.normalized().toRotationMatrix();
-    Eigen::Vector3f offset;
-    for (int a = 0; a < 3; ++a)
-      offset[a] = static_cast<float>(rng.normal()) *
-                  std::exp(p.log_scales[3 * i + static_cast<std::size_t>(a)]);
-    const Eigen::Vector3f delta = R * offset;
+    const Eigen::Vector3f delta =
+        split_offset(std::span<const float, 4>(&p.quats[4 * i], 4),
+                     std::span<const float, 3>(&p.log_scales[3 * i], 3), rng);
     for (std::size_t a = 0; a < 3; ++a) {
       child_means[3 * c + a] = p.means[3 * i + a] + delta[static_cast<int>(a)];
       child_log_scales[3 * c + a] = p.log_scales[3 * i + a] - log_shrink;
