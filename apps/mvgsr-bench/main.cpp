@@ -74,6 +74,12 @@ int main(int argc, char** argv) {
   train->add_option("--iterations", to.iterations, "Timed iterations (median)")
       ->default_val(to.iterations);
   train->add_option("--warmup", to.warmup, "Untimed iterations")->default_val(to.warmup);
+  train
+      ->add_option("--terms", to.terms,
+                   "Loss terms per row: base (photometric + flattening), normal (+ geometry maps "
+                   "and normal consistency: a training after 7k), mv (+ L_mv: mvgsr run's final "
+                   "training; needs --run)")
+      ->default_str("base");
   train->add_option("--run", to.run_dir,
                     "A real scene: an imported run dir (its training views; with --model)");
   train->add_option("--model", to.model,

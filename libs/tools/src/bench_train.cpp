@@ -20,13 +20,13 @@ namespace {
 /// One row: `iterations` timed steps after `warmup` untimed ones, Gaussian count fixed.
 Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const GaussianSet& init,
                                     double extent, int threads, const std::string& order,
-                                    const TrainBenchOptions& o) {
+                                    const std::string& terms, const TrainBenchOptions& o) {
   const int w = views.front().camera.intrinsics.width, h = views.front().camera.intrinsics.height;
   train::TrainOptions to;
   to.iterations = o.warmup + o.iterations;
   to.densify_from = to.iterations + 1;  // fixed Gaussian count
-  to.normal_from_iteration = to.iterations + 1;
-  to.mv_from_iteration = to.iterations + 1;
+  to.normal_from_iteration = terms == "base" ? to.iterations + 1 : 0;
+  to.mv_from_iteration = terms == "mv" ? 0 : to.iterations + 1;
   to.mv_prune = train::MvPrune::kOff;
   to.observe_prune_views = 0;
   to.max_sh_degree = init.sh_degree;
@@ -34,7 +34,7 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
   to.spatial_sort = order == "sorted";
   to.threads = threads;
   auto trainer = MVGSR_TRY(train::Trainer::create(std::move(views), init, extent, to));
-  std::vector<double> total, fwd, bwd, upd;
+  std::vector<double> total, fwd, bwd, upd, mv;
   for (int it = 0; it < to.iterations; ++it) {
     const auto t0 = std::chrono::steady_clock::now();
     const auto st = MVGSR_TRY(trainer.step());
@@ -45,14 +45,17 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
     fwd.push_back(st.forward_ms);
     bwd.push_back(st.backward_ms);
     upd.push_back(st.step_ms);
+    mv.push_back(st.mv_ms);
   }
   const auto median = [](std::vector<double> v) {
     std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
     return v[v.size() / 2];
   };
-  TrainBenchRow r{
-      w,           h,           threads,    order, trainer.state().size(), median(total),
-      median(fwd), median(bwd), median(upd)};
+  TrainBenchRow r;
+  r.width = w, r.height = h, r.threads = threads, r.order = order, r.terms = terms;
+  r.gaussians = trainer.state().size();
+  r.ms_per_iteration = median(total), r.forward_ms = median(fwd), r.backward_ms = median(bwd);
+  r.update_ms = median(upd), r.mv_ms = median(mv);
   if (o.model.empty() && w == 256) r.opensplat_ms = 167, r.target_ms = 8;
   if (o.model.empty() && w == 512) r.opensplat_ms = 543, r.target_ms = 27;
   return r;
@@ -69,6 +72,15 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     if (order != "sorted" && order != "stored")
       return fail(ErrorCode::kInvalidArgument,
                   "--orders: \"" + order + "\" is neither \"sorted\" nor \"stored\"");
+  for (const auto& terms : o.terms) {
+    if (terms != "base" && terms != "normal" && terms != "mv")
+      return fail(ErrorCode::kInvalidArgument,
+                  "--terms: \"" + terms + "\" is none of \"base\", \"normal\", \"mv\"");
+    if (terms == "mv" && o.model.empty())
+      return fail(
+          ErrorCode::kInvalidArgument,
+          "--terms mv needs --run and --model (the views' neighbours come from the run dir)");
+  }
   std::vector<TrainBenchRow> rows;
   if (!o.model.empty()) {
     const RunDir run(o.run_dir);
@@ -76,10 +88,11 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     const auto views = MVGSR_TRY(load_train_views(run, scene, TrainMasks::kNone, 0));
     const GaussianSet model = MVGSR_TRY(read_gaussian_ply(o.model));
     // Orders alternate inside each thread count, so that drift of the machine hits both.
-    for (const int threads : o.threads)
-      for (const auto& order : o.orders)
-        rows.push_back(MVGSR_TRY(
-            time_training(views, model, scene.normalization.camera_radius, threads, order, o)));
+    for (const auto& terms : o.terms)
+      for (const int threads : o.threads)
+        for (const auto& order : o.orders)
+          rows.push_back(MVGSR_TRY(time_training(views, model, scene.normalization.camera_radius,
+                                                 threads, order, terms, o)));
     return rows;
   }
   for (const int w : o.widths) {
@@ -93,29 +106,34 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     splat::SurfaceGaussianOptions go;
     go.count = o.gaussians;
     const GaussianSet init = MVGSR_TRY(splat::sample_surface_gaussians(scene.mesh, go));
-    for (const int threads : o.threads)
-      for (const auto& order : o.orders) {
-        std::vector<train::TrainView> views;
-        for (std::size_t i = 0; i < scene.cameras.size(); ++i)
-          views.push_back({scene.cameras[i], scene.images[i], std::nullopt});
-        rows.push_back(MVGSR_TRY(time_training(std::move(views), init, 1.0, threads, order, o)));
-      }
+    for (const auto& terms : o.terms)
+      for (const int threads : o.threads)
+        for (const auto& order : o.orders) {
+          std::vector<train::TrainView> views;
+          for (std::size_t i = 0; i < scene.cameras.size(); ++i)
+            views.push_back({scene.cameras[i], scene.images[i], std::nullopt});
+          rows.push_back(
+              MVGSR_TRY(time_training(std::move(views), init, 1.0, threads, order, terms, o)));
+        }
   }
   return rows;
 }
 
 std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
   std::string out =
-      "| size | Gaussians | order | threads | ms/iteration | forward ms | loss + backward ms | "
-      "update ms "
-      "| OpenSplat --cpu ms | speed-up | target ms |\n"
-      "|---|---|---|---|---|---|---|---|---|---|---|\n";
+      "| size | Gaussians | order | terms | threads | ms/iteration | forward ms | "
+      "loss + backward ms | of which L_mv ms | update ms | OpenSplat --cpu ms | speed-up | "
+      "target ms |\n"
+      "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : rows) {
+    char mv[32] = "-";
+    if (r.terms == "mv") std::snprintf(mv, sizeof mv, "%.2f", r.mv_ms);
     char line[256];
     std::snprintf(
-        line, sizeof line, "| %dx%d | %zu | %s | %d | %.2f | %.2f | %.2f | %.2f | %s | %s | %s |\n",
-        r.width, r.height, r.gaussians, r.order.c_str(), r.threads, r.ms_per_iteration,
-        r.forward_ms, r.backward_ms, r.update_ms,
+        line, sizeof line,
+        "| %dx%d | %zu | %s | %s | %d | %.2f | %.2f | %.2f | %s | %.2f | %s | %s | %s |\n", r.width,
+        r.height, r.gaussians, r.order.c_str(), r.terms.c_str(), r.threads, r.ms_per_iteration,
+        r.forward_ms, r.backward_ms, mv, r.update_ms,
         r.opensplat_ms > 0 ? std::to_string(static_cast<int>(r.opensplat_ms)).c_str() : "-",
         r.opensplat_ms > 0
             ? (std::to_string(r.opensplat_ms / r.ms_per_iteration).substr(0, 5) + "x").c_str()

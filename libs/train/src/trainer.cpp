@@ -107,9 +107,12 @@ std::size_t view_for_iteration(std::uint64_t seed, int iteration, std::size_t n)
   return perm[static_cast<std::size_t>(iteration) % n];
 }
 
-/// PGSR-style single-view normal consistency: value and ∂/∂(rendered normal map).
+}  // namespace
+
+// The value sums per row, added in row order; the gradient is per pixel (its unscaled form kept
+// in double, so that the scaled one rounds once).
 double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, double weight,
-                          ImageF& grad_normal) {
+                          ImageF& grad_normal, int threads) {
   const int w = f.depth.width(), h = f.depth.height();
   const auto& K = v.camera.intrinsics;
   grad_normal = ImageF(w, h, 3);
@@ -120,11 +123,14 @@ double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, dou
   const auto grey = [&](int x, int y) {
     return 0.299 * v.image.at(x, y, 0) + 0.587 * v.image.at(x, y, 1) + 0.114 * v.image.at(x, y, 2);
   };
-  double sum = 0;
-  std::size_t count = 0;
-  std::vector<float> per_pixel(static_cast<std::size_t>(w) * h, 0.f);
-  std::vector<Eigen::Vector3d> dir(static_cast<std::size_t>(w) * h, Eigen::Vector3d::Zero());
-  for (int y = 1; y + 1 < h; ++y)
+  std::vector<Eigen::Vector3d> dir(static_cast<std::size_t>(w) * h);
+  std::vector<std::uint8_t> used(static_cast<std::size_t>(w) * h, 0);
+  std::vector<double> row_sum(static_cast<std::size_t>(h), 0.0);
+  std::vector<std::size_t> row_count(static_cast<std::size_t>(h), 0);
+  parallel_for(std::max(0, h - 2), threads, [&](std::int64_t yi) {
+    const int y = static_cast<int>(yi) + 1;
+    double sum = 0;
+    std::size_t count = 0;
     for (int x = 1; x + 1 < w; ++x) {
       if (v.ignore_mask && v.ignore_mask->at(x, y)) continue;
       if (f.depth.at(x - 1, y) <= 0 || f.depth.at(x + 1, y) <= 0 || f.depth.at(x, y - 1) <= 0 ||
@@ -139,28 +145,34 @@ double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, dou
       if (len < 1e-8) continue;
       const double g = 0.5 * (std::abs(grey(x + 1, y) - grey(x - 1, y)) +
                               std::abs(grey(x, y + 1) - grey(x, y - 1)));
-      const double edge = std::pow(std::clamp(1.0 - g, 0.0, 1.0), 2.0);
+      const double e = std::clamp(1.0 - g, 0.0, 1.0);
+      const double edge = e * e;
       const Vec3 n_hat = N / len;
       const double c = n_hat.dot(nd);
       sum += edge * (1 - c);
       ++count;
       // d(1 - n̂·nd)/dN = -(nd - c n̂) / |N|
-      const Vec3 gN = -(nd - c * n_hat) / len * edge;
-      per_pixel[static_cast<std::size_t>(y) * w + x] = 1.f;
-      dir[static_cast<std::size_t>(y) * w + x] = gN;
+      const std::size_t p = static_cast<std::size_t>(y) * w + x;
+      dir[p] = -(nd - c * n_hat) / len * edge;
+      used[p] = 1;
     }
+    row_sum[static_cast<std::size_t>(y)] = sum;
+    row_count[static_cast<std::size_t>(y)] = count;
+  });
+  const std::size_t count = std::accumulate(row_count.begin(), row_count.end(), std::size_t{0});
   if (count == 0) return 0;
+  const double sum = std::accumulate(row_sum.begin(), row_sum.end(), 0.0);
   const double scale = weight / static_cast<double>(count);
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x)
-      if (per_pixel[static_cast<std::size_t>(y) * w + x] != 0)
-        for (int c = 0; c < 3; ++c)
-          grad_normal.at(x, y, c) =
-              static_cast<float>(scale * dir[static_cast<std::size_t>(y) * w + x][c]);
+  parallel_for(h, threads, [&](std::int64_t yi) {
+    const int y = static_cast<int>(yi);
+    for (int x = 0; x < w; ++x) {
+      const std::size_t p = static_cast<std::size_t>(y) * w + x;
+      if (!used[p]) continue;
+      for (int c = 0; c < 3; ++c) grad_normal.at(x, y, c) = static_cast<float>(scale * dir[p][c]);
+    }
+  });
   return weight * sum / static_cast<double>(count);
 }
-
-}  // namespace
 
 Result<IterationStats> Trainer::step() {
   using Clock = std::chrono::steady_clock;
@@ -240,7 +252,7 @@ Result<IterationStats> Trainer::step() {
   map_grads_.distance = ImageF();
   map_grads_.depth = ImageF();
   if (normal_term) {
-    st.normal = normal_consistency(fwd_, view, o.normal_weight, map_grads_.normal);
+    st.normal = normal_consistency(fwd_, view, o.normal_weight, map_grads_.normal, o.threads);
     st.loss += st.normal;
   }
   bool nb_backward = false;

@@ -27,15 +27,21 @@ struct TrainBenchOptions {
   /// Gaussian orders timed in each row: "sorted" (Morton order of the means, the trainer's
   /// default) and "stored" (the order the Gaussians were created or stored in).
   std::vector<std::string> orders = {"sorted"};
+  /// Loss terms timed in each row: "base" (photometric + flattening, what a training does up to
+  /// iteration 7,000), "normal" (+ the geometry maps and PGSR's normal consistency, a default
+  /// training after 7,000) and "mv" (+ the multi-view NCC loss L_mv through a random neighbour's
+  /// render, `mvgsr run`'s final training after 7,000). "mv" needs a run dir (its neighbours).
+  std::vector<std::string> terms = {"base"};
 };
 
 struct TrainBenchRow {
   int width = 0, height = 0, threads = 0;
-  std::string order;
+  std::string order, terms;
   std::size_t gaussians = 0;
   double ms_per_iteration = 0;  ///< median
   double forward_ms = 0, backward_ms = 0;
   double update_ms = 0;     ///< regularisers, densification statistics, Adam
+  double mv_ms = 0;         ///< of loss + backward: L_mv with its neighbour's render (median)
   double opensplat_ms = 0;  ///< reference figure for this size (0 when none)
   double target_ms = 0;
 };

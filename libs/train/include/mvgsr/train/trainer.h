@@ -127,6 +127,15 @@ struct TrainView {
   std::vector<std::size_t> neighbors;
 };
 
+/// PGSR's single-view normal consistency on a forward pass with geometry maps: `weight` · the
+/// mean, over pixels with a valid planar depth at themselves and their 4 neighbours and outside
+/// the view's ignore mask, of edge · (1 − ⟨N̂, N̂_d⟩), where N̂ is the rendered normal normalised,
+/// N̂_d the normal of the back-projected depth's central differences (facing the camera, held
+/// constant) and edge = (1 − mean grey gradient)² clamped. Writes ∂/∂(rendered normal map) into
+/// `grad_normal` (zero elsewhere). Rows run on `threads`; the result does not depend on them.
+[[nodiscard]] double normal_consistency(const splat::ForwardOutput& forward, const TrainView& view,
+                                        double weight, ImageF& grad_normal, int threads = 1);
+
 /// Losses and counters of one iteration.
 struct IterationStats {
   int iteration = 0;  ///< 1-based, after the step
