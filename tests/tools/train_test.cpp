@@ -276,6 +276,36 @@ TEST_CASE("train/trainer: the spatial sort changes only the order of the Gaussia
   CHECK(worst < 0.02f);
 }
 
+TEST_CASE("train/trainer: SH bands above the active degree keep zero moments and values") {
+  // The invariant behind stepping only the active SH columns in Adam (tested bit for bit in
+  // train/adam): a band above the active degree has had no gradient, so its moments are zero
+  // and its coefficients those of the initialisation (zero), through clones, splits and sorts.
+  auto o = quick_options(80);  // degree 0 to 24, 1 to 49, 2 to 74, then 3
+  auto s = make_setup();
+  auto t = train::Trainer::create(std::move(s.views), std::move(s.init), s.extent, o).value();
+  int checked = 0;
+  for (int it = 1; it <= o.iterations; ++it) {
+    const auto st = t.step().value();
+    const int degree = t.active_sh_degree();
+    CHECK(degree == std::min(3, it / 25));
+    const std::size_t S = static_cast<std::size_t>(t.model().coeffs()) * 3;
+    const std::size_t active = 3 * static_cast<std::size_t>((degree + 1) * (degree + 1));
+    bool zero = true, moved = false;
+    for (std::size_t i = 0; i < t.state().sh.m.size(); ++i) {
+      if (i % S < active) {
+        moved = moved || t.state().sh.m[i] != 0;
+        continue;
+      }
+      zero = zero && t.state().sh.m[i] == 0 && t.state().sh.v[i] == 0 && t.model().sh[i] == 0;
+    }
+    CAPTURE(it);
+    CHECK(zero);
+    CHECK(moved);
+    checked += st.densified && st.densified->cloned + st.densified->split > 0 && degree < 3;
+  }
+  CHECK(checked > 0);  // densification happened while some bands were inactive
+}
+
 TEST_CASE("tools/bench: mvgsr-bench train times a real scene's model in both orders") {
   const auto setup = make_setup();
   test::ScratchDir dir("bench_real");
@@ -300,6 +330,17 @@ TEST_CASE("tools/bench: mvgsr-bench train times a real scene's model in both ord
   CHECK((*rows)[0].order == "stored");
   CHECK((*rows)[1].order == "sorted");
   CHECK(tools::format_train_bench(*rows).find("| stored |") != std::string::npos);
+  o.orders = {"sorted"};
+  o.terms = {"base", "normal", "mv"};
+  const auto terms = tools::run_train_bench(o);
+  REQUIRE(terms);
+  REQUIRE(terms->size() == 3);
+  CHECK((*terms)[0].mv_ms == 0);
+  CHECK((*terms)[2].terms == "mv");
+  CHECK((*terms)[2].mv_ms > 0);  // L_mv ran on the neighbours of the run dir
+  o.terms = {"ncc"};
+  CHECK(!tools::run_train_bench(o));
+  o.terms = {"base"};
   o.orders = {"random"};
   const auto bad = tools::run_train_bench(o);
   REQUIRE(!bad);

@@ -95,6 +95,49 @@ TEST_CASE("train/adam: the flat dense paths give the per-item path's bits") {
     }
 }
 
+TEST_CASE("train/adam: stepping only the active columns gives the full step's bits") {
+  // SH bands above the active degree: zero gradient and zero moments, where a full step leaves
+  // entry and moments as they are. Stepping the first `active` columns of each item must give
+  // the full step's bits, dense (one shared step count, and mixed counts) and sparse.
+  const std::size_t items = 3000, S = 48;
+  for (const std::size_t active : {3u, 12u, 27u, 48u})
+    for (const bool mixed : {false, true})
+      for (const bool sparse : {false, true}) {
+        CAPTURE(active);
+        CAPTURE(mixed);
+        CAPTURE(sparse);
+        const std::size_t n = items * S;
+        std::vector<float> p(n), g(n, 0.f);
+        AdamState a;
+        a.resize(items, S);
+        for (std::size_t i = 0; i < n; ++i) {
+          p[i] = std::sin(0.37f * static_cast<float>(i));
+          if (i % S < active) {
+            g[i] = std::cos(0.11f * static_cast<float>(i));
+            a.m[i] = 0.01f * std::sin(0.05f * static_cast<float>(i));
+            a.v[i] = 0.02f + 0.01f * std::cos(0.03f * static_cast<float>(i));
+          }
+        }
+        for (std::size_t i = 0; i < items; ++i)
+          a.steps[i] = mixed ? static_cast<std::uint32_t>(1 + i * 37 % 700) : 5;
+        std::vector<std::uint8_t> touched;
+        if (sparse)
+          for (std::size_t i = 0; i < items; ++i) touched.push_back(i % 3 != 0);
+        std::vector<float> scale(S, 0.05f);
+        scale[0] = scale[1] = scale[2] = 1.f;
+        AdamState b = a;
+        std::vector<float> pa = p, pb = p;
+        for (int rep = 0; rep < 3; ++rep) {
+          adam_step(pa, g, a, 0.01f, {}, touched, static_cast<int>(S), scale, 2);
+          adam_step(pb, g, b, 0.01f, {}, touched, static_cast<int>(S), scale, 2,
+                    static_cast<int>(active));
+        }
+        CHECK(pa == pb);
+        CHECK(a == b);
+        CHECK(pa != p);
+      }
+}
+
 TEST_CASE("train/schedule: exponential learning rate hits both ends log-linearly") {
   CHECK(exponential_lr(0, 1.6e-4, 1.6e-6, 30000) == doctest::Approx(1.6e-4));
   CHECK(exponential_lr(30000, 1.6e-4, 1.6e-6, 30000) == doctest::Approx(1.6e-6));

@@ -74,8 +74,9 @@ class CorrectionCache {
 
 void adam_step(std::span<float> params, std::span<const float> grads, AdamState& state, float lr,
                const AdamOptions& o, std::span<const std::uint8_t> touched, int stride,
-               std::span<const float> column_lr_scale, int threads) {
+               std::span<const float> column_lr_scale, int threads, int active_columns) {
   MVGSR_CHECK(stride >= 1, "adam: stride");
+  MVGSR_CHECK(active_columns >= 0 && active_columns <= stride, "adam: active columns");
   MVGSR_CHECK(column_lr_scale.empty() || column_lr_scale.size() == static_cast<std::size_t>(stride),
               "adam: lr scale size");
   MVGSR_CHECK(params.size() == grads.size() && params.size() == state.size() &&
@@ -87,14 +88,21 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
   MVGSR_CHECK(touched.empty() || touched.size() * static_cast<std::size_t>(stride) == params.size(),
               "adam: touched size");
   const auto stride_sz = static_cast<std::size_t>(stride);
+  const std::size_t active =
+      active_columns == 0 ? stride_sz : static_cast<std::size_t>(active_columns);
   const std::size_t items = params.size() / stride_sz;
   // Per-column rates (lr × scale), so the inner loop is a plain element-wise expression.
   std::vector<float> rate(stride_sz, lr);
   for (std::size_t k = 0; k < column_lr_scale.size(); ++k) rate[k] = lr * column_lr_scale[k];
   const std::size_t chunk_items = std::max<std::size_t>(1, 16384 / stride_sz);
-  // The per-column rates repeated over a chunk, for the flat loop below.
-  std::vector<float> rate_full(chunk_items * stride_sz);
-  for (std::size_t e = 0; e < rate_full.size(); ++e) rate_full[e] = rate[e % stride_sz];
+  // The per-column rates repeated over a chunk, for the flat loops below, by doubling copies (a
+  // modulo per element, or a copy per item, cost more than the Adam step of a small model).
+  const std::size_t full_items = std::min(chunk_items, items);
+  std::vector<float> rate_full(full_items * stride_sz);
+  std::copy(rate.begin(), rate.end(), rate_full.begin());
+  for (std::size_t done = stride_sz; done < rate_full.size(); done *= 2)
+    std::copy_n(rate_full.begin(), std::min(done, rate_full.size() - done),
+                rate_full.begin() + static_cast<std::ptrdiff_t>(done));
   const auto chunks = static_cast<std::int64_t>((items + chunk_items - 1) / chunk_items);
   // Element-wise, so chunks are independent and the result does not depend on the thread count.
   parallel_for(chunks, threads, [&](std::int64_t c) {
@@ -108,7 +116,7 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
     std::uint32_t* __restrict steps = state.steps.data();
     const std::size_t e0 = begin * S, count = (end - begin) * S;
     constexpr std::size_t kBlock = 1024;
-    if (touched.empty()) {
+    if (touched.empty() && active == S) {
       // Dense: every item steps. One flat loop over the chunk's elements, with one correction
       // pair when the chunk's items share their step count (Gaussians created together, in
       // creation order); the same expressions as the per-item loop below, so the same bits.
@@ -127,7 +135,7 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
     // Bias corrections depend on the item's step count (its creation time in a dense run).
     CorrectionCache corrections(b1, b2);
     float inv1 = 1, inv2 = 1;
-    if (touched.empty() && S <= kBlock) {
+    if (touched.empty() && active == S && S <= kBlock) {
       // Mixed counts (a spatially sorted model): flat loops over blocks of whole items of at
       // most kBlock elements, with a correction pair per element (in L1).
       alignas(64) float c1[kBlock], c2[kBlock];
@@ -146,13 +154,14 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
       }
       return;
     }
-    // Item by item: the sparse steps (only `touched` items), or items wider than a block.
+    // Item by item: the sparse steps (only `touched` items), items wider than a block, or only
+    // their active columns.
     for (std::size_t it = begin; it < end; ++it) {
       if (!touched.empty() && !touched[it]) continue;
       const std::size_t base = it * S;
       corrections.get(++steps[it], inv1, inv2);
       adam_run(params.data() + base, grads.data() + base, state.m.data() + base,
-               state.v.data() + base, rates, S, b1, b2, eps, inv1, inv2);
+               state.v.data() + base, rates, active, b1, b2, eps, inv1, inv2);
     }
   });
 }

@@ -360,8 +360,11 @@ Result<IterationStats> Trainer::step() {
             {}, o.threads);
   adam_step(g.opacity_logits, grads_.opacity_logits, state_.opacity,
             static_cast<float>(o.lr_opacity), {}, touched, 1, {}, o.threads);
+  // Only the active SH bands: the higher ones have had a zero gradient since the start (the
+  // degree only rises), so their step would change nothing.
   adam_step(g.sh, grads_.sh, state_.sh, static_cast<float>(std::max(o.lr_sh_dc, o.lr_sh_rest)), {},
-            touched, g.coeffs() * 3, sh_lr_columns_, o.threads);
+            touched, g.coeffs() * 3, sh_lr_columns_, o.threads,
+            3 * (active_sh_ + 1) * (active_sh_ + 1));
   if (o.exposure) {
     // Only this view's pair has a gradient; the others must not move (Adam's momentum would).
     std::vector<std::uint8_t> this_view(views_.size(), 0);

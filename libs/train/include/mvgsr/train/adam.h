@@ -37,10 +37,15 @@ struct AdamState {
 /// (optional, one flag per Gaussian of `stride` entries) limits the update to Gaussians that were
 /// visible, like 3DGS's sparse Adam / visibility-masked updates; empty = all. `column_lr_scale`
 /// (optional, `stride` factors) multiplies the learning rate of entry i by column_lr_scale[i %
-/// stride] — e.g. SH rest coefficients at 1/20 of the DC rate.
+/// stride] — e.g. SH rest coefficients at 1/20 of the DC rate. `active_columns` (0: all) limits
+/// the update to the first entries of each item; the caller guarantees that the others have a
+/// zero gradient and zero moments, for which a step changes nothing (entry, moments stay as they
+/// are), so skipping them gives the same bits: the SH bands above the active degree, whose
+/// gradient is exactly zero and which never had one (the degree only rises).
 void adam_step(std::span<float> params, std::span<const float> grads, AdamState& state, float lr,
                const AdamOptions& options = {}, std::span<const std::uint8_t> touched = {},
-               int stride = 1, std::span<const float> column_lr_scale = {}, int threads = 1);
+               int stride = 1, std::span<const float> column_lr_scale = {}, int threads = 1,
+               int active_columns = 0);
 
 /// 3DGS's exponential (log-linear) learning-rate decay from lr_init to lr_final over max_steps.
 [[nodiscard]] double exponential_lr(int step, double lr_init, double lr_final, int max_steps);
