@@ -1,6 +1,7 @@
 // mvgsr-bench: performance benchmarks. `mvgsr-bench raster`: the differentiable rasterizer's
 // forward and backward on Gaussians sampled on the mvgsr-synth ground-truth mesh. `train`: ms per
 // training iteration. `densify`: one densification step, the trainer's form vs the stepwise one.
+// `adam`: one Adam step per group width, with one step count and with a trained model's many.
 #include <algorithm>
 #include <fstream>
 #include <optional>
@@ -99,7 +100,24 @@ int main(int argc, char** argv) {
   densify->add_option("--threads", dbo.threads, "Thread counts")->default_str("1 2");
   densify->add_option("--repeats", dbo.repeats, "Timed runs per row (median)")
       ->default_val(dbo.repeats);
+  CLI::App* adam = app.add_subcommand(
+      "adam", "One dense Adam step per parameter-group width, one step count vs many");
+  AdamBenchOptions abo;
+  adam->add_option("--gaussians", abo.gaussians, "Items")->default_val(abo.gaussians);
+  adam->add_option("--strides", abo.strides, "Item widths (entries per Gaussian)")
+      ->default_str("48 4 3 1");
+  adam->add_option("--creation-steps", abo.creation_steps,
+                   "Distinct step counts of the mixed rows (densification steps)")
+      ->default_val(abo.creation_steps);
+  adam->add_option("--threads", abo.threads, "Threads")->default_val(abo.threads);
+  adam->add_option("--repeats", abo.repeats, "Timed steps per row (median)")
+      ->default_val(abo.repeats);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
+    if (adam->parsed()) {
+      const auto rows = MVGSR_TRY(run_adam_bench(abo));
+      std::printf("%s", format_adam_bench(rows, abo).c_str());
+      return ok();
+    }
     if (densify->parsed()) {
       const auto rows = MVGSR_TRY(run_densify_bench(dbo));
       std::printf("%s", format_densify_bench(rows).c_str());

@@ -10,6 +10,7 @@
 #include "mvgsr/synth/synth.h"
 #include "mvgsr/tools/import.h"
 #include "mvgsr/tools/train_tool.h"
+#include "mvgsr/train/adam.h"
 #include "mvgsr/train/model.h"
 #include "mvgsr/train/trainer.h"
 
@@ -201,6 +202,59 @@ std::string format_densify_bench(const std::vector<DensifyBenchRow>& rows) {
     out += line;
   }
   return out;
+}
+
+Result<std::vector<AdamBenchRow>> run_adam_bench(const AdamBenchOptions& o) {
+  if (o.repeats < 1 || o.gaussians < 1 || o.creation_steps < 1 || o.threads < 0)
+    return fail(ErrorCode::kInvalidArgument,
+                "adam bench: --repeats, --gaussians and --creation-steps must be >= 1");
+  using Clock = std::chrono::steady_clock;
+  std::vector<AdamBenchRow> rows;
+  for (const int stride : o.strides) {
+    if (stride < 1) return fail(ErrorCode::kInvalidArgument, "adam bench: strides must be >= 1");
+    const auto S = static_cast<std::size_t>(stride);
+    std::vector<float> p(o.gaussians * S, 0.5f), g(o.gaussians * S);
+    for (std::size_t i = 0; i < g.size(); ++i) g[i] = 1e-3f * static_cast<float>(i % 97);
+    std::vector<float> columns(S, 0.05f);  // SH rest at 1/20 of the DC rate
+    for (std::size_t k = 0; k < std::min<std::size_t>(3, S); ++k) columns[k] = 1.f;
+    AdamBenchRow row{stride};
+    for (const bool mixed : {false, true}) {
+      train::AdamState a;
+      a.resize(o.gaussians, S);
+      const auto creations = static_cast<std::size_t>(o.creation_steps);
+      for (std::size_t i = 0; i < o.gaussians; ++i)
+        a.steps[i] =
+            mixed ? static_cast<std::uint32_t>(15000 + 100 * ((i * 7919) % creations)) : 100;
+      std::vector<double> ms;
+      for (int r = 0; r < o.repeats + 1; ++r) {  // the first step is untimed (first touch)
+        const auto t0 = Clock::now();
+        train::adam_step(p, g, a, 1e-3f, {}, {}, stride, columns, o.threads);
+        if (r > 0)
+          ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+      }
+      std::sort(ms.begin(), ms.end());
+      (mixed ? row.mixed_ms : row.equal_ms) = ms[ms.size() / 2];
+    }
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+std::string format_adam_bench(const std::vector<AdamBenchRow>& rows, const AdamBenchOptions& o) {
+  std::string out = "Adam, " + std::to_string(o.gaussians) + " items, " +
+                    std::to_string(o.threads) + " threads, median of " + std::to_string(o.repeats) +
+                    " steps\n\n| item width | one step count ms | " +
+                    std::to_string(o.creation_steps) + " creation times ms |\n|---|---|---|\n";
+  double equal = 0, mixed = 0;
+  for (const auto& r : rows) {
+    char line[128];
+    std::snprintf(line, sizeof line, "| %d | %.2f | %.2f |\n", r.stride, r.equal_ms, r.mixed_ms);
+    out += line;
+    equal += r.equal_ms, mixed += r.mixed_ms;
+  }
+  char line[128];
+  std::snprintf(line, sizeof line, "| all | %.2f | %.2f |\n", equal, mixed);
+  return out + line;
 }
 
 }  // namespace mvgsr::tools

@@ -1,5 +1,7 @@
 #include "mvgsr/train/adam.h"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -42,22 +44,40 @@ void adam_run_corrected(float* __restrict p, const float* __restrict g, float* _
   }
 }
 
+/// Items of up to kNarrow entries step in flat loops over many items (blocks of up to kBlock
+/// entries where their step counts differ); wider ones (SH) item by item, whose own loop is long
+/// enough.
+constexpr std::size_t kBlock = 1024, kNarrow = 4;
+
 /// Adam's bias correction 1 / (1 − β^t) after t steps.
 float bias_correction(float beta, std::uint32_t t) {
   return 1 / (1 - std::pow(beta, static_cast<float>(t)));
 }
 
-/// Bias corrections 1 / (1 − β^t) by step count, memoised in a small direct-mapped table: a
-/// chunk of a spatially sorted model mixes Gaussians of every densification step (a few hundred
-/// distinct counts, each recurring often).
+/// Bias corrections 1 / (1 − β^t) by step count, memoised: a chunk of a spatially sorted model
+/// mixes Gaussians of every densification step (a few hundred distinct counts, each recurring
+/// often). Open addressing with linear probing and no eviction: the counts of a trained model
+/// are multiples of the densification interval apart, and a direct-mapped table (t mod 512)
+/// gave many of them one slot, recomputing both powers whenever two alternated. When the table
+/// is half full, further counts are computed each time (same values).
 class CorrectionCache {
  public:
   CorrectionCache(float b1, float b2) : b1_(b1), b2_(b2) { slots_.fill({0, 1, 1}); }
   void get(std::uint32_t t, float& inv1, float& inv2) {
-    Slot& s = slots_[t % kSlots];
-    if (s.t != t) s = {t, bias_correction(b1_, t), bias_correction(b2_, t)};
-    inv1 = s.inv1;
-    inv2 = s.inv2;
+    std::size_t h = (t * 0x9E3779B1u) >> (32 - kBits);
+    for (;; h = (h + 1) & (kSlots - 1)) {
+      Slot& s = slots_[h];
+      if (s.t == t) {
+        inv1 = s.inv1;
+        inv2 = s.inv2;
+        return;
+      }
+      if (s.t != 0) continue;
+      inv1 = bias_correction(b1_, t);
+      inv2 = bias_correction(b2_, t);
+      if (used_ < kSlots / 2) s = {t, inv1, inv2}, ++used_;
+      return;
+    }
   }
 
  private:
@@ -65,8 +85,10 @@ class CorrectionCache {
     std::uint32_t t;  // 0: empty (step counts start at 1)
     float inv1, inv2;
   };
-  static constexpr std::size_t kSlots = 512;
+  static constexpr int kBits = 11;
+  static constexpr std::size_t kSlots = std::size_t{1} << kBits;
   float b1_, b2_;
+  std::size_t used_ = 0;
   std::array<Slot, kSlots> slots_;
 };
 
@@ -97,13 +119,15 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
   const std::size_t chunk_items = std::max<std::size_t>(1, 16384 / stride_sz);
   // The per-column rates repeated over a chunk, for the flat loops below, by doubling copies (a
   // modulo per element, or a copy per item, cost more than the Adam step of a small model).
-  const std::size_t full_items = std::min(chunk_items, items);
+  const std::size_t full_items = stride_sz <= kNarrow ? std::min(chunk_items, items) : 1;
   std::vector<float> rate_full(full_items * stride_sz);
   std::copy(rate.begin(), rate.end(), rate_full.begin());
   for (std::size_t done = stride_sz; done < rate_full.size(); done *= 2)
     std::copy_n(rate_full.begin(), std::min(done, rate_full.size() - done),
                 rate_full.begin() + static_cast<std::ptrdiff_t>(done));
   const auto chunks = static_cast<std::int64_t>((items + chunk_items - 1) / chunk_items);
+  std::vector<CorrectionCache> caches(static_cast<std::size_t>(resolve_threads(threads)),
+                                      CorrectionCache(o.beta1, o.beta2));
   // Element-wise, so chunks are independent and the result does not depend on the thread count.
   parallel_for(chunks, threads, [&](std::int64_t c) {
     // Local copies: loads through the lambda's captured references would have to be repeated
@@ -115,8 +139,7 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
     const float* __restrict rates = rate.data();
     std::uint32_t* __restrict steps = state.steps.data();
     const std::size_t e0 = begin * S, count = (end - begin) * S;
-    constexpr std::size_t kBlock = 1024;
-    if (touched.empty() && active == S) {
+    if (touched.empty() && active == S && S <= kNarrow) {
       // Dense: every item steps. One flat loop over the chunk's elements, with one correction
       // pair when the chunk's items share their step count (Gaussians created together, in
       // creation order); the same expressions as the per-item loop below, so the same bits.
@@ -132,20 +155,24 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
         return;
       }
     }
-    // Bias corrections depend on the item's step count (its creation time in a dense run).
-    CorrectionCache corrections(b1, b2);
+    // Bias corrections depend on the item's step count (its creation time in a dense run); one
+    // memo per thread, kept over its chunks.
+    CorrectionCache& corrections = caches[static_cast<std::size_t>(omp_get_thread_num())];
     float inv1 = 1, inv2 = 1;
-    if (touched.empty() && active == S && S <= kBlock) {
-      // Mixed counts (a spatially sorted model): flat loops over blocks of whole items of at
-      // most kBlock elements, with a correction pair per element (in L1).
+    if (touched.empty() && active == S && S <= kNarrow) {
+      // Mixed counts (a spatially sorted model) of narrow items (positions, scales, rotations,
+      // opacities): flat loops over blocks of whole items, with a correction pair per element
+      // (in L1). Wider items (SH) step item by item below: their own loop is long enough, and
+      // filling the pair per element cost as much as the step.
       alignas(64) float c1[kBlock], c2[kBlock];
       const std::size_t block_items = kBlock / S;
       for (std::size_t b0 = begin; b0 < end; b0 += block_items) {
         const std::size_t block_end = std::min(end, b0 + block_items);
-        for (std::size_t it = b0; it < block_end; ++it) {
+        float* __restrict f1 = c1;
+        float* __restrict f2 = c2;
+        for (std::size_t it = b0; it < block_end; ++it, f1 += S, f2 += S) {
           corrections.get(++steps[it], inv1, inv2);
-          std::fill_n(c1 + (it - b0) * S, S, inv1);
-          std::fill_n(c2 + (it - b0) * S, S, inv2);
+          for (std::size_t k = 0; k < S; ++k) f1[k] = inv1, f2[k] = inv2;
         }
         const std::size_t e = b0 * S;
         adam_run_corrected(params.data() + e, grads.data() + e, state.m.data() + e,
@@ -154,8 +181,8 @@ void adam_step(std::span<float> params, std::span<const float> grads, AdamState&
       }
       return;
     }
-    // Item by item: the sparse steps (only `touched` items), items wider than a block, or only
-    // their active columns.
+    // Item by item: the sparse steps (only `touched` items), wide items, or only their active
+    // columns.
     for (std::size_t it = begin; it < end; ++it) {
       if (!touched.empty() && !touched[it]) continue;
       const std::size_t base = it * S;

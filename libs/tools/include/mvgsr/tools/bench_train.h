@@ -70,4 +70,26 @@ struct DensifyBenchRow {
     const DensifyBenchOptions& options);
 [[nodiscard]] std::string format_densify_bench(const std::vector<DensifyBenchRow>& rows);
 
+/// `mvgsr-bench adam`: one dense Adam step of each parameter group's width over a model of
+/// `gaussians` items, with every item at one step count (a model just loaded, as `mvgsr-bench
+/// train` has it) and with step counts of `creation_steps` densification steps 100 iterations
+/// apart spread over the items (a trained, spatially sorted model: neighbours were created at
+/// different times, so their bias corrections differ).
+struct AdamBenchOptions {
+  std::size_t gaussians = 493290;
+  std::vector<int> strides = {48, 4, 3, 1};  ///< SH (degree 3), rotation, position/scale, opacity
+  int creation_steps = 146;                  ///< densification every 100 from 500 to 15,000
+  int threads = 2;
+  int repeats = 15;  ///< timed steps per row (median)
+};
+
+struct AdamBenchRow {
+  int stride = 0;
+  double equal_ms = 0, mixed_ms = 0;  ///< medians
+};
+
+[[nodiscard]] Result<std::vector<AdamBenchRow>> run_adam_bench(const AdamBenchOptions& options);
+[[nodiscard]] std::string format_adam_bench(const std::vector<AdamBenchRow>& rows,
+                                            const AdamBenchOptions& options);
+
 }  // namespace mvgsr::tools
