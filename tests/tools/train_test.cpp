@@ -350,6 +350,31 @@ TEST_CASE("tools/bench: mvgsr-bench train times a real scene's model in both ord
   CHECK(!tools::run_train_bench(o));  // --run without --model
 }
 
+TEST_CASE("tools/bench: mvgsr-bench adam times each width with one and with many step counts") {
+  tools::AdamBenchOptions o;
+  o.gaussians = 2000;
+  o.strides = {48, 3};
+  o.repeats = 3;
+  o.threads = 2;
+  const auto rows = tools::run_adam_bench(o);
+  REQUIRE(rows);
+  REQUIRE(rows->size() == 2);
+  CHECK((*rows)[0].stride == 48);
+  CHECK((*rows)[1].stride == 3);
+  for (const auto& r : *rows) {
+    CHECK(r.equal_ms > 0);
+    CHECK(r.mixed_ms > 0);
+  }
+  const std::string table = tools::format_adam_bench(*rows, o);
+  CHECK(table.find("| 48 |") != std::string::npos);
+  CHECK(table.find("| all |") != std::string::npos);
+  o.strides = {0};
+  CHECK(!tools::run_adam_bench(o));
+  o.strides = {3};
+  o.repeats = 0;
+  CHECK(!tools::run_adam_bench(o));
+}
+
 TEST_CASE("train/trainer: pixels under an ignore mask give no gradient") {
   // Changing the target deep inside ignored regions (beyond the 5 px SSIM window and the 1 px
   // normal-loss stencil of any counted pixel) must not change a single bit of the trained model.

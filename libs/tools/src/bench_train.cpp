@@ -207,7 +207,8 @@ std::string format_densify_bench(const std::vector<DensifyBenchRow>& rows) {
 Result<std::vector<AdamBenchRow>> run_adam_bench(const AdamBenchOptions& o) {
   if (o.repeats < 1 || o.gaussians < 1 || o.creation_steps < 1 || o.threads < 0)
     return fail(ErrorCode::kInvalidArgument,
-                "adam bench: --repeats, --gaussians and --creation-steps must be >= 1");
+                "adam bench: --repeats, --gaussians and --creation-steps must be >= 1, "
+                "--threads >= 0");
   using Clock = std::chrono::steady_clock;
   std::vector<AdamBenchRow> rows;
   for (const int stride : o.strides) {
