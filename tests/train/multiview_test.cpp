@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <iomanip>
 #include <numbers>
 #include <set>
 
@@ -434,6 +435,7 @@ TEST_CASE("train/multiview: timing of 102400 11x11 samples at 400x300") {
   o.threads = 2;
   double best_ms = 1e30;
   MultiViewCounts counts;
+  double value = 0;
   for (int rep = 0; rep < 3; ++rep) {  // best of 3: the machine may be shared
     Rng rng(3);
     const auto t0 = std::chrono::steady_clock::now();
@@ -444,8 +446,10 @@ TEST_CASE("train/multiview: timing of 102400 11x11 samples at 400x300") {
         best_ms,
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
     counts = r.counts;
+    value = r.value;
   }
   CHECK(counts.sampled == 102400);
   MESSAGE("photometric loss: " << best_ms << " ms (best of 3) for " << counts.sampled
-                               << " samples (" << counts.used << " used), 2 threads");
+                               << " samples (" << counts.used << " used, loss "
+                               << std::setprecision(17) << value << "), 2 threads");
 }

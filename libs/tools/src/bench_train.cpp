@@ -35,7 +35,7 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
   to.spatial_sort = order == "sorted";
   to.threads = threads;
   auto trainer = MVGSR_TRY(train::Trainer::create(std::move(views), init, extent, to));
-  std::vector<double> total, fwd, bwd, upd, mv;
+  std::vector<double> total, fwd, bwd, upd, mv, mv_render, mv_photo, mv_geo;
   for (int it = 0; it < to.iterations; ++it) {
     const auto t0 = std::chrono::steady_clock::now();
     const auto st = MVGSR_TRY(trainer.step());
@@ -47,6 +47,9 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
     bwd.push_back(st.backward_ms);
     upd.push_back(st.step_ms);
     mv.push_back(st.mv_ms);
+    mv_render.push_back(st.mv_render_ms);
+    mv_photo.push_back(st.mv_photometric_ms);
+    mv_geo.push_back(st.mv_geometric_ms);
   }
   const auto median = [](std::vector<double> v) {
     std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
@@ -57,6 +60,8 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
   r.gaussians = trainer.state().size();
   r.ms_per_iteration = median(total), r.forward_ms = median(fwd), r.backward_ms = median(bwd);
   r.update_ms = median(upd), r.mv_ms = median(mv);
+  r.mv_render_ms = median(mv_render), r.mv_photometric_ms = median(mv_photo);
+  r.mv_geometric_ms = median(mv_geo);
   if (o.model.empty() && w == 256) r.opensplat_ms = 167, r.target_ms = 8;
   if (o.model.empty() && w == 512) r.opensplat_ms = 543, r.target_ms = 27;
   return r;
@@ -123,12 +128,15 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
 std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
   std::string out =
       "| size | Gaussians | order | terms | threads | ms/iteration | forward ms | "
-      "loss + backward ms | of which L_mv ms | update ms | OpenSplat --cpu ms | speed-up | "
+      "loss + backward ms | of which L_mv ms (render + NCC + geometric) | update ms | OpenSplat "
+      "--cpu ms | speed-up | "
       "target ms |\n"
       "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : rows) {
-    char mv[32] = "-";
-    if (r.terms == "mv") std::snprintf(mv, sizeof mv, "%.2f", r.mv_ms);
+    char mv[96] = "-";
+    if (r.terms == "mv")
+      std::snprintf(mv, sizeof mv, "%.2f (%.1f + %.1f + %.1f)", r.mv_ms, r.mv_render_ms,
+                    r.mv_photometric_ms, r.mv_geometric_ms);
     char line[256];
     std::snprintf(
         line, sizeof line,

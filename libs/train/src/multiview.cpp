@@ -1,7 +1,9 @@
 #include "mvgsr/train/multiview.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstring>
 #include <string>
 
 #include "mvgsr/core/parallel.h"
@@ -171,14 +173,212 @@ struct SampleSlot {
   SampleStatus status = SampleStatus::kOutside;
 };
 
-/// Scratch of one patch: warped sample, its image gradient and the homogeneous point.
-struct PatchPoint {
-  double a;       ///< reference grey value
-  double b;       ///< warped neighbour grey value
-  double gu, gv;  ///< ∂b/∂(u, v)
-  double pu, pv;  ///< warped continuous coordinates (u, v) = (h0, h1) / h2
-  double inv_z;   ///< 1 / h2
+/// Offsets of one patch's points, padded to a multiple of kLanes with weight-0 copies of the
+/// first point, so that every per-point loop runs over whole vectors.
+constexpr std::size_t kLanes = 8;
+struct PatchLayout {
+  std::size_t points = 0, padded = 0;
+  std::vector<double> dx, dy,
+      weight;  ///< offset from the centre; 1 for a real point, 0 for padding
+  std::vector<std::int32_t> ref_offset;  ///< dy·w + dx in the reference grey plane
+
+  PatchLayout(int patch_size, int w) {
+    const int half = patch_size / 2;
+    points = static_cast<std::size_t>(patch_size) * patch_size;
+    padded = (points + kLanes - 1) / kLanes * kLanes;
+    dx.assign(padded, -half), dy.assign(padded, -half), weight.assign(padded, 0.0);
+    ref_offset.assign(padded, -half * w - half);
+    std::size_t k = 0;
+    for (int oy = -half; oy <= half; ++oy)
+      for (int ox = -half; ox <= half; ++ox, ++k) {
+        dx[k] = ox, dy[k] = oy, weight[k] = 1.0;
+        ref_offset[k] = oy * w + ox;
+      }
+  }
 };
+
+/// The neighbour's grey plane and, when it has an ignore mask, whether any of the four bilinear
+/// taps with top-left (x, y) is ignored (one byte per top-left tap, so one load per point).
+struct NeighbourTaps {
+  const float* grey;
+  std::vector<std::uint8_t> masked;  ///< empty without a mask
+  int w, h;
+};
+
+std::vector<std::uint8_t> tap_mask_image(const ImageU8* m) {
+  std::vector<std::uint8_t> out;
+  if (!m) return out;
+  const int w = m->width(), h = m->height();
+  out.assign(static_cast<std::size_t>(w) * h, 0);
+  for (int y = 0; y + 1 < h; ++y)
+    for (int x = 0; x + 1 < w; ++x)
+      out[static_cast<std::size_t>(y) * w + x] =
+          (m->at(x, y) | m->at(x + 1, y) | m->at(x, y + 1) | m->at(x + 1, y + 1)) != 0;
+  return out;
+}
+
+/// Per-point arrays of one patch (structure of arrays, reused across samples).
+struct PatchScratch {
+  std::vector<double> a, b, gu, gv, pu, pv, inv_z, fx, fy;
+  std::vector<std::int32_t> tap, inside;
+  explicit PatchScratch(std::size_t n)
+      : a(n), b(n), gu(n), gv(n), pu(n), pv(n), inv_z(n), fx(n), fy(n), tap(n), inside(n) {}
+};
+
+/// Eight doubles (GCC vector extension: one AVX-512 register, two AVX2 or four SSE2 ones). The
+/// patch sums below run on these with explicit lanes: a plain running sum over the points would
+/// not be vectorised without reassociation, and a fixed lane order keeps each sum a function of
+/// its inputs alone.
+// These helpers and ncc_sample are internal and inlined, so the note that a 64-byte vector
+// changes the calling convention without AVX-512 (-Wpsabi) does not apply (up to the pop below).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wpsabi"
+using V8 = double __attribute__((vector_size(64)));
+static_assert(sizeof(V8) == kLanes * sizeof(double));
+inline V8 load8(const double* p) {
+  V8 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline double lane_total(V8 v) {
+  double s = 0;
+  for (std::size_t l = 0; l < kLanes; ++l) s += v[l];
+  return s;
+}
+
+/// Warp, NCC and gradient of one patch centred on reference pixel (x, y).
+SampleSlot ncc_sample(const PairGeometry& g, const splat::ForwardOutput& rr, const float* ref_grey,
+                      const NeighbourTaps& nb, const PatchLayout& L, int x, int y, double weight,
+                      const MultiViewOptions& options, PatchScratch& S) {
+  SampleSlot slot;
+  const double D = rr.distance.at(x, y);
+  const Vec3 N(rr.normal.at(x, y, 0), rr.normal.at(x, y, 1), rr.normal.at(x, y, 2));
+  const Vec3 m = g.K_r_inv.transpose() * N;  // N·(K_r⁻¹ q) = m·q
+  const Mat3 H = g.M0 - g.kn_t * m.transpose() / D;
+  const double cx = x + 0.5, cy = y + 0.5;
+  const std::size_t n = L.padded;
+  // Warp every point: h = H q, (u, v) = (h0, h1) / h2; the bilinear tap clamped into the image
+  // (so that every load below is in bounds) and whether the point really is inside.
+  const double h00 = H(0, 0), h01 = H(0, 1), h02 = H(0, 2) + h00 * cx + h01 * cy;
+  const double h10 = H(1, 0), h11 = H(1, 1), h12 = H(1, 2) + h10 * cx + h11 * cy;
+  const double h20 = H(2, 0), h21 = H(2, 1), h22 = H(2, 2) + h20 * cx + h21 * cy;
+  const double umax = nb.w - 1, vmax = nb.h - 1;
+  const std::int32_t x_last = nb.w - 2, y_last = nb.h - 2, nw = nb.w;
+  const double* __restrict dxs = L.dx.data();
+  const double* __restrict dys = L.dy.data();
+  double* __restrict fxs = S.fx.data();
+  double* __restrict fys = S.fy.data();
+  double* __restrict pus = S.pu.data();
+  double* __restrict pvs = S.pv.data();
+  double* __restrict izs = S.inv_z.data();
+  std::int32_t* __restrict taps = S.tap.data();
+  std::int32_t* __restrict inside = S.inside.data();
+  std::int32_t outside = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double ox = dxs[k], oy = dys[k];
+    const double hx = h00 * ox + h01 * oy + h02, hy = h10 * ox + h11 * oy + h12;
+    const double hz = h20 * ox + h21 * oy + h22;
+    const double iz = 1.0 / hz;
+    const double pu = hx * iz, pv = hy * iz;
+    const double u = pu - 0.5, v = pv - 0.5;
+    // Bitwise &, not &&: no branches in the loop. NaN fails every comparison: outside.
+    const std::int32_t in = static_cast<std::int32_t>(hz > kMinCameraZ) & (u >= 0) & (v >= 0) &
+                            (u <= umax) & (v <= vmax);
+    const double uc = u > 0 ? (u < umax ? u : umax) : 0.0;
+    const double vc = v > 0 ? (v < vmax ? v : vmax) : 0.0;
+    std::int32_t x0 = static_cast<std::int32_t>(uc), y0 = static_cast<std::int32_t>(vc);
+    x0 = x0 < x_last ? x0 : x_last;
+    y0 = y0 < y_last ? y0 : y_last;
+    fxs[k] = u - x0, fys[k] = v - y0;
+    pus[k] = pu, pvs[k] = pv, izs[k] = iz;
+    taps[k] = y0 * nw + x0;
+    inside[k] = in;
+    outside += 1 - in;
+  }
+  std::int32_t masked = 0;
+  if (!nb.masked.empty())
+    for (std::size_t k = 0; k < n; ++k) masked += nb.masked[static_cast<std::size_t>(S.tap[k])];
+  if (outside > 0 || masked > 0) {
+    // The status of the first failing point in raster order (padding copies point 0).
+    for (std::size_t k = 0; k < L.points; ++k) {
+      if (!S.inside[k]) return slot.status = SampleStatus::kOutside, slot;
+      if (!nb.masked.empty() && nb.masked[static_cast<std::size_t>(S.tap[k])])
+        return slot.status = SampleStatus::kMasked, slot;
+    }
+  }
+  // Sample: b and its image gradient (∂b/∂u, ∂b/∂v); the reference grey value a.
+  const std::int64_t centre = static_cast<std::int64_t>(y) * rr.alpha.width() + x;
+  const float* __restrict grey = nb.grey;
+  const float* __restrict ref = ref_grey + centre;
+  const std::int32_t* __restrict ref_offset = L.ref_offset.data();
+  double* __restrict as = S.a.data();
+  double* __restrict bs = S.b.data();
+  double* __restrict gus = S.gu.data();
+  double* __restrict gvs = S.gv.data();
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::int32_t t = taps[k];
+    const double g00 = grey[t], g10 = grey[t + 1], g01 = grey[t + nw], g11 = grey[t + nw + 1];
+    const double fx = fxs[k], fy = fys[k];
+    const double top = (1 - fx) * g00 + fx * g10;
+    const double bottom = (1 - fx) * g01 + fx * g11;
+    bs[k] = top + fy * (bottom - top);
+    gus[k] = (1 - fy) * (g10 - g00) + fy * (g11 - g01);
+    gvs[k] = bottom - top;
+    as[k] = ref[ref_offset[k]];
+  }
+  const double inv_p = 1.0 / static_cast<double>(L.points);
+  const double* wk = L.weight.data();
+  V8 va{}, vb{};
+  for (std::size_t k = 0; k < n; k += kLanes) {
+    const V8 w8 = load8(wk + k);
+    va += w8 * load8(as + k);
+    vb += w8 * load8(bs + k);
+  }
+  const double mean_a = lane_total(va) * inv_p, mean_b = lane_total(vb) * inv_p;
+  // NCC of the mean-free patches.
+  V8 vaa{}, vbb{}, vab{};
+  for (std::size_t k = 0; k < n; k += kLanes) {
+    const V8 w8 = load8(wk + k), a = load8(as + k) - mean_a, b = load8(bs + k) - mean_b;
+    vaa += w8 * a * a;
+    vbb += w8 * b * b;
+    vab += w8 * a * b;
+  }
+  const double saa = lane_total(vaa), sbb = lane_total(vbb), sab = lane_total(vab);
+  if (saa * inv_p < options.min_patch_variance || sbb * inv_p < options.min_patch_variance)
+    return slot.status = SampleStatus::kLowVariance, slot;
+  const double sigma = std::sqrt(saa * sbb);
+  const double ncc = sab / sigma;
+  if (1 - ncc > options.max_ncc_loss) return slot.status = SampleStatus::kPoorMatch, slot;
+  slot.loss = weight * (1 - ncc);
+  // ∂loss/∂b_j = −w (a'_j / σ − NCC b'_j / Σb'²) (the mean subtraction drops out because
+  // Σ a' = Σ b' = 0). Through (u, v) = (h0, h1) / h2 to h_j = H q_j:
+  //   γ_j = ∂loss/∂h_j = (∂u, ∂v, −(∂u·u + ∂v·v)) / h2,
+  // then to N and D through h = M0 q − kn_t (m·q) / D with kn_t = K_n t_rel, m = K_r⁻ᵀ N:
+  //   ∂h/∂N = −kn_t (K_r⁻¹ q)ᵀ / D, ∂h/∂D = kn_t (m·q) / D².
+  // With c_j = γ_j·kn_t and Q = Σ c_j q_j: ∂loss/∂N = −K_r⁻¹ Q / D, ∂loss/∂D = m·Q / D².
+  const double ka = -weight / sigma, kb = weight * ncc / sbb;
+  const double tx = g.kn_t.x(), ty = g.kn_t.y(), tz = g.kn_t.z();
+  V8 vc{}, vcx{}, vcy{};
+  for (std::size_t k = 0; k < n; k += kLanes) {
+    const V8 dl = ka * (load8(as + k) - mean_a) + kb * (load8(bs + k) - mean_b);
+    const V8 du = dl * load8(gus + k), dv = dl * load8(gvs + k);
+    const V8 c = load8(wk + k) * load8(izs + k) *
+                 (du * (tx - load8(pus + k) * tz) + dv * (ty - load8(pvs + k) * tz));
+    vc += c;
+    vcx += c * load8(dxs + k);
+    vcy += c * load8(dys + k);
+  }
+  const double sum_c = lane_total(vc), sum_c_dx = lane_total(vcx), sum_c_dy = lane_total(vcy);
+  const Vec3 Q(sum_c * cx + sum_c_dx, sum_c * cy + sum_c_dy, sum_c);
+  const Vec3 gN = -(g.K_r_inv * Q) / D;
+  slot.g_n[0] = gN.x();
+  slot.g_n[1] = gN.y();
+  slot.g_n[2] = gN.z();
+  slot.g_d = m.dot(Q) / (D * D);
+  slot.status = SampleStatus::kUsed;
+  return slot;
+}
+#pragma GCC diagnostic pop
 
 }  // namespace
 
@@ -313,130 +513,34 @@ Result<MultiViewLoss> multiview_photometric_loss(const MultiViewFrame& reference
   }
   cnt.candidates = centres.size();
   if (centres.size() > options.max_samples) {
-    // Partial Fisher–Yates: the first max_samples entries are a uniform subset.
-    const auto n = static_cast<std::int64_t>(centres.size());
-    for (std::int64_t k = 0; k < static_cast<std::int64_t>(options.max_samples); ++k)
-      std::swap(centres[static_cast<std::size_t>(k)],
-                centres[static_cast<std::size_t>(rng.uniform_int(k, n - 1))]);
-    centres.resize(options.max_samples);
-    std::sort(centres.begin(), centres.end());  // memory order for the sampling pass
+    // Selection sampling (Knuth's Algorithm S): each candidate in turn is kept with probability
+    // (still needed) / (still to see), which draws a uniform subset of exactly max_samples, in
+    // memory order for the sampling pass, in one pass and without a sort.
+    const std::size_t total = centres.size();
+    std::size_t kept = 0;
+    for (std::size_t i = 0; i < total && kept < options.max_samples; ++i)
+      if (rng.uniform() * static_cast<double>(total - i) <
+          static_cast<double>(options.max_samples - kept))
+        centres[kept++] = centres[i];
+    centres.resize(kept);
   }
   cnt.sampled = centres.size();
 
   // Pass 2, per sample: warp, NCC, gradient. Every slot is owned by its sample.
-  const auto P = static_cast<std::size_t>(options.patch_size) * options.patch_size;
-  const double inv_p = 1.0 / static_cast<double>(P);
+  const PatchLayout layout(options.patch_size, w);
+  const NeighbourTaps taps{nb_grey.data(), tap_mask_image(nb_mask), nw, nh};
   std::vector<SampleSlot> slots(centres.size());
   const auto n_samples = static_cast<std::int64_t>(centres.size());
   const std::int64_t n_blocks = (n_samples + kSamplesPerBlock - 1) / kSamplesPerBlock;
   parallel_for(n_blocks, options.threads, [&](std::int64_t block) {
-    std::vector<PatchPoint> pts(P);
+    PatchScratch scratch(layout.padded);
     const std::int64_t end = std::min(n_samples, (block + 1) * kSamplesPerBlock);
     for (std::int64_t s = block * kSamplesPerBlock; s < end; ++s) {
-      SampleSlot& slot = slots[static_cast<std::size_t>(s)];
       const int idx = centres[static_cast<std::size_t>(s)];
       const int x = idx % w, y = idx / w;
-      const double D = rr.distance.at(x, y);
-      const Vec3 N(rr.normal.at(x, y, 0), rr.normal.at(x, y, 1), rr.normal.at(x, y, 2));
-      const Vec3 m = g.K_r_inv.transpose() * N;  // N·(K_r⁻¹ q) = m·q
-      const Mat3 H = g.M0 - g.kn_t * m.transpose() / D;
-      // Warp and sample the patch; along a row, H q advances by H's first column.
-      SampleStatus status = SampleStatus::kUsed;
-      double sum_a = 0, sum_b = 0;
-      std::size_t k = 0;
-      for (int dy = -half; dy <= half && status == SampleStatus::kUsed; ++dy) {
-        Vec3 hq = H * Vec3(x + 0.5 - half, y + 0.5 + dy, 1.0);
-        const float* ref_row = &ref_grey[static_cast<std::size_t>(y + dy) * w + x - half];
-        for (int dx = -half; dx <= half; ++dx, ++k, hq += H.col(0)) {
-          if (!(hq.z() > kMinCameraZ)) {
-            status = SampleStatus::kOutside;
-            break;
-          }
-          const double inv_z = 1.0 / hq.z();
-          const double pu = hq.x() * inv_z, pv = hq.y() * inv_z;
-          Bilinear t;
-          if (!bilinear_taps(pu, pv, nw, nh, t)) {
-            status = SampleStatus::kOutside;
-            break;
-          }
-          if (nb_mask && (nb_mask->at(t.x0, t.y0) || nb_mask->at(t.x0 + 1, t.y0) ||
-                          nb_mask->at(t.x0, t.y0 + 1) || nb_mask->at(t.x0 + 1, t.y0 + 1))) {
-            status = SampleStatus::kMasked;
-            break;
-          }
-          const std::size_t i00 = static_cast<std::size_t>(t.y0) * nw + t.x0;
-          const double g00 = nb_grey[i00], g10 = nb_grey[i00 + 1];
-          const double g01 = nb_grey[i00 + nw], g11 = nb_grey[i00 + nw + 1];
-          const double top = (1 - t.fx) * g00 + t.fx * g10;
-          const double bottom = (1 - t.fx) * g01 + t.fx * g11;
-          PatchPoint& pt = pts[k];
-          pt.b = top + t.fy * (bottom - top);
-          pt.gu = (1 - t.fy) * (g10 - g00) + t.fy * (g11 - g01);
-          pt.gv = bottom - top;
-          pt.pu = pu;
-          pt.pv = pv;
-          pt.inv_z = inv_z;
-          pt.a = ref_row[dx + half];
-          sum_a += pt.a;
-          sum_b += pt.b;
-        }
-      }
-      if (status != SampleStatus::kUsed) {
-        slot.status = status;
-        continue;
-      }
-      // NCC of the mean-free patches.
-      const double mean_a = sum_a * inv_p, mean_b = sum_b * inv_p;
-      double saa = 0, sbb = 0, sab = 0;
-      for (std::size_t j = 0; j < P; ++j) {
-        const double a = pts[j].a - mean_a, b = pts[j].b - mean_b;
-        saa += a * a;
-        sbb += b * b;
-        sab += a * b;
-      }
-      if (saa * inv_p < options.min_patch_variance || sbb * inv_p < options.min_patch_variance) {
-        slot.status = SampleStatus::kLowVariance;
-        continue;
-      }
-      const double sigma = std::sqrt(saa * sbb);
-      const double ncc = sab / sigma;
-      if (1 - ncc > options.max_ncc_loss) {
-        slot.status = SampleStatus::kPoorMatch;
-        continue;
-      }
       const double weight = 1.0 / (1.0 + error[static_cast<std::size_t>(idx)]);
-      slot.loss = weight * (1 - ncc);
-      // ∂loss/∂b_j = −w (a'_j / σ − NCC b'_j / Σb'²) (the mean subtraction drops out because
-      // Σ a' = Σ b' = 0). Through (u, v) = (h0, h1) / h2 to h_j = H q_j:
-      //   γ_j = ∂loss/∂h_j = (∂u, ∂v, −(∂u·u + ∂v·v)) / h2,
-      // then to N and D through h = M0 q − kn_t (m·q) / D with kn_t = K_n t_rel, m = K_r⁻ᵀ N:
-      //   ∂h/∂N = −kn_t (K_r⁻¹ q)ᵀ / D, ∂h/∂D = kn_t (m·q) / D².
-      // With c_j = γ_j·kn_t and Q = Σ c_j q_j: ∂loss/∂N = −K_r⁻¹ Q / D, ∂loss/∂D = m·Q / D².
-      const double ka = -weight / sigma, kb = weight * ncc / sbb;
-      double sum_c = 0, sum_c_dx = 0, sum_c_dy = 0;
-      k = 0;
-      for (int dy = -half; dy <= half; ++dy) {
-        double row_c = 0, row_c_dx = 0;
-        for (int dx = -half; dx <= half; ++dx, ++k) {
-          const PatchPoint& pt = pts[k];
-          const double db = ka * (pt.a - mean_a) + kb * (pt.b - mean_b);
-          const double du = db * pt.gu, dv = db * pt.gv;
-          const double c = pt.inv_z * (du * (g.kn_t.x() - pt.pu * g.kn_t.z()) +
-                                       dv * (g.kn_t.y() - pt.pv * g.kn_t.z()));
-          row_c += c;
-          row_c_dx += c * dx;
-        }
-        sum_c += row_c;
-        sum_c_dx += row_c_dx;
-        sum_c_dy += row_c * dy;
-      }
-      const Vec3 Q(sum_c * (x + 0.5) + sum_c_dx, sum_c * (y + 0.5) + sum_c_dy, sum_c);
-      const Vec3 gN = -(g.K_r_inv * Q) / D;
-      slot.g_n[0] = gN.x();
-      slot.g_n[1] = gN.y();
-      slot.g_n[2] = gN.z();
-      slot.g_d = m.dot(Q) / (D * D);
-      slot.status = SampleStatus::kUsed;
+      slots[static_cast<std::size_t>(s)] =
+          ncc_sample(g, rr, ref_grey.data(), taps, layout, x, y, weight, options, scratch);
     }
   });
 

@@ -466,7 +466,13 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
   // "the SH degree changes colour only") and skips the SH evaluation and its backward.
   splat::RenderOptions nro = ro;
   nro.sh_degree = 0;
+  using Clock = std::chrono::steady_clock;
+  const auto ms_since = [](Clock::time_point t) {
+    return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
+  };
+  auto tm = Clock::now();
   MVGSR_TRY_VOID(raster_nb_->forward(state_.params, nb.camera, nro, fwd_nb_));
+  st.mv_render_ms = ms_since(tm);
   MultiViewOptions mo = o.mv;
   mo.threads = o.threads;
   const ImageU8* ref_mask = view.ignore_mask ? &*view.ignore_mask : nullptr;
@@ -475,6 +481,7 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
     if (img.empty()) img = ImageF(fwd_.rgb.width(), fwd_.rgb.height(), channels);
   };
   if (o.mv_weight > 0) {
+    tm = Clock::now();
     Rng rng = Rng::for_item(o.seed ^ 0x3B5Full, static_cast<std::uint64_t>(st.iteration));
     const MultiViewLoss mv = MVGSR_TRY(
         multiview_photometric_loss({view.camera, view.image, ref_mask}, fwd_,
@@ -491,8 +498,10 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
     auto gd = map_grads_.distance.data();
     const auto md = mv.grad_distance.data();
     for (std::size_t i = 0; i < gd.size(); ++i) gd[i] += w * md[i];
+    st.mv_photometric_ms = ms_since(tm);
   }
   if (o.mv_geometric_weight > 0) {
+    tm = Clock::now();
     const GeometricLoss geo = MVGSR_TRY(
         multiview_geometric_loss(view.camera, fwd_, ref_mask, nb.camera, fwd_nb_.depth, mo));
     st.mv_geometric = o.mv_geometric_weight * geo.value;
@@ -506,6 +515,7 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
     map_grads_nb_.depth = geo.grad_neighbour_depth;
     for (float& x : map_grads_nb_.depth.data()) x *= w;
     nb_backward = geo.used > 0;
+    st.mv_geometric_ms = ms_since(tm);
   }
   return ok();
 }

@@ -40,8 +40,10 @@ struct TrainBenchRow {
   std::size_t gaussians = 0;
   double ms_per_iteration = 0;  ///< median
   double forward_ms = 0, backward_ms = 0;
-  double update_ms = 0;     ///< regularisers, densification statistics, Adam
-  double mv_ms = 0;         ///< of loss + backward: L_mv with its neighbour's render (median)
+  double update_ms = 0;  ///< regularisers, densification statistics, Adam
+  double mv_ms = 0;      ///< of loss + backward: L_mv with its neighbour's render (median)
+  /// Of mv_ms (medians): the neighbour's render, the NCC term, the geometric term.
+  double mv_render_ms = 0, mv_photometric_ms = 0, mv_geometric_ms = 0;
   double opensplat_ms = 0;  ///< reference figure for this size (0 when none)
   double target_ms = 0;
 };

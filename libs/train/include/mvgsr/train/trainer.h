@@ -146,6 +146,8 @@ struct IterationStats {
   std::size_t gaussians = 0;
   std::size_t view = 0;
   double forward_ms = 0, backward_ms = 0, step_ms = 0, mv_ms = 0;
+  /// Of mv_ms: the neighbour's render, the photometric (NCC) term, the geometric term.
+  double mv_render_ms = 0, mv_photometric_ms = 0, mv_geometric_ms = 0;
   std::optional<DensifyReport> densified;
   /// MV-Prune ran: Gaussians whose count passed δ_prune, and those reset (kReset) or removed
   /// (kRetain).
