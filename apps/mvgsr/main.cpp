@@ -58,6 +58,12 @@ int main(int argc, char** argv) {
       ->default_val(o.train.train.observe_prune_views);
   run->add_option("--loss.mv", o.train.train.mv_weight, "L_mv weight (0: off)")
       ->default_val(o.train.train.mv_weight);
+  run->add_option("--mv.samples", o.train.train.mv.max_samples,
+                  "Final training: L_mv reference pixels sampled per iteration")
+      ->default_val(o.train.train.mv.max_samples);
+  run->add_flag("--mv.cached-depth", o.train.train.mv_cached_neighbour_depth,
+                "Final training: L_mv's neighbour depth from its latest training render "
+                "(mvgsr-train --mv.cached-depth)");
   run->add_option("--eval-every", o.train.eval_every,
                   "Final training: score the test views every N iterations (mvgsr-train "
                   "--eval-every; 0: off)")

@@ -209,6 +209,36 @@ TEST_CASE("train/trainer: deterministic for a seed and bit-identical after a che
   CHECK(r.error().what().find("bad.bin") != std::string::npos);
 }
 
+TEST_CASE(
+    "train/trainer: the cached neighbour depth is checkpointed, changes the run, and is "
+    "off with the geometric term") {
+  auto o = quick_options(80);
+  o.mv_geometric_weight = 0;
+  o.mv_cached_neighbour_depth = true;
+  const auto a = train_for(make_setup(), o);
+  // Resumed after the multi-view terms began (iteration 40): the cache travels in the checkpoint.
+  test::ScratchDir dir("ckpt_depth_cache");
+  auto s1 = make_setup();
+  auto t1 = train::Trainer::create(std::move(s1.views), std::move(s1.init), s1.extent, o).value();
+  for (int i = 0; i < 60; ++i) REQUIRE(t1.step());
+  REQUIRE(t1.save_checkpoint(dir / "c.bin"));
+  auto s2 = make_setup();
+  auto t2 = train::Trainer::create(std::move(s2.views), std::move(s2.init), s2.extent, o).value();
+  REQUIRE(t2.load_checkpoint(dir / "c.bin"));
+  while (t2.iteration() < o.iterations) REQUIRE(t2.step());
+  CHECK(t2.model() == a);
+  // Without the cache the neighbours are rendered afresh: a different run.
+  auto fresh = o;
+  fresh.mv_cached_neighbour_depth = false;
+  CHECK_FALSE(train_for(make_setup(), fresh) == a);
+  // With the geometric term (which needs the neighbour's own render) the option does nothing.
+  auto geo = o;
+  geo.mv_geometric_weight = 0.03;
+  auto geo_fresh = geo;
+  geo_fresh.mv_cached_neighbour_depth = false;
+  CHECK(train_for(make_setup(), geo) == train_for(make_setup(), geo_fresh));
+}
+
 namespace {
 /// make_setup() with every view's pixels [10, 50) × [8, 40) ignored.
 auto masked_setup() {

@@ -96,7 +96,11 @@ Json train_key(const TrainToolOptions& o) {
        {t.lambda_dssim, t.flatten_weight, t.normal_weight,
         static_cast<double>(t.normal_from_iteration), t.mv_weight, t.mv_geometric_weight,
         static_cast<double>(t.mv_from_iteration)}},
-      {"mv", {t.mv.patch_size, static_cast<int>(t.mv.max_samples)}},
+      // The cached neighbour depth joins the key only when on, so that keys of runs made
+      // before the option existed still match.
+      {"mv", t.mv_cached_neighbour_depth
+                 ? Json::array({t.mv.patch_size, static_cast<int>(t.mv.max_samples), 1})
+                 : Json::array({t.mv.patch_size, static_cast<int>(t.mv.max_samples)})},
       {"mv_prune",
        {static_cast<int>(t.mv_prune), t.mv_prune_views, t.mv_prune_opacity,
         static_cast<double>(t.mv_prune_from), static_cast<double>(t.mv_prune_every)}},

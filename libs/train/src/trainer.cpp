@@ -66,6 +66,7 @@ Result<Trainer> Trainer::create(std::vector<TrainView> views, GaussianSet initia
   t.raster_nb_ = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
   t.ssim_ = SsimLoss(options.threads);
   t.valid_masks_.resize(t.views_.size());
+  t.depth_cache_.resize(t.views_.size());
   for (std::size_t i = 0; i < t.views_.size(); ++i) {
     const auto& m = t.views_[i].ignore_mask;
     if (!m) continue;
@@ -196,6 +197,7 @@ Result<IterationStats> Trainer::step() {
   ro.threads = o.threads;
   ro.geometry = geometry;
   MVGSR_TRY_VOID(raster_->forward(state_.params, view.camera, ro, fwd_));
+  if (o.mv_cached_neighbour_depth && geometry) keep_depth(vi, fwd_.depth);
   const auto t1 = Clock::now();
 
   // Photometric loss and its gradient with respect to the rendered RGB (after the exposure).
@@ -453,6 +455,13 @@ std::vector<Camera> Trainer::view_cameras() const {
   return cameras;
 }
 
+void Trainer::keep_depth(std::size_t view, const ImageF& depth) {
+  ImageF& d = depth_cache_[view];
+  if (d.width() != depth.width() || d.height() != depth.height() || d.channels() != 1)
+    d = ImageF(depth.width(), depth.height(), 1);
+  std::copy(depth.data().begin(), depth.data().end(), d.data().begin());
+}
+
 Result<void> Trainer::multiview_terms(const TrainView& view, const splat::RenderOptions& ro,
                                       IterationStats& st, bool& nb_backward) {
   const auto& o = options_;
@@ -471,7 +480,13 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
     return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
   };
   auto tm = Clock::now();
-  MVGSR_TRY_VOID(raster_nb_->forward(state_.params, nb.camera, nro, fwd_nb_));
+  const bool cached =
+      o.mv_cached_neighbour_depth && o.mv_geometric_weight == 0 && !depth_cache_[ni].empty();
+  if (!cached) {
+    MVGSR_TRY_VOID(raster_nb_->forward(state_.params, nb.camera, nro, fwd_nb_));
+    if (o.mv_cached_neighbour_depth) keep_depth(ni, fwd_nb_.depth);
+  }
+  const ImageF& nb_depth = cached ? depth_cache_[ni] : fwd_nb_.depth;
   st.mv_render_ms = ms_since(tm);
   MultiViewOptions mo = o.mv;
   mo.threads = o.threads;
@@ -483,9 +498,9 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
   if (o.mv_weight > 0) {
     tm = Clock::now();
     Rng rng = Rng::for_item(o.seed ^ 0x3B5Full, static_cast<std::uint64_t>(st.iteration));
-    const MultiViewLoss mv = MVGSR_TRY(
-        multiview_photometric_loss({view.camera, view.image, ref_mask}, fwd_,
-                                   {nb.camera, nb.image, nb_mask}, fwd_nb_.depth, rng, mo));
+    const MultiViewLoss mv =
+        MVGSR_TRY(multiview_photometric_loss({view.camera, view.image, ref_mask}, fwd_,
+                                             {nb.camera, nb.image, nb_mask}, nb_depth, rng, mo));
     st.mv = o.mv_weight * mv.value;
     st.mv_samples = mv.counts.used;
     st.loss += st.mv;
@@ -502,8 +517,8 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
   }
   if (o.mv_geometric_weight > 0) {
     tm = Clock::now();
-    const GeometricLoss geo = MVGSR_TRY(
-        multiview_geometric_loss(view.camera, fwd_, ref_mask, nb.camera, fwd_nb_.depth, mo));
+    const GeometricLoss geo =
+        MVGSR_TRY(multiview_geometric_loss(view.camera, fwd_, ref_mask, nb.camera, nb_depth, mo));
     st.mv_geometric = o.mv_geometric_weight * geo.value;
     st.loss += st.mv_geometric;
     ensure(map_grads_.depth, 1);
@@ -521,7 +536,9 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
 }
 
 namespace {
-constexpr char kMagic[8] = {'M', 'V', 'G', 'S', 'R', 'C', 'K', '2'};
+/// Version 3 appends the depth cache; version 2 (no cache) still loads, with an empty one.
+constexpr char kMagic[8] = {'M', 'V', 'G', 'S', 'R', 'C', 'K', '3'};
+constexpr char kMagicV2[8] = {'M', 'V', 'G', 'S', 'R', 'C', 'K', '2'};
 
 template <typename T>
 void put_vec(std::vector<std::uint8_t>& out, const std::vector<T>& v) {
@@ -581,13 +598,20 @@ Result<void> Trainer::save_checkpoint(const std::filesystem::path& path) const {
   for_each_array(s, [&](auto& v) { put_vec(out, v); });
   put_vec(out, exposure_), put_vec(out, exposure_adam_.m), put_vec(out, exposure_adam_.v),
       put_vec(out, exposure_adam_.steps);
+  // The depth cache: (width, height) per view, then each view's depth values.
+  std::vector<std::int32_t> dims;
+  for (const ImageF& d : depth_cache_) dims.push_back(d.width()), dims.push_back(d.height());
+  put_vec(out, dims);
+  for (const ImageF& d : depth_cache_)
+    put_vec(out, std::vector<float>(d.data().begin(), d.data().end()));
   return write_file_atomic(path, out);
 }
 
 Result<void> Trainer::load_checkpoint(const std::filesystem::path& path) {
   const auto bytes = MVGSR_TRY(read_file_bytes(path));
   std::span<const std::uint8_t> in(bytes);
-  if (in.size() < 20 || std::memcmp(in.data(), kMagic, 8) != 0)
+  const bool v3 = in.size() >= 20 && std::memcmp(in.data(), kMagic, 8) == 0;
+  if (!v3 && (in.size() < 20 || std::memcmp(in.data(), kMagicV2, 8) != 0))
     return fail(ErrorCode::kParse, path.string() + ": not an mvgsr checkpoint");
   std::int32_t header[3];
   std::memcpy(header, in.data() + 8, sizeof header);
@@ -602,6 +626,22 @@ Result<void> Trainer::load_checkpoint(const std::filesystem::path& path) {
   AdamState exposure_adam;
   good = good && get_vec(in, exposure) && get_vec(in, exposure_adam.m) &&
          get_vec(in, exposure_adam.v) && get_vec(in, exposure_adam.steps);
+  std::vector<ImageF> depth_cache(views_.size());
+  if (good && v3) {
+    std::vector<std::int32_t> dims;
+    good = get_vec(in, dims);
+    if (good && dims.size() != 2 * views_.size())
+      return fail(ErrorCode::kInconsistent,
+                  path.string() + ": checkpoint was written for a different number of views");
+    for (std::size_t i = 0; good && i < views_.size(); ++i) {
+      std::vector<float> values;
+      good = get_vec(in, values) && dims[2 * i] >= 0 && dims[2 * i + 1] >= 0 &&
+             values.size() == static_cast<std::size_t>(dims[2 * i]) * dims[2 * i + 1];
+      if (!good || values.empty()) continue;
+      depth_cache[i] = ImageF(dims[2 * i], dims[2 * i + 1], 1);
+      std::copy(values.begin(), values.end(), depth_cache[i].data().begin());
+    }
+  }
   if (!good || !in.empty())
     return fail(ErrorCode::kParse, path.string() + ": truncated or corrupt checkpoint");
   const std::size_t n = s.params.opacity_logits.size();
@@ -619,6 +659,7 @@ Result<void> Trainer::load_checkpoint(const std::filesystem::path& path) {
   state_ = std::move(s);
   exposure_ = std::move(exposure);
   exposure_adam_ = std::move(exposure_adam);
+  depth_cache_ = std::move(depth_cache);
   iteration_ = header[0];
   active_sh_ = header[1];
   return ok();

@@ -84,6 +84,13 @@ struct TrainOptions {
   double mv_weight = 0.2;            ///< MVGSR's multi-view photometric loss weight (0: off)
   double mv_geometric_weight = 0.0;  ///< PGSR's multi-view geometric loss (PGSR: 0.03; 0: off)
   int mv_from_iteration = 7000;
+  /// L_mv takes the neighbour's planar depth (its occlusion test and w_repro) from that view's own
+  /// latest render with geometry — its last training iteration, a view list ago at most twice —
+  /// instead of rendering the neighbour again in every iteration (PGSR). Saves the neighbour's
+  /// forward pass, about a fifth of an iteration after mv_from_iteration. Only without the
+  /// geometric term (mv_geometric_weight = 0), which back-propagates through the neighbour's
+  /// render; a neighbour with no depth yet is rendered (and kept).
+  bool mv_cached_neighbour_depth = false;
   MultiViewOptions mv;  ///< patch size, samples, thresholds (threads: taken from `threads`)
   MvPrune mv_prune = MvPrune::kReset;  // measured: scripts/bench_prune.sh (README)
   double mv_prune_opacity = 0.5;       ///< δ_opacity
@@ -197,6 +204,7 @@ class Trainer {
   [[nodiscard]] splat::RenderOptions count_options(int sh_degree) const;
   [[nodiscard]] std::vector<Camera> view_cameras() const;
   /// Renders a neighbour of `view` and adds the multi-view terms to the loss and map gradients.
+  void keep_depth(std::size_t view, const ImageF& depth);  ///< into depth_cache_
   [[nodiscard]] Result<void> multiview_terms(const TrainView& view, const splat::RenderOptions& ro,
                                              IterationStats& st, bool& nb_backward);
   std::vector<TrainView> views_;
@@ -209,6 +217,9 @@ class Trainer {
   std::unique_ptr<splat::Rasterizer> raster_nb_;  ///< the neighbour's render (multi-view terms)
   splat::ForwardOutput fwd_;
   splat::ForwardOutput fwd_nb_;
+  /// Per view: its planar depth from its latest render with geometry (mv_cached_neighbour_depth;
+  /// empty until then). Checkpointed, so that a resumed run is the uninterrupted one.
+  std::vector<ImageF> depth_cache_;
   std::vector<std::uint8_t> touched_;  ///< sparse Adam with the neighbour's backward
   splat::MapGradients map_grads_nb_;
   splat::GaussianGradients grads_nb_;
