@@ -42,30 +42,35 @@ def main():
     buckets = {}
     for it in sorted(lines):
         j = lines[it]
-        b = buckets.setdefault((it - 1) // a.bucket, {"n": 0, "f": 0, "b": 0, "u": 0, "w": 0})
+        b = buckets.setdefault((it - 1) // a.bucket,
+                               {"n": 0, "f": 0, "b": 0, "u": 0, "w": 0, "mr": 0, "mn": 0})
         k = j["window_iterations"]
         b["n"] += k
         b["f"] += k * j["window_forward_ms"]
         b["b"] += k * j["window_backward_ms"]
         b["u"] += k * j["window_update_ms"]
         b["w"] += k * j["window_iteration_ms"]
+        # L_mv's neighbour render and NCC (part of loss + backward; lines since the 19th session)
+        b["mr"] += k * j.get("window_mv_render_ms", 0)
+        b["mn"] += k * j.get("window_mv_ncc_ms", 0)
         b["g"] = j["gaussians"]
         b["last"] = it
-    print("| iterations | Gaussians | forward ms | loss + backward ms | update ms | rest ms | "
-          "ms/iteration | seconds |")
+    print("| iterations | Gaussians | forward ms | loss + backward ms (of which L_mv render + NCC) "
+          "| update ms | rest ms | ms/iteration | seconds |")
     print("|---|---|---|---|---|---|---|---|")
-    tot = {"n": 0, "f": 0, "b": 0, "u": 0, "w": 0}
+    tot = {"n": 0, "f": 0, "b": 0, "u": 0, "w": 0, "mr": 0, "mn": 0}
     for key in sorted(buckets):
         b = buckets[key]
         n = max(1, b["n"])
         rest = b["w"] - b["f"] - b["b"] - b["u"]
         print(f"| {key * a.bucket + 1}-{b['last']} | {b['g']} | {b['f'] / n:.1f} | {b['b'] / n:.1f} "
-              f"| {b['u'] / n:.1f} | {rest / n:.1f} | {b['w'] / n:.1f} | {b['w'] / 1000:.0f} |")
+              f"({b['mr'] / n:.1f} + {b['mn'] / n:.1f}) | {b['u'] / n:.1f} | {rest / n:.1f} | {b['w'] / n:.1f} | {b['w'] / 1000:.0f} |")
         for k in tot:
             tot[k] += b[k]
     n = max(1, tot["n"])
     rest = tot["w"] - tot["f"] - tot["b"] - tot["u"]
-    print(f"| all ({tot['n']}) | | {tot['f'] / n:.1f} | {tot['b'] / n:.1f} | {tot['u'] / n:.1f} "
+    print(f"| all ({tot['n']}) | | {tot['f'] / n:.1f} | {tot['b'] / n:.1f} "
+          f"({tot['mr'] / n:.1f} + {tot['mn'] / n:.1f}) | {tot['u'] / n:.1f} "
           f"| {rest / n:.1f} | {tot['w'] / n:.1f} | {tot['w'] / 1000:.0f} |")
     w = max(1e-9, tot["w"])
     print(f"shares: forward {100 * tot['f'] / w:.1f} %, loss + backward {100 * tot['b'] / w:.1f} %, "

@@ -303,6 +303,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   struct Window {
     int n = 0;
     double forward = 0, backward = 0, update = 0;
+    double mv_render = 0, mv_ncc = 0, mv_geometric = 0;  // of backward: L_mv's parts
     Stopwatch timer;
   } window;
   while (trainer.iteration() < o.train.iterations) {
@@ -315,6 +316,9 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
     window.forward += st.forward_ms;
     window.backward += st.backward_ms;
     window.update += st.step_ms;
+    window.mv_render += st.mv_render_ms;
+    window.mv_ncc += st.mv_photometric_ms;
+    window.mv_geometric += st.mv_geometric_ms;
     recent_psnr.push_back(st.psnr);
     if (recent_psnr.size() > 100) recent_psnr.pop_front();
     const int it = st.iteration;
@@ -346,6 +350,9 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                                {"window_forward_ms", window.forward / k},
                                {"window_backward_ms", window.backward / k},
                                {"window_update_ms", window.update / k},
+                               {"window_mv_render_ms", window.mv_render / k},
+                               {"window_mv_ncc_ms", window.mv_ncc / k},
+                               {"window_mv_geometric_ms", window.mv_geometric / k},
                                {"window_iteration_ms", 1000 * window.timer.seconds() / k}});
       if (written) window = Window();
     }
