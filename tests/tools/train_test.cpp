@@ -104,6 +104,20 @@ GaussianSet train_for(Setup s, const train::TrainOptions& o, double* first_psnr 
   return t.model();
 }
 
+/// A trainer of make_setup() stepped `steps` times and checkpointed to `file`, and a fresh one
+/// that loaded the checkpoint.
+std::pair<train::Trainer, train::Trainer> checkpoint_and_reload(const train::TrainOptions& o,
+                                                                int steps, const fs::path& file) {
+  auto s1 = make_setup();
+  auto t1 = train::Trainer::create(std::move(s1.views), std::move(s1.init), s1.extent, o).value();
+  for (int i = 0; i < steps; ++i) REQUIRE(t1.step());
+  REQUIRE(t1.save_checkpoint(file));
+  auto s2 = make_setup();
+  auto t2 = train::Trainer::create(std::move(s2.views), std::move(s2.init), s2.extent, o).value();
+  REQUIRE(t2.load_checkpoint(file));
+  return {std::move(t1), std::move(t2)};
+}
+
 /// A converged-looking surface (3000 opaque flat Gaussians on the GT mesh, large enough to
 /// dominate 64×48 pixels) plus, last, a small opaque Gaussian 0.25 units in front of view 0: a
 /// floater that fewer views see than see most of the surface.
@@ -146,13 +160,7 @@ TEST_CASE("train/trainer: deterministic for a seed and bit-identical after a che
   const auto b = train_for(make_setup(), o);
   CHECK(a == b);
   test::ScratchDir dir("ckpt");
-  auto s = make_setup();
-  auto t1 = train::Trainer::create(std::move(s.views), std::move(s.init), s.extent, o).value();
-  for (int i = 0; i < 50; ++i) REQUIRE(t1.step());
-  REQUIRE(t1.save_checkpoint(dir / "c.bin"));
-  auto s2 = make_setup();
-  auto t2 = train::Trainer::create(std::move(s2.views), std::move(s2.init), s2.extent, o).value();
-  REQUIRE(t2.load_checkpoint(dir / "c.bin"));
+  auto [t1, t2] = checkpoint_and_reload(o, 50, dir / "c.bin");
   CHECK(t2.iteration() == 50);
   CHECK(t2.state() == t1.state());
   while (t2.iteration() < o.iterations) REQUIRE(t2.step());
@@ -218,13 +226,7 @@ TEST_CASE(
   const auto a = train_for(make_setup(), o);
   // Resumed after the multi-view terms began (iteration 40): the cache travels in the checkpoint.
   test::ScratchDir dir("ckpt_depth_cache");
-  auto s1 = make_setup();
-  auto t1 = train::Trainer::create(std::move(s1.views), std::move(s1.init), s1.extent, o).value();
-  for (int i = 0; i < 60; ++i) REQUIRE(t1.step());
-  REQUIRE(t1.save_checkpoint(dir / "c.bin"));
-  auto s2 = make_setup();
-  auto t2 = train::Trainer::create(std::move(s2.views), std::move(s2.init), s2.extent, o).value();
-  REQUIRE(t2.load_checkpoint(dir / "c.bin"));
+  auto t2 = checkpoint_and_reload(o, 60, dir / "c.bin").second;
   while (t2.iteration() < o.iterations) REQUIRE(t2.step());
   CHECK(t2.model() == a);
   // Without the cache the neighbours are rendered afresh: a different run.
