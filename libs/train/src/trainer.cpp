@@ -541,7 +541,7 @@ constexpr char kMagic[8] = {'M', 'V', 'G', 'S', 'R', 'C', 'K', '3'};
 constexpr char kMagicV2[8] = {'M', 'V', 'G', 'S', 'R', 'C', 'K', '2'};
 
 template <typename T>
-void put_vec(std::vector<std::uint8_t>& out, const std::vector<T>& v) {
+void put_vec(std::vector<std::uint8_t>& out, std::span<const T> v) {
   const std::uint64_t n = v.size();
   const auto* p = reinterpret_cast<const std::uint8_t*>(&n);
   out.insert(out.end(), p, p + 8);
@@ -595,15 +595,16 @@ Result<void> Trainer::save_checkpoint(const std::filesystem::path& path) const {
   const auto* h = reinterpret_cast<const std::uint8_t*>(header);
   out.insert(out.end(), h, h + sizeof header);
   auto& s = const_cast<TrainState&>(state_);  // for_each_array only reads here
-  for_each_array(s, [&](auto& v) { put_vec(out, v); });
-  put_vec(out, exposure_), put_vec(out, exposure_adam_.m), put_vec(out, exposure_adam_.v),
-      put_vec(out, exposure_adam_.steps);
+  const auto put = [&](const auto& v) {
+    put_vec(out, std::span<const typename std::decay_t<decltype(v)>::value_type>(v));
+  };
+  for_each_array(s, put);
+  put(exposure_), put(exposure_adam_.m), put(exposure_adam_.v), put(exposure_adam_.steps);
   // The depth cache: (width, height) per view, then each view's depth values.
   std::vector<std::int32_t> dims;
   for (const ImageF& d : depth_cache_) dims.push_back(d.width()), dims.push_back(d.height());
-  put_vec(out, dims);
-  for (const ImageF& d : depth_cache_)
-    put_vec(out, std::vector<float>(d.data().begin(), d.data().end()));
+  put(dims);
+  for (const ImageF& d : depth_cache_) put_vec(out, std::span<const float>(d.data()));
   return write_file_atomic(path, out);
 }
 
