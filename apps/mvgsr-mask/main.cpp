@@ -142,6 +142,11 @@ int main(int argc, char** argv) {
                  "GrabCut box: the component's box grown by this x its larger side (outside: "
                  "background)")
       ->default_val(o.grabcut.box_margin);
+  app.add_option("--grabcut.max-pixels", o.grabcut.max_pixels,
+                 "Cut a region larger than this many pixels at a reduced size (0: always at full "
+                 "resolution)")
+      ->check(CLI::NonNegativeNumber)
+      ->default_val(o.grabcut.max_pixels);
   app.add_option("--grabcut.point-radius", o.grabcut.point_radius,
                  "Radius of the sure-foreground/background disks at prompt points (pixels)")
       ->default_val(o.grabcut.point_radius);

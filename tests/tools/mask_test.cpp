@@ -339,6 +339,47 @@ TEST_CASE("tools/mask: GrabCut refinement snaps a blurry prior to the object's b
   CHECK(tools::make_segmenter("sam").error().code() == ErrorCode::kUnsupported);
 }
 
+TEST_CASE("tools/mask: GrabCut cuts a large region at a reduced size (max_pixels)") {
+  constexpr int kW = 256, kH = 192;
+  Rng rng(7);
+  ImageF img(kW, kH, 3);
+  paint_noisy(img, rng, nullptr, 0.25f, 0.5f, 0.55f, 0.1);
+  // The object: a disc of radius 40 joined to a 70×24 bar; Mask_mv saw its eroded inside.
+  ImageU8 gt(kW, kH, 1), prior(kW, kH, 1);
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x) {
+      const double r = std::hypot(x + 0.5 - 110, y + 0.5 - 96);
+      const bool bar = x >= 110 && x < 180 && y >= 84 && y < 108;
+      if (r < 40 || bar) gt.at(x, y) = 255;
+      if (r < 30 || (x >= 110 && x < 170 && y >= 89 && y < 103)) prior.at(x, y) = 255;
+    }
+  paint_noisy(img, rng, &gt, 0.9f, 0.6f, 0.15f, 0.08, -1.f);
+  const auto refine = [&](int max_pixels) {
+    tools::GrabCutOptions go;
+    go.max_pixels = max_pixels;
+    auto s = tools::make_grabcut_segmenter(go).value();
+    auto r = tools::refine_mask(img, prior, *s, {.seed = 1});
+    REQUIRE_MESSAGE(r, (r ? "" : r.error().what()));
+    CHECK(r->refined == 1);
+    return std::move(r->mask);
+  };
+  // The component's region is about 160 × 160 px: 12,000 cuts it at 1/2, 4,000 at 1/3.
+  const ImageU8 full = refine(0), half = refine(12000), third = refine(4000);
+  CHECK(refine(1000000) == full);  // within the limit: the full-resolution cut, unchanged
+  const double iou_full = tools::score_mask(full, gt).iou().value();
+  const double iou_half = tools::score_mask(half, gt).iou().value();
+  const double iou_third = tools::score_mask(third, gt).iou().value();
+  MESSAGE("IoU against the object: full " << iou_full << ", 1/2 " << iou_half << ", 1/3 "
+                                          << iou_third << "; 1/2 against full "
+                                          << tools::score_mask(half, full).iou().value());
+  CHECK(iou_full > 0.95);
+  CHECK(iou_half > 0.93);
+  CHECK(iou_third > 0.9);
+  CHECK(tools::score_mask(half, full).iou().value() > 0.93);
+  CHECK_FALSE(half == full);  // the reduced cut did run
+  CHECK_FALSE(tools::make_grabcut_segmenter({.max_pixels = -1}));
+}
+
 namespace {
 
 /// The sample scene at 64x48, robustified at rate 1.0, with a briefly trained coarse model (once

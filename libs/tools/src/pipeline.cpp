@@ -116,6 +116,15 @@ Json train_key(const TrainToolOptions& o) {
       {"threads", t.threads}};  // results are deterministic per thread count
 }
 
+/// The GrabCut options of the masks stage's key; the region limit joins only when set, so that
+/// keys of runs made before it existed still match.
+Json grabcut_key(const GrabCutOptions& g) {
+  Json key = Json::array(
+      {static_cast<double>(g.iterations), static_cast<double>(g.point_radius), g.box_margin});
+  if (g.max_pixels > 0) key.push_back(static_cast<double>(g.max_pixels));
+  return key;
+}
+
 class Driver {
  public:
   Driver(const PipelineOptions& o, const ToolContext& ctx)
@@ -191,9 +200,7 @@ class Driver {
                  {"growth",
                   {static_cast<double>(m.refine.min_component_px), m.refine.max_growth,
                    static_cast<double>(m.refine.max_roi_expansions)}},
-                 {"grabcut",
-                  {static_cast<double>(m.grabcut.iterations),
-                   static_cast<double>(m.grabcut.point_radius), m.grabcut.box_margin}},
+                 {"grabcut", grabcut_key(m.grabcut)},
                  {"empty",
                   {m.empty.enabled ? 1.0 : 0.0, m.empty.max_alpha, m.empty.min_residual,
                    static_cast<double>(m.empty.min_component_px)}},

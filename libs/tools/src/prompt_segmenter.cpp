@@ -16,6 +16,7 @@ Result<void> GrabCutOptions::validate() const {
     return fail(ErrorCode::kInvalidArgument, "grabcut point radius must be >= 0");
   if (!(box_margin >= 0) || !std::isfinite(box_margin))
     return fail(ErrorCode::kInvalidArgument, "grabcut box margin must be >= 0");
+  if (max_pixels < 0) return fail(ErrorCode::kInvalidArgument, "grabcut max pixels must be >= 0");
   return ok();
 }
 
@@ -29,6 +30,89 @@ PixelRect clamp_rect(const PixelRect& r, int w, int h) {
   const int x0 = std::clamp(r.x, 0, w), y0 = std::clamp(r.y, 0, h);
   const int x1 = std::clamp(r.x + r.width, 0, w), y1 = std::clamp(r.y + r.height, 0, h);
   return {x0, y0, x1 - x0, y1 - y0};
+}
+
+/// Whether both of GrabCut's mixtures get enough samples from `labels`.
+bool enough_samples(const cv::Mat& labels) {
+  int n_fg = 0, n_bg = 0;
+  for (int y = 0; y < labels.rows; ++y)
+    for (int x = 0; x < labels.cols; ++x) {
+      const auto l = labels.at<std::uint8_t>(y, x);
+      (l == cv::GC_FGD || l == cv::GC_PR_FGD ? n_fg : n_bg) += 1;
+    }
+  return n_fg >= kMinModelSamples && n_bg >= kMinModelSamples;
+}
+
+/// The smallest integer f with ⌈w / f⌉ · ⌈h / f⌉ ≤ max_pixels; 1 without a limit.
+int reduction_factor(int w, int h, int max_pixels) {
+  if (max_pixels <= 0) return 1;
+  int f = 1;
+  while (static_cast<std::int64_t>((w + f - 1) / f) * ((h + f - 1) / f) > max_pixels) ++f;
+  return f;
+}
+
+/// `bgr` and its GrabCut `labels` at 1/f, block by block (f × f, clipped at the far sides): the
+/// block's mean colour; GC_FGD when the block holds one, else GC_BGD when it holds one, else the
+/// majority of its probable labels (a tie: probably foreground).
+void reduce(const cv::Mat& bgr, const cv::Mat& labels, int f, cv::Mat& small_bgr,
+            cv::Mat& small_labels) {
+  const int sw = (bgr.cols + f - 1) / f, sh = (bgr.rows + f - 1) / f;
+  small_bgr.create(sh, sw, CV_8UC3);
+  small_labels.create(sh, sw, CV_8UC1);
+  for (int by = 0; by < sh; ++by)
+    for (int bx = 0; bx < sw; ++bx) {
+      int sum[3] = {0, 0, 0}, n = 0, fgd = 0, bgd = 0, pr_fgd = 0;
+      for (int y = by * f; y < std::min(bgr.rows, (by + 1) * f); ++y)
+        for (int x = bx * f; x < std::min(bgr.cols, (bx + 1) * f); ++x) {
+          const auto& c = bgr.at<cv::Vec3b>(y, x);
+          for (int k = 0; k < 3; ++k) sum[k] += c[k];
+          ++n;
+          const auto l = labels.at<std::uint8_t>(y, x);
+          fgd += l == cv::GC_FGD, bgd += l == cv::GC_BGD, pr_fgd += l == cv::GC_PR_FGD;
+        }
+      auto& c = small_bgr.at<cv::Vec3b>(by, bx);
+      for (int k = 0; k < 3; ++k) c[k] = static_cast<std::uint8_t>((sum[k] + n / 2) / n);
+      small_labels.at<std::uint8_t>(by, bx) =
+          static_cast<std::uint8_t>(fgd               ? cv::GC_FGD
+                                    : bgd             ? cv::GC_BGD
+                                    : 2 * pr_fgd >= n ? cv::GC_PR_FGD
+                                                      : cv::GC_PR_BGD);
+    }
+}
+
+/// The foreground of `small_labels` (a cut at 1/f) at w × h: the 0/1 foreground interpolated
+/// bilinearly between block centres, ≥ 0.5 kept (255).
+cv::Mat expand_foreground(const cv::Mat& small_labels, int f, int w, int h) {
+  const int sw = small_labels.cols, sh = small_labels.rows;
+  const auto on = [&](int x, int y) {
+    const auto l = small_labels.at<std::uint8_t>(y, x);
+    return l == cv::GC_FGD || l == cv::GC_PR_FGD ? 1.f : 0.f;
+  };
+  // Per full-resolution coordinate: the lower block and the upper block's weight.
+  const auto taps = [f](int n, int small_n) {
+    std::vector<std::pair<int, float>> t(static_cast<std::size_t>(n));
+    for (int i = 0; i < n; ++i) {
+      const float u = std::clamp((static_cast<float>(i) + 0.5f) / static_cast<float>(f) - 0.5f, 0.f,
+                                 static_cast<float>(small_n - 1));
+      const int i0 = std::min(static_cast<int>(u), small_n - 1);
+      t[static_cast<std::size_t>(i)] = {i0, u - static_cast<float>(i0)};
+    }
+    return t;
+  };
+  const auto tx = taps(w, sw), ty = taps(h, sh);
+  cv::Mat fg(h, w, CV_8UC1);
+  for (int y = 0; y < h; ++y) {
+    const auto [y0, b] = ty[static_cast<std::size_t>(y)];
+    const int y1 = std::min(y0 + 1, sh - 1);
+    for (int x = 0; x < w; ++x) {
+      const auto [x0, a] = tx[static_cast<std::size_t>(x)];
+      const int x1 = std::min(x0 + 1, sw - 1);
+      const float v = (1 - b) * ((1 - a) * on(x0, y0) + a * on(x1, y0)) +
+                      b * ((1 - a) * on(x0, y1) + a * on(x1, y1));
+      fg.at<std::uint8_t>(y, x) = v >= 0.5f ? 255 : 0;
+    }
+  }
+  return fg;
 }
 
 /// Mean Sobel magnitude on the mask boundary over the region's mean, mapped to [0, 1).
@@ -119,13 +203,17 @@ class GrabCutSegmenter final : public PromptSegmenter {
     for (const Vec2& p : prompt.positive)
       cv::circle(labels, local(p), o_.point_radius, cv::Scalar(cv::GC_FGD), cv::FILLED);
 
-    int n_fg = 0, n_bg = 0;
-    for (int y = 0; y < labels.rows; ++y)
-      for (int x = 0; x < labels.cols; ++x) {
-        const auto l = labels.at<std::uint8_t>(y, x);
-        (l == cv::GC_FGD || l == cv::GC_PR_FGD ? n_fg : n_bg) += 1;
-      }
-    if (n_fg < kMinModelSamples || n_bg < kMinModelSamples) return std::vector<Segmentation>{};
+    if (!enough_samples(labels)) return std::vector<Segmentation>{};
+    // A region above max_pixels is cut at 1/f (GrabCutOptions::max_pixels).
+    const int f = reduction_factor(roi.width, roi.height, o_.max_pixels);
+    cv::Mat cut_bgr, cut_labels;  // at full resolution: the same matrices (cut in place)
+    if (f > 1) {
+      reduce(bgr, labels, f, cut_bgr, cut_labels);
+      if (!enough_samples(cut_labels)) return std::vector<Segmentation>{};
+    } else {
+      cut_bgr = bgr;
+      cut_labels = labels;
+    }
 
     cv::Mat bg_model, fg_model;
     // GrabCut's k-means draws from OpenCV's per-thread default RNG; seed it from the prompt so the
@@ -136,12 +224,13 @@ class GrabCutSegmenter final : public PromptSegmenter {
                       static_cast<std::uint64_t>(std::llround(p.y() * 16)));
     cv::theRNG() = cv::RNG(seed);
     try {
-      cv::grabCut(bgr, labels, cv::Rect(), bg_model, fg_model, o_.iterations,
+      cv::grabCut(cut_bgr, cut_labels, cv::Rect(), bg_model, fg_model, o_.iterations,
                   cv::GC_INIT_WITH_MASK);
     } catch (const cv::Exception& e) {
       return fail(ErrorCode::kInternal, std::string("cv::grabCut: ") + e.what());
     }
-    cv::Mat fg = (labels == cv::GC_FGD) | (labels == cv::GC_PR_FGD);
+    cv::Mat fg = f > 1 ? expand_foreground(cut_labels, f, roi.width, roi.height)
+                       : cv::Mat((cut_labels == cv::GC_FGD) | (cut_labels == cv::GC_PR_FGD));
 
     // Keep the connected parts that hold a positive point.
     cv::Mat parts;
