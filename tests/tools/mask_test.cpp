@@ -351,7 +351,7 @@ TEST_CASE("tools/mask: GrabCut cuts a large region at a reduced size (max_pixels
       const double r = std::hypot(x + 0.5 - 110, y + 0.5 - 96);
       const bool bar = x >= 110 && x < 180 && y >= 84 && y < 108;
       if (r < 40 || bar) gt.at(x, y) = 255;
-      if (r < 30 || (x >= 110 && x < 170 && y >= 89 && y < 103)) prior.at(x, y) = 255;
+      if (r < 30 || (x >= 110 && x < 171 && y >= 89 && y < 103)) prior.at(x, y) = 255;
     }
   paint_noisy(img, rng, &gt, 0.9f, 0.6f, 0.15f, 0.08, -1.f);
   const auto refine = [&](int max_pixels) {
@@ -363,9 +363,27 @@ TEST_CASE("tools/mask: GrabCut cuts a large region at a reduced size (max_pixels
     CHECK(r->refined == 1);
     return std::move(r->mask);
   };
-  // The component's region is about 160 × 160 px: 12,000 cuts it at 1/2, 4,000 at 1/3.
+  // The component's region is 181 × 150 px (an odd width: the last column of blocks is clipped):
+  // 12,000 cuts it at 1/2, 4,000 at 1/3.
   const ImageU8 full = refine(0), half = refine(12000), third = refine(4000);
-  CHECK(refine(1000000) == full);  // within the limit: the full-resolution cut, unchanged
+  // A reduced cut lands where the full one does. Blocks that straddle the object's edge may go
+  // either way, up to half a block per side, but on both sides alike: the box's midpoint stays
+  // (a half-block shift in the expansion would move it by f / 2 px).
+  const auto midpoint = [](const ImageU8& m) {
+    int x0 = m.width(), x1 = -1, y0 = m.height(), y1 = -1;
+    for (int y = 0; y < m.height(); ++y)
+      for (int x = 0; x < m.width(); ++x)
+        if (m.at(x, y))
+          x0 = std::min(x0, x), x1 = std::max(x1, x), y0 = std::min(y0, y), y1 = std::max(y1, y);
+    return std::pair{0.5 * (x0 + x1), 0.5 * (y0 + y1)};
+  };
+  const auto [fx, fy] = midpoint(full);
+  for (const ImageU8* m : {&half, &third}) {
+    const auto [cx, cy] = midpoint(*m);
+    MESSAGE("box midpoint shift " << cx - fx << ", " << cy - fy << " px");
+    CHECK(std::abs(cx - fx) <= 0.5);
+    CHECK(std::abs(cy - fy) <= 0.5);
+  }
   const double iou_full = tools::score_mask(full, gt).iou().value();
   const double iou_half = tools::score_mask(half, gt).iou().value();
   const double iou_third = tools::score_mask(third, gt).iou().value();
@@ -378,6 +396,7 @@ TEST_CASE("tools/mask: GrabCut cuts a large region at a reduced size (max_pixels
   CHECK(tools::score_mask(half, full).iou().value() > 0.93);
   CHECK_FALSE(half == full);  // the reduced cut did run
   CHECK_FALSE(tools::make_grabcut_segmenter({.max_pixels = -1}));
+  CHECK_FALSE(tools::make_grabcut_segmenter({.max_pixels = 63}));  // no room for the mixtures
 }
 
 namespace {

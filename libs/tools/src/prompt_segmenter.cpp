@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <opencv2/imgproc.hpp>
+#include <string>
 
 #include "mvgsr/core/random.h"
 
@@ -10,13 +12,20 @@ namespace mvgsr::tools {
 
 PromptSegmenter::~PromptSegmenter() = default;
 
+namespace {
+/// The smallest region limit: a reduced cut still has room for both of GrabCut's mixtures.
+constexpr int kMinReducedPixels = 64;
+}  // namespace
+
 Result<void> GrabCutOptions::validate() const {
   if (iterations < 1) return fail(ErrorCode::kInvalidArgument, "grabcut iterations must be >= 1");
   if (point_radius < 0)
     return fail(ErrorCode::kInvalidArgument, "grabcut point radius must be >= 0");
   if (!(box_margin >= 0) || !std::isfinite(box_margin))
     return fail(ErrorCode::kInvalidArgument, "grabcut box margin must be >= 0");
-  if (max_pixels < 0) return fail(ErrorCode::kInvalidArgument, "grabcut max pixels must be >= 0");
+  if (max_pixels != 0 && max_pixels < kMinReducedPixels)
+    return fail(ErrorCode::kInvalidArgument, "grabcut max pixels must be 0 (no limit) or >= " +
+                                                 std::to_string(kMinReducedPixels));
   return ok();
 }
 
@@ -61,7 +70,7 @@ void reduce(const cv::Mat& bgr, const cv::Mat& labels, int f, cv::Mat& small_bgr
   small_labels.create(sh, sw, CV_8UC1);
   for (int by = 0; by < sh; ++by)
     for (int bx = 0; bx < sw; ++bx) {
-      int sum[3] = {0, 0, 0}, n = 0, fgd = 0, bgd = 0, pr_fgd = 0;
+      std::int64_t sum[3] = {0, 0, 0}, n = 0, fgd = 0, bgd = 0, pr_fgd = 0;
       for (int y = by * f; y < std::min(bgr.rows, (by + 1) * f); ++y)
         for (int x = bx * f; x < std::min(bgr.cols, (bx + 1) * f); ++x) {
           const auto& c = bgr.at<cv::Vec3b>(y, x);
@@ -207,10 +216,9 @@ class GrabCutSegmenter final : public PromptSegmenter {
     // A region above max_pixels is cut at 1/f (GrabCutOptions::max_pixels).
     const int f = reduction_factor(roi.width, roi.height, o_.max_pixels);
     cv::Mat cut_bgr, cut_labels;  // at full resolution: the same matrices (cut in place)
-    if (f > 1) {
-      reduce(bgr, labels, f, cut_bgr, cut_labels);
-      if (!enough_samples(cut_labels)) return std::vector<Segmentation>{};
-    } else {
+    if (f > 1) reduce(bgr, labels, f, cut_bgr, cut_labels);
+    const bool reduced = f > 1 && enough_samples(cut_labels);  // else: at full resolution
+    if (!reduced) {
       cut_bgr = bgr;
       cut_labels = labels;
     }
@@ -229,8 +237,15 @@ class GrabCutSegmenter final : public PromptSegmenter {
     } catch (const cv::Exception& e) {
       return fail(ErrorCode::kInternal, std::string("cv::grabCut: ") + e.what());
     }
-    cv::Mat fg = f > 1 ? expand_foreground(cut_labels, f, roi.width, roi.height)
-                       : cv::Mat((cut_labels == cv::GC_FGD) | (cut_labels == cv::GC_PR_FGD));
+    cv::Mat fg;
+    if (reduced) {
+      fg = expand_foreground(cut_labels, f, roi.width, roi.height);
+      // The sure labels hold at full resolution too (`labels` is still the full-size map).
+      fg.setTo(255, labels == cv::GC_FGD);
+      fg.setTo(0, labels == cv::GC_BGD);
+    } else {
+      fg = (cut_labels == cv::GC_FGD) | (cut_labels == cv::GC_PR_FGD);
+    }
 
     // Keep the connected parts that hold a positive point.
     cv::Mat parts;

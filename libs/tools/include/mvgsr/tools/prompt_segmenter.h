@@ -76,14 +76,15 @@ struct GrabCutOptions {
   /// × the box's larger side (at least 3 px), ≥ 0. Mask_mv seeds are often a small part of their
   /// distractor; on the synthetic sample at r = 1.0, Mask_sam IoU 0.758 with 0.25, 0.809 with 1.
   double box_margin = 1.0;
-  /// Largest region (pixels) cut at full resolution, ≥ 0 (0: no limit). A larger region is cut
-  /// at 1/f of its size (f the smallest integer that brings it within the limit: f × f pixel
+  /// Largest region (pixels) cut at full resolution: 0 (no limit) or ≥ 64. A larger region is
+  /// cut at 1/f of its size (f the smallest integer that brings it within the limit: f × f pixel
   /// blocks averaged; a block holding a prompt point's disk keeps its sure label) and the result
-  /// is interpolated back bilinearly. GrabCut's max-flow grows with the region's pixels, so the
-  /// cost of a distractor no longer grows with the image's resolution. Measured on DTU scan24,
-  /// r = 1.0 (Mask_sam pooled IoU, GrabCut seconds on 2 threads): 400×300 no limit 0.965 in 215 s,
-  /// 40,000 0.967 in 139 s, 10,000 0.962 in 75 s; 800×600 no limit 0.951 in 1,620 s, 40,000
-  /// 0.957 in 735 s, 10,000 0.953 in 334 s.
+  /// is interpolated back bilinearly, the sure labels restored at full resolution; a reduced
+  /// region without enough samples for GrabCut's mixtures is cut at full resolution. GrabCut's
+  /// max-flow grows with the region's pixels, so the cost of a distractor no longer grows with the
+  /// image's resolution. Measured on DTU scan24, r = 1.0 (Mask_sam pooled IoU, GrabCut seconds on 2
+  /// threads): 400×300 no limit 0.965 in 215 s, 40,000 0.967 in 139 s, 10,000 0.962 in 75 s;
+  /// 800×600 no limit 0.951 in 1,620 s, 40,000 0.957 in 735 s, 10,000 0.953 in 334 s.
   int max_pixels = 10000;
   [[nodiscard]] Result<void> validate() const;
 };
