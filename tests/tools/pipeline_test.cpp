@@ -106,3 +106,26 @@ TEST_CASE("tools/pipeline: the timing table's total is the run's, not the invoca
   s.seconds = 350.2;  // everything ran now
   CHECK(tools::format_timings(s).find("this invocation") == std::string::npos);
 }
+
+TEST_CASE("tools/pipeline: scale_schedule keeps short runs' fractions and ends densifying at 3,500") {
+  const auto scaled = [](int iterations) {
+    train::TrainOptions t;
+    tools::scale_schedule(t, iterations);
+    return t;
+  };
+  const train::TrainOptions d;
+  CHECK(d.densify_until == 3500);
+  const auto full = scaled(30000);
+  CHECK(full.densify_until == 3500);
+  CHECK(full.normal_from_iteration == d.normal_from_iteration);
+  CHECK(full.opacity_reset_every == d.opacity_reset_every);
+  const auto seven = scaled(7000);  // PGSR's 7k schedule: half the run
+  CHECK(seven.densify_until == 3500);
+  CHECK(seven.normal_from_iteration == 1633);
+  CHECK(seven.opacity_reset_every == 700);
+  const auto demo = scaled(3000);
+  CHECK(demo.densify_until == 1500);
+  CHECK(demo.mv_from_iteration == 700);
+  CHECK(scaled(1).densify_until == 1);
+  CHECK(scaled(60000).densify_until == 3500);
+}

@@ -62,7 +62,8 @@ void scale_schedule(train::TrainOptions& t, int iterations) {
   t.iterations = iterations;
   t.normal_from_iteration = at(d.normal_from_iteration);
   t.mv_from_iteration = at(d.mv_from_iteration);
-  t.densify_until = at(d.densify_until);
+  // Half the run (PGSR's 15,000 of 30,000) for short runs, at most the default 3,500.
+  t.densify_until = std::min(d.densify_until, std::max(1, iterations / 2));
   t.opacity_reset_every = at(d.opacity_reset_every);
   t.mv_prune_from = at(d.mv_prune_from);
   t.mv_prune_every = at(d.mv_prune_every);

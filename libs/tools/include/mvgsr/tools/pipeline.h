@@ -47,8 +47,9 @@ struct PipelineOptions {
 };
 
 /// Moves the schedule points of a 30,000-iteration run (normal and multi-view terms from 7,000,
-/// densification until 15,000, MV-Prune from/every, opacity resets every 3,000) to the same
-/// fractions of `iterations` (short runs: demos, tests).
+/// MV-Prune from/every, opacity resets every 3,000) to the same fractions of `iterations` (short
+/// runs: demos, tests); densification ends at half the run or at the default 3,500, whichever
+/// comes first (PGSR's half of the run for every run up to 7,000 iterations).
 void scale_schedule(train::TrainOptions& t, int iterations);
 
 struct StageTiming {

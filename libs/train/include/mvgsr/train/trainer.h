@@ -113,7 +113,12 @@ struct TrainOptions {
   double observe_transmittance = 0.5;
   // Densification (iterations inclusive ranges as 3DGS).
   int densify_from = 500;
-  int densify_until = 15000;
+  /// 3,500, not PGSR's 15,000 (the 7k schedule's figure; REFERENCE.md): on DTU scan24 at 400×300,
+  /// 30k iterations, densifying through 15,000 with its opacity resets every 3,000 keeps growing
+  /// Gaussians that fit the training views but not the held-out ones. Stopping at 3,500 gave
+  /// +1.5 dB held out on the clean photos and +1.9 dB with the MVGSR masks (README: DTU scan24,
+  /// Pipeline).
+  int densify_until = 3500;
   int densify_every = 100;
   int opacity_reset_every = 3000;
   DensifyOptions densify;
