@@ -10,7 +10,9 @@ the image and the training view's own rendered depth agrees within 1 % (not occl
 reported over the pixels seen by >= 2 training views, by 1, by none, and over the pixels without
 a rendered surface (alpha < 0.5, or no valid planar depth), with each group's share. A diagnosis
 tool for held-out-view PSNR: it says whether the error sits where the training photos gave
-evidence or where they gave none.
+evidence or where they gave none. The last line gives the mean PSNR over the test views and
+what it would be if every pixel seen by >= 2 training views were rendered exactly (the rest
+unchanged): how far better fitting alone could lift the score.
 --figure writes one row per test view: the photo, the render, the error (mean absolute channel
 difference, x4) and the count of training views that see each pixel (black: no surface, red: 0,
 orange: 1, green: 2-4, blue: 5 or more).
@@ -57,6 +59,7 @@ def main():
     groups = {"seen by >= 2": [], "seen by 1": [], "seen by none": [], "no surface": []}
     print("view  " + "  ".join(f"{g} (share, PSNR)" for g in groups))
     rows = []
+    per_view = []  # (PSNR, PSNR with the pixels seen by >= 2 training views exact)
     for v in test:
         rgb, alpha, depth = load_view(a.render_dir, v["name"])
         gt = cv2.imread(os.path.join(ref, "scene", "images", v["name"] + ".png"), cv2.IMREAD_COLOR)
@@ -90,6 +93,8 @@ def main():
             groups[g].append((m.sum(), np.sum((rgb[m] - gt[m]) ** 2)))
             cells.append(f"{100 * share:5.1f} % {p:6.2f}")
         print(v["name"] + "  " + "   ".join(cells) + f"   all {psnr(rgb, gt):.2f}")
+        rest = np.sum((rgb - gt) ** 2) - groups["seen by >= 2"][-1][1]
+        per_view.append((psnr(rgb, gt), 10 * np.log10(rgb.size / rest) if rest > 0 else float("inf")))
         if a.figure:
             err = np.clip(4 * np.abs(rgb - gt).mean(-1), 0, 1)
             cov = np.zeros((H, W, 3))
@@ -110,6 +115,13 @@ def main():
         # the share of the squared error: where the PSNR is lost
         all_se = sum(r[1] for rr in groups.values() for r in rr)
         print(f"  {g:22s} {100 * n / total:5.1f} % of pixels, PSNR {p:6.2f} dB, {100 * se / all_se:5.1f} % of the squared error")
+    # What the held-out score could reach from better fitting alone: every pixel that two or more
+    # training views see rendered exactly, the rest as it is (a bound for this model's geometry,
+    # which decides what counts as seen).
+    m = np.mean([p for p, _ in per_view])
+    b = np.mean([q for _, q in per_view])
+    print(f"mean over the test views: PSNR {m:.2f} dB; with the pixels seen by >= 2 training views "
+          f"exact {b:.2f} dB")
 
 
 if __name__ == "__main__":
