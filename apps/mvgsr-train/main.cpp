@@ -69,7 +69,9 @@ int main(int argc, char** argv) {
       ->default_val(t.mv.max_reprojection_error_px);
   app.add_option("--densify.from", t.densify_from, "First densification iteration")
       ->default_val(t.densify_from);
-  app.add_option("--densify.until", t.densify_until, "Last densification iteration")
+  app.add_option("--densify.until", t.densify_until,
+                 "Last densification iteration (PGSR: 15000; 3500 held out +1.5 dB clean, +1.9 dB "
+                 "masked on DTU scan24 at 30k, README)")
       ->default_val(t.densify_until);
   app.add_option("--densify.every", t.densify_every, "Densification interval")
       ->default_val(t.densify_every);

@@ -107,7 +107,8 @@ TEST_CASE("tools/pipeline: the timing table's total is the run's, not the invoca
   CHECK(tools::format_timings(s).find("this invocation") == std::string::npos);
 }
 
-TEST_CASE("tools/pipeline: scale_schedule keeps short runs' fractions and ends densifying at 3,500") {
+TEST_CASE(
+    "tools/pipeline: scale_schedule keeps short runs' fractions and ends densifying at 3,500") {
   const auto scaled = [](int iterations) {
     train::TrainOptions t;
     tools::scale_schedule(t, iterations);
