@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdio>
 #include <numeric>
+#include <utility>
 
 #include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/splat/surface_gaussians.h"
@@ -17,6 +18,12 @@
 namespace mvgsr::tools {
 
 namespace {
+
+/// The median of timed repeats (the upper one of an even count).
+double median(std::vector<double> v) {
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
 
 /// One row: `iterations` timed steps after `warmup` untimed ones, Gaussian count fixed.
 Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const GaussianSet& init,
@@ -51,10 +58,6 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
     mv_photo.push_back(st.mv_photometric_ms);
     mv_geo.push_back(st.mv_geometric_ms);
   }
-  const auto median = [](std::vector<double> v) {
-    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-    return v[v.size() / 2];
-  };
   TrainBenchRow r;
   r.width = w, r.height = h, r.threads = threads, r.order = order, r.terms = terms;
   r.gaussians = trainer.state().size();
@@ -161,10 +164,6 @@ Result<std::vector<DensifyBenchRow>> run_densify_bench(const DensifyBenchOptions
   if (o.repeats < 1)
     return fail(ErrorCode::kInvalidArgument, "densify bench: --repeats must be >= 1");
   using Clock = std::chrono::steady_clock;
-  const auto median = [](std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    return v[v.size() / 2];
-  };
   train::DensifyOptions dopt;
   dopt.percent_dense = 0.01f;  // random_train_state's scales: clones and splits both occur
   std::vector<DensifyBenchRow> rows;
@@ -241,8 +240,7 @@ Result<std::vector<AdamBenchRow>> run_adam_bench(const AdamBenchOptions& o) {
         if (r > 0)
           ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
       }
-      std::sort(ms.begin(), ms.end());
-      (mixed ? row.mixed_ms : row.equal_ms) = ms[ms.size() / 2];
+      (mixed ? row.mixed_ms : row.equal_ms) = median(std::move(ms));
     }
     rows.push_back(row);
   }

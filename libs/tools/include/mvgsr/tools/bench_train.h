@@ -80,7 +80,9 @@ struct DensifyBenchRow {
 struct AdamBenchOptions {
   std::size_t gaussians = 493290;
   std::vector<int> strides = {48, 4, 3, 1};  ///< SH (degree 3), rotation, position/scale, opacity
-  int creation_steps = 146;                  ///< densification every 100 from 500 to 15,000
+  /// Densification every 100 iterations from 500 to 3,500 (the default `--densify.until`; PGSR's
+  /// 15,000 gives 146).
+  int creation_steps = 31;
   int threads = 2;
   int repeats = 15;  ///< timed steps per row (median)
 };
