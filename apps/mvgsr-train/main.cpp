@@ -23,6 +23,9 @@ int main(int argc, char** argv) {
                "SSIM target: the render's own values at masked pixels, so the windows next to a "
                "mask read no masked content")
       ->default_str(t.ssim_fill_masked ? "true" : "false");
+  app.add_flag("--densify.masked-centres,!--no-densify.masked-centres", t.densify_masked_centres,
+               "Densification statistics: skip a view where the Gaussian's centre is masked")
+      ->default_str(t.densify_masked_centres ? "true" : "false");
   app.add_option("--masks.dilate", o.mask_dilate_px,
                  "Grow every mask by this many pixels before training (0: as given)")
       ->default_val(o.mask_dilate_px);

@@ -429,6 +429,42 @@ TEST_CASE("train/trainer: with ssim_fill_masked, masked pixels next to counted o
   CHECK_FALSE(train_for(base, o) == train_for(changed, o));
 }
 
+TEST_CASE("train/trainer: densify_masked_centres skips the views where a centre is masked") {
+  // One step on the masked sample, with and without the option: the same view and the same
+  // forward pass, so the densification statistics differ exactly at the visible Gaussians whose
+  // centre projects into the masked box.
+  auto o = quick_options(10);
+  o.densify_from = o.iterations + 1;
+  const auto one_step = [&](bool skip) {
+    o.densify_masked_centres = skip;
+    auto s = masked_setup();
+    const auto cams = s.views;
+    auto t = train::Trainer::create(std::move(s.views), std::move(s.init), s.extent, o).value();
+    const GaussianSet before = t.state().params;  // after the spatial sort
+    const auto st = t.step().value();
+    return std::tuple{before, t.state().denom, cams[st.view].camera};
+  };
+  const auto [model, off, cam] = one_step(false);
+  const auto [model_on, on, cam_on] = one_step(true);
+  REQUIRE(model == model_on);
+  REQUIRE(off.size() == on.size());
+  std::size_t skipped = 0, counted = 0;
+  for (std::size_t i = 0; i < off.size(); ++i) {
+    const Vec3 q = cam.project(Vec3(model.means[3 * i], model.means[3 * i + 1],
+                                    model.means[3 * i + 2]));
+    const bool in_box = q.z() > 0 && q.x() >= 10 && q.x() < 50 && q.y() >= 8 && q.y() < 40;
+    if (off[i] == 0) {
+      CHECK(on[i] == 0);
+      continue;
+    }
+    CHECK(on[i] == (in_box ? 0u : 1u));
+    skipped += in_box;
+    counted += !in_box;
+  }
+  CHECK(skipped > 10);
+  CHECK(counted > 10);
+}
+
 TEST_CASE("train/trainer: the multi-view terms run on the view's neighbours and reach the model") {
   auto setup = make_setup();
   std::size_t with_neighbours = 0;

@@ -88,6 +88,7 @@ Json train_key(const TrainToolOptions& o) {
       {"masks", static_cast<int>(o.masks)},
       {"mask_dilate_px", o.mask_dilate_px},
       {"ssim_fill_masked", t.ssim_fill_masked},
+      {"densify_masked_centres", t.densify_masked_centres},
       {"lr",
        {t.lr_position_init, t.lr_position_final, t.lr_sh_dc, t.lr_sh_rest, t.lr_opacity,
         t.lr_scaling, t.lr_rotation, t.lr_exposure}},

@@ -415,6 +415,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                {"seed", t.seed},
                {"lambda_dssim", t.lambda_dssim},
                {"ssim_fill_masked", t.ssim_fill_masked},
+               {"densify_masked_centres", t.densify_masked_centres},
                {"flatten_weight", t.flatten_weight},
                {"normal_weight", t.normal_weight},
                {"normal_from", t.normal_from_iteration},

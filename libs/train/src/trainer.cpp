@@ -314,6 +314,22 @@ Result<IterationStats> Trainer::step() {
   const float half_w = 0.5f * static_cast<float>(fwd_.rgb.width()),
               half_h = 0.5f * static_cast<float>(fwd_.rgb.height());
   std::vector<double> flat_in(chunks, 0.0);
+  // TrainOptions::densify_masked_centres: is Gaussian i's projected centre on a masked pixel?
+  const bool mask_centres = ignore != nullptr && o.densify_masked_centres;
+  const Eigen::Matrix3f cam_r = view.camera.cam_from_world.R.cast<float>();
+  const Eigen::Vector3f cam_t = view.camera.cam_from_world.t.cast<float>();
+  const auto& K = view.camera.intrinsics;
+  const auto centre_masked = [&](std::size_t i) {
+    const Eigen::Vector3f p = cam_r * Eigen::Vector3f(g.means[3 * i], g.means[3 * i + 1],
+                                                      g.means[3 * i + 2]) + cam_t;
+    if (!(p.z() > 0.f)) return false;
+    const auto u = std::floor(static_cast<float>(K.fx) * p.x() / p.z() + static_cast<float>(K.cx));
+    const auto v = std::floor(static_cast<float>(K.fy) * p.y() / p.z() + static_cast<float>(K.cy));
+    if (u < 0.f || v < 0.f || u >= static_cast<float>(ignore->width()) ||
+        v >= static_cast<float>(ignore->height()))
+      return false;
+    return ignore->at(static_cast<int>(u), static_cast<int>(v)) != 0;
+  };
   for_chunks([&](std::size_t c, std::size_t begin, std::size_t end) {
     const auto norm2 = [](float a, float b) { return std::sqrt(a * a + b * b); };
     double flat = 0;
@@ -327,12 +343,13 @@ Result<IterationStats> Trainer::step() {
         flat += sc;
         grads_.log_scales[a] += k_flat * sc;
       }
+      state_.max_radius[i] = std::max(state_.max_radius[i], fwd_.radius[i]);
+      if (mask_centres && centre_masked(i)) continue;
       state_.grad_accum[i] +=
           norm2(grads_.mean2d[2 * i] * half_w, grads_.mean2d[2 * i + 1] * half_h);
       state_.abs_grad_accum[i] +=
           norm2(grads_.mean2d_abs[2 * i] * half_w, grads_.mean2d_abs[2 * i + 1] * half_h);
       state_.denom[i] += 1;
-      state_.max_radius[i] = std::max(state_.max_radius[i], fwd_.radius[i]);
     }
     flat_in[c] = flat;
   });

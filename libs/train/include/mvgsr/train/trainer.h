@@ -78,6 +78,15 @@ struct TrainOptions {
   /// scan24 r = 1.0, 7k iterations, MVGSR masks: 22.72 dB test PSNR without, 23.89 dB with (seed
   /// 0; seed 1 without: 23.25); the sample at r = 1.0 with GT masks: 29.40 → 29.49 dB.
   bool ssim_fill_masked = true;
+  /// With a mask, a view adds to a Gaussian's densification statistics (gradient sums and the
+  /// view count they are averaged over) only when the Gaussian's projected centre lies on a
+  /// counted pixel. Otherwise every view where the Gaussian sits under a mask adds a zero
+  /// gradient to the sum and one to the count, and what masks often cover densifies less than
+  /// the same surface in clean training. No effect without masks. Off by default: on DTU scan24
+  /// r = 1.0 with GT masks (30k protocol) it densified to 357k Gaussians instead of 254k and
+  /// held out 24.61 dB at 7k against 24.94 (23.11 vs 23.55 at 4k): more Gaussians fit the
+  /// training views, not the held-out ones (README, DTU scan24).
+  bool densify_masked_centres = false;
   double flatten_weight = 100.0;  ///< PGSR's smallest-scale loss weight
   double normal_weight = 0.015;   ///< single-view normal consistency weight
   int normal_from_iteration = 7000;
