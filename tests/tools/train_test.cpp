@@ -450,8 +450,8 @@ TEST_CASE("train/trainer: densify_masked_centres skips the views where a centre 
   REQUIRE(off.size() == on.size());
   std::size_t skipped = 0, counted = 0;
   for (std::size_t i = 0; i < off.size(); ++i) {
-    const Vec3 q = cam.project(Vec3(model.means[3 * i], model.means[3 * i + 1],
-                                    model.means[3 * i + 2]));
+    const Vec3 q =
+        cam.project(Vec3(model.means[3 * i], model.means[3 * i + 1], model.means[3 * i + 2]));
     const bool in_box = q.z() > 0 && q.x() >= 10 && q.x() < 50 && q.y() >= 8 && q.y() < 40;
     if (off[i] == 0) {
       CHECK(on[i] == 0);

@@ -320,8 +320,8 @@ Result<IterationStats> Trainer::step() {
   const Eigen::Vector3f cam_t = view.camera.cam_from_world.t.cast<float>();
   const auto& K = view.camera.intrinsics;
   const auto centre_masked = [&](std::size_t i) {
-    const Eigen::Vector3f p = cam_r * Eigen::Vector3f(g.means[3 * i], g.means[3 * i + 1],
-                                                      g.means[3 * i + 2]) + cam_t;
+    const Eigen::Vector3f p =
+        cam_r * Eigen::Vector3f(g.means[3 * i], g.means[3 * i + 1], g.means[3 * i + 2]) + cam_t;
     if (!(p.z() > 0.f)) return false;
     const auto u = std::floor(static_cast<float>(K.fx) * p.x() / p.z() + static_cast<float>(K.cx));
     const auto v = std::floor(static_cast<float>(K.fy) * p.y() / p.z() + static_cast<float>(K.cy));
