@@ -316,19 +316,12 @@ Result<IterationStats> Trainer::step() {
   std::vector<double> flat_in(chunks, 0.0);
   // TrainOptions::densify_masked_centres: is Gaussian i's projected centre on a masked pixel?
   const bool mask_centres = ignore != nullptr && o.densify_masked_centres;
-  const Eigen::Matrix3f cam_r = view.camera.cam_from_world.R.cast<float>();
-  const Eigen::Vector3f cam_t = view.camera.cam_from_world.t.cast<float>();
-  const auto& K = view.camera.intrinsics;
   const auto centre_masked = [&](std::size_t i) {
-    const Eigen::Vector3f p =
-        cam_r * Eigen::Vector3f(g.means[3 * i], g.means[3 * i + 1], g.means[3 * i + 2]) + cam_t;
-    if (!(p.z() > 0.f)) return false;
-    const auto u = std::floor(static_cast<float>(K.fx) * p.x() / p.z() + static_cast<float>(K.cx));
-    const auto v = std::floor(static_cast<float>(K.fy) * p.y() / p.z() + static_cast<float>(K.cy));
-    if (u < 0.f || v < 0.f || u >= static_cast<float>(ignore->width()) ||
-        v >= static_cast<float>(ignore->height()))
-      return false;
-    return ignore->at(static_cast<int>(u), static_cast<int>(v)) != 0;
+    const Vec3 q =
+        view.camera.project(Vec3(g.means[3 * i], g.means[3 * i + 1], g.means[3 * i + 2]));
+    const double u = std::floor(q.x()), v = std::floor(q.y());
+    return q.z() > 0 && u >= 0 && v >= 0 && u < ignore->width() && v < ignore->height() &&
+           ignore->at(static_cast<int>(u), static_cast<int>(v)) != 0;
   };
   for_chunks([&](std::size_t c, std::size_t begin, std::size_t end) {
     const auto norm2 = [](float a, float b) { return std::sqrt(a * a + b * b); };
