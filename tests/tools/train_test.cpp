@@ -442,11 +442,12 @@ TEST_CASE("train/trainer: densify_masked_centres skips the views where a centre 
     auto t = train::Trainer::create(std::move(s.views), std::move(s.init), s.extent, o).value();
     const GaussianSet before = t.state().params;  // after the spatial sort
     const auto st = t.step().value();
-    return std::tuple{before, t.state().denom, cams[st.view].camera};
+    return std::tuple{before, t.state().denom, st.view, cams[st.view].camera};
   };
-  const auto [model, off, cam] = one_step(false);
-  const auto [model_on, on, cam_on] = one_step(true);
+  const auto [model, off, view, cam] = one_step(false);
+  const auto [model_on, on, view_on, cam_on] = one_step(true);
   REQUIRE(model == model_on);
+  REQUIRE(view == view_on);  // the same view, so cam_on is cam
   REQUIRE(off.size() == on.size());
   std::size_t skipped = 0, counted = 0;
   for (std::size_t i = 0; i < off.size(); ++i) {
