@@ -64,9 +64,10 @@ int main(int argc, char** argv) {
       ->default_val(t.mv.patch_size);
   app.add_option("--mv.samples", t.mv.max_samples, "Reference pixels sampled per iteration")
       ->default_val(t.mv.max_samples);
-  app.add_flag("--mv.cached-depth", t.mv_cached_neighbour_depth,
+  app.add_flag("--mv.cached-depth,!--no-mv.cached-depth", t.mv_cached_neighbour_depth,
                "L_mv: the neighbour's depth from its own latest training render, not a new "
-               "render each iteration (only without --loss.mv-geometric)");
+               "render each iteration (default; only without --loss.mv-geometric; "
+               "--no-mv.cached-depth: render it, as PGSR)");
   app.add_option("--mv.max-reprojection-error", t.mv.max_reprojection_error_px,
                  "Occlusion threshold of the forward-backward check (pixels)")
       ->default_val(t.mv.max_reprojection_error_px);

@@ -61,9 +61,9 @@ int main(int argc, char** argv) {
   run->add_option("--mv.samples", o.train.train.mv.max_samples,
                   "Final training: L_mv reference pixels sampled per iteration")
       ->default_val(o.train.train.mv.max_samples);
-  run->add_flag("--mv.cached-depth", o.train.train.mv_cached_neighbour_depth,
+  run->add_flag("--mv.cached-depth,!--no-mv.cached-depth", o.train.train.mv_cached_neighbour_depth,
                 "Final training: L_mv's neighbour depth from its latest training render "
-                "(mvgsr-train --mv.cached-depth)");
+                "(default; --no-mv.cached-depth renders the neighbour each iteration, as PGSR)");
   run->add_option("--eval-every", o.train.eval_every,
                   "Final training: score the test views every N iterations (mvgsr-train "
                   "--eval-every; 0: off)")

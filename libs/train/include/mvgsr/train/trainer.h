@@ -98,11 +98,11 @@ struct TrainOptions {
   /// instead of rendering the neighbour again in every iteration (PGSR). Saves the neighbour's
   /// forward pass, about a fifth of an iteration after mv_from_iteration. Only without the
   /// geometric term (mv_geometric_weight = 0), which back-propagates through the neighbour's
-  /// render; a neighbour with no depth yet is rendered (and kept). Off by default: on DTU scan24
-  /// r = 1.0 (15k schedule, from a shared 7k checkpoint) it took 21 % less time after 7k at the
-  /// same held-out PSNR (19.76 vs 19.79 dB, within a perturbed run's spread), but ended 0.09 dB
-  /// lower on the training views against their clean photos (README, Performance).
-  bool mv_cached_neighbour_depth = false;
+  /// render; a neighbour with no depth yet is rendered (and kept). On by default since the
+  /// twenty-fourth session: on DTU scan24 r = 1.0 with GT masks (30k, `mvgsr run`'s final-training
+  /// options) the loop took 1,861 s instead of 2,244 (−17 %) and held out 25.28 dB against 25.42
+  /// (the run-to-run spread there is about 0.5 dB); at 15k 19.76 vs 19.79 dB (README, Performance).
+  bool mv_cached_neighbour_depth = true;
   MultiViewOptions mv;  ///< patch size, samples, thresholds (threads: taken from `threads`)
   MvPrune mv_prune = MvPrune::kReset;  // measured: scripts/bench_prune.sh (README)
   double mv_prune_opacity = 0.5;       ///< δ_opacity
