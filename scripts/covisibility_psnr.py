@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Test-view PSNR split by how many training views see each pixel.
 
-Usage: covisibility_psnr.py RUN RENDER_DIR [--reference CLEAN_RUN] [--figure OUT.png]
+Usage: covisibility_psnr.py RUN RENDER_DIR [--reference CLEAN_RUN] [--masks DIR] [--figure OUT.png]
 
 RENDER_DIR holds `mvgsr-render --views all` output (<name>_rgb.png, _alpha.png, _depth.tiff) of
 one model. For each test view, every pixel with alpha >= 0.5 is lifted to 3D with its rendered
@@ -13,6 +13,9 @@ tool for held-out-view PSNR: it says whether the error sits where the training p
 evidence or where they gave none. The last line gives the mean PSNR over the test views and
 what it would be if every pixel seen by >= 2 training views were rendered exactly (the rest
 unchanged): how far better fitting alone could lift the score.
+--masks DIR (the training masks, <name>.png per training view, nonzero = ignored: e.g.
+RUN/scene/masks/distractor_gt or RUN/masks/sam) counts a training view only where its mask
+leaves the pixel's projection supervised: the covisibility the masked training had.
 --figure writes one row per test view: the photo, the render, the error (mean absolute channel
 difference, x4) and the count of training views that see each pixel (black: no surface, red: 0,
 orange: 1, green: 2-4, blue: 5 or more).
@@ -49,13 +52,24 @@ def main():
     ap.add_argument("run")
     ap.add_argument("render_dir")
     ap.add_argument("--reference", help="run dir with the clean photos (default: RUN)")
+    ap.add_argument("--masks", help="training masks folder (<name>.png, nonzero = ignored): "
+                    "count a view only where its projection is unmasked")
     ap.add_argument("--figure", help="write the per-view picture here (PNG)")
     a = ap.parse_args()
     scene = json.load(open(os.path.join(a.run, "scene", "scene.json")))
     ref = a.reference or a.run
     train = [v for v in scene["views"] if v["split"] == "train"]
     test = [v for v in scene["views"] if v["split"] == "test"]
-    train_data = [(camera(v), load_view(a.render_dir, v["name"])[2]) for v in train]
+    def train_mask(v):
+        if not a.masks:
+            return None
+        path = os.path.join(a.masks, v["name"] + ".png")
+        m = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+        if m is None:
+            raise SystemExit(f"covisibility_psnr: cannot read the mask {path}")
+        return m > 0
+
+    train_data = [(camera(v), load_view(a.render_dir, v["name"])[2], train_mask(v)) for v in train]
     groups = {"seen by >= 2": [], "seen by 1": [], "seen by none": [], "no surface": []}
     print("view  " + "  ".join(f"{g} (share, PSNR)" for g in groups))
     rows = []
@@ -72,7 +86,7 @@ def main():
         pc = rays * depth[..., None]
         pw = (pc - t) @ R  # world = R^T (x - t)
         count = np.zeros((H, W), int)
-        for (Kn, Rn, tn), dn in train_data:
+        for (Kn, Rn, tn), dn, mn in train_data:
             x = pw @ Rn.T + tn
             z = x[..., 2]
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -83,6 +97,8 @@ def main():
             wi = np.clip(np.floor(w).astype(int, copy=False), 0, dn.shape[0] - 1)
             d_there = dn[wi, ui]
             ok &= (d_there > 0) & (np.abs(d_there - z) <= 0.01 * z)
+            if mn is not None:
+                ok &= ~mn[wi, ui]
             count += ok
         masks = {"seen by >= 2": surf & (count >= 2), "seen by 1": surf & (count == 1),
                  "seen by none": surf & (count == 0), "no surface": ~surf}
