@@ -241,6 +241,59 @@ TEST_CASE(
   CHECK(train_for(make_setup(), geo) == train_for(make_setup(), geo_fresh));
 }
 
+TEST_CASE(
+    "train/trainer: a neighbour that renders no geometry of its own is not taken from the depth "
+    "cache") {
+  // Only view 0 has a neighbour (view 1), view 1 none and the normal term is off: view 1 never
+  // renders with geometry in its own iterations, so a cached depth of it would be written once and
+  // then frozen. It must be rendered afresh: the cached and the uncached runs are the same.
+  auto asymmetric = [] {
+    auto s = make_setup();
+    REQUIRE(s.views.size() >= 2);
+    for (auto& v : s.views) v.neighbors.clear();
+    s.views[0].neighbors = {1};
+    return s;
+  };
+  auto o = quick_options(80);
+  o.mv_geometric_weight = 0;
+  o.normal_weight = 0;
+  o.mv_cached_neighbour_depth = true;
+  auto fresh = o;
+  fresh.mv_cached_neighbour_depth = false;
+  CHECK(train_for(asymmetric(), o) == train_for(asymmetric(), fresh));
+  // With the normal term on, view 1 refreshes its own depth and the cache is used: a different run.
+  o.normal_weight = fresh.normal_weight = 0.015;
+  CHECK_FALSE(train_for(asymmetric(), o) == train_for(asymmetric(), fresh));
+}
+
+TEST_CASE("train/trainer: a checkpoint whose cached depths do not fit the views is refused") {
+  auto o = quick_options(80);
+  o.mv_geometric_weight = 0;
+  o.mv_cached_neighbour_depth = true;
+  test::ScratchDir dir("ckpt_depth_size");
+  auto s1 = make_setup();
+  auto t1 = train::Trainer::create(std::move(s1.views), std::move(s1.init), s1.extent, o).value();
+  for (int i = 0; i < 60; ++i) REQUIRE(t1.step());
+  REQUIRE(t1.save_checkpoint(dir / "c.bin"));
+  // The same scene cropped by 2 pixels on the right and at the bottom.
+  auto s2 = make_setup();
+  for (auto& v : s2.views) {
+    const int w = v.image.width() - 2, h = v.image.height() - 2;
+    ImageF cropped(w, h, 3);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x)
+        for (int c = 0; c < 3; ++c) cropped.at(x, y, c) = v.image.at(x, y, c);
+    v.image = std::move(cropped);
+    v.camera.intrinsics.width = w;
+    v.camera.intrinsics.height = h;
+  }
+  auto t2 = train::Trainer::create(std::move(s2.views), std::move(s2.init), s2.extent, o).value();
+  const auto r = t2.load_checkpoint(dir / "c.bin");
+  REQUIRE_FALSE(r);
+  CHECK(r.error().what().find("c.bin") != std::string::npos);
+  CHECK(r.error().what().find("cached depth") != std::string::npos);
+}
+
 namespace {
 /// make_setup() with every view's pixels [10, 50) × [8, 40) ignored.
 auto masked_setup() {

@@ -197,7 +197,8 @@ Result<IterationStats> Trainer::step() {
   ro.threads = o.threads;
   ro.geometry = geometry;
   MVGSR_TRY_VOID(raster_->forward(state_.params, view.camera, ro, fwd_));
-  if (o.mv_cached_neighbour_depth && geometry) keep_depth(vi, fwd_.depth);
+  const bool keeps_depth = o.mv_cached_neighbour_depth && o.mv_geometric_weight == 0;
+  if (keeps_depth && geometry) keep_depth(vi, fwd_.depth);
   const auto t1 = Clock::now();
 
   // Photometric loss and its gradient with respect to the rendered RGB (after the exposure).
@@ -490,11 +491,16 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
     return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
   };
   auto tm = Clock::now();
-  const bool cached =
-      o.mv_cached_neighbour_depth && o.mv_geometric_weight == 0 && !depth_cache_[ni].empty();
+  // The neighbour's entry is fresh only when the neighbour renders with geometry in its own
+  // iterations (the normal term, or L_mv of its own neighbours): otherwise it would be written
+  // once and then frozen, so it is rendered here.
+  const bool refreshed = (o.normal_weight > 0 && iteration_ + 1 > o.normal_from_iteration) ||
+                         !views_[ni].neighbors.empty();
+  const bool keeps_depth = o.mv_cached_neighbour_depth && o.mv_geometric_weight == 0;
+  const bool cached = keeps_depth && refreshed && !depth_cache_[ni].empty();
   if (!cached) {
     MVGSR_TRY_VOID(raster_nb_->forward(state_.params, nb.camera, nro, fwd_nb_));
-    if (o.mv_cached_neighbour_depth) keep_depth(ni, fwd_nb_.depth);
+    if (keeps_depth && refreshed) keep_depth(ni, fwd_nb_.depth);
   }
   const ImageF& nb_depth = cached ? depth_cache_[ni] : fwd_nb_.depth;
   st.mv_render_ms = ms_since(tm);
@@ -649,6 +655,13 @@ Result<void> Trainer::load_checkpoint(const std::filesystem::path& path) {
       good = get_vec(in, values) && dims[2 * i] >= 0 && dims[2 * i + 1] >= 0 &&
              values.size() == static_cast<std::size_t>(dims[2 * i]) * dims[2 * i + 1];
       if (!good || values.empty()) continue;
+      const auto& K = views_[i].camera.intrinsics;
+      if (dims[2 * i] != K.width || dims[2 * i + 1] != K.height)
+        return fail(ErrorCode::kInconsistent,
+                    path.string() + ": the cached depth of view " + std::to_string(i) + " is " +
+                        std::to_string(dims[2 * i]) + "x" + std::to_string(dims[2 * i + 1]) +
+                        ", its camera " + std::to_string(K.width) + "x" + std::to_string(K.height) +
+                        " (checkpoint of another scene size?)");
       depth_cache[i] = ImageF(dims[2 * i], dims[2 * i + 1], 1);
       std::copy(values.begin(), values.end(), depth_cache[i].data().begin());
     }

@@ -9,7 +9,8 @@
 ///     + w_mv · L_mv(view, random neighbour)                 after mv_from_iteration (MVGSR)
 ///     + w_mv_geo · L_geo(view, same neighbour)              optional (PGSR's geometric term)
 /// L_mv and L_geo are train/multiview.h's losses; the neighbour is drawn from the view's neighbour
-/// list and rendered with geometry for its planar depth (and back-propagated for L_geo).
+/// list and rendered with geometry for its planar depth (and back-propagated for L_geo), or, with
+/// mv_cached_neighbour_depth (the default), its planar depth taken from its own latest render.
 /// With `exposure` on, the photometric terms compare exp(a_v)·I + b_v (one scalar pair per training
 /// image, PGSR's exposure compensation) with the photo; a_v, b_v start at 0 and are optimised by
 /// Adam; renders of test views use none.
@@ -98,9 +99,11 @@ struct TrainOptions {
   /// instead of rendering the neighbour again in every iteration (PGSR). Saves the neighbour's
   /// forward pass, about a fifth of an iteration after mv_from_iteration. Only without the
   /// geometric term (mv_geometric_weight = 0), which back-propagates through the neighbour's
-  /// render; a neighbour with no depth yet is rendered (and kept). On by default since the
-  /// twenty-fourth session: on DTU scan24 r = 1.0 with GT masks (30k, `mvgsr run`'s final-training
-  /// options) the loop took 1,861 s instead of 2,244 (−17 %) and held out 25.28 dB against 25.42
+  /// render; a neighbour with no depth yet is rendered (and kept), and so is one that never
+  /// renders with geometry in its own iterations (no neighbours of its own and the normal term
+  /// off). On by default since the twenty-fourth session: on DTU scan24 r = 1.0 with GT masks
+  /// (30k, `mvgsr run`'s final-training options) the loop took 1,861 s instead of 2,244 (−17 %)
+  /// and held out 25.28 dB against 25.42
   /// (the run-to-run spread there is about 0.5 dB); at 15k 19.76 vs 19.79 dB (README, Performance).
   bool mv_cached_neighbour_depth = true;
   MultiViewOptions mv;  ///< patch size, samples, thresholds (threads: taken from `threads`)
