@@ -219,10 +219,11 @@ TEST_CASE("train/trainer: deterministic for a seed and bit-identical after a che
 
 TEST_CASE(
     "train/trainer: the cached neighbour depth is checkpointed, changes the run, and is "
-    "off with the geometric term") {
+    "off with the geometric term and while densifying") {
   auto o = quick_options(80);
   o.mv_geometric_weight = 0;
   o.mv_cached_neighbour_depth = true;
+  o.densify_until = 40;  // depths are cached only after densification
   const auto a = train_for(make_setup(), o);
   // Resumed after the multi-view terms began (iteration 40): the cache travels in the checkpoint.
   test::ScratchDir dir("ckpt_depth_cache");
@@ -239,6 +240,10 @@ TEST_CASE(
   auto geo_fresh = geo;
   geo_fresh.mv_cached_neighbour_depth = false;
   CHECK(train_for(make_setup(), geo) == train_for(make_setup(), geo_fresh));
+  // Densifying to the end, the option does nothing either.
+  auto dens = o, dens_fresh = fresh;
+  dens.densify_until = dens_fresh.densify_until = o.iterations;
+  CHECK(train_for(make_setup(), dens) == train_for(make_setup(), dens_fresh));
 }
 
 TEST_CASE(
@@ -258,6 +263,7 @@ TEST_CASE(
   o.mv_geometric_weight = 0;
   o.normal_weight = 0;
   o.mv_cached_neighbour_depth = true;
+  o.densify_until = 40;
   auto fresh = o;
   fresh.mv_cached_neighbour_depth = false;
   CHECK(train_for(asymmetric(), o) == train_for(asymmetric(), fresh));
@@ -270,6 +276,7 @@ TEST_CASE("train/trainer: a checkpoint whose cached depths do not fit the views 
   auto o = quick_options(80);
   o.mv_geometric_weight = 0;
   o.mv_cached_neighbour_depth = true;
+  o.densify_until = 40;
   test::ScratchDir dir("ckpt_depth_size");
   auto s1 = make_setup();
   auto t1 = train::Trainer::create(std::move(s1.views), std::move(s1.init), s1.extent, o).value();

@@ -197,7 +197,10 @@ Result<IterationStats> Trainer::step() {
   ro.threads = o.threads;
   ro.geometry = geometry;
   MVGSR_TRY_VOID(raster_->forward(state_.params, view.camera, ro, fwd_));
-  const bool keeps_depth = o.mv_cached_neighbour_depth && o.mv_geometric_weight == 0;
+  // Depths are cached only once densification has ended: before it, densification, the trims,
+  // MV-Prune and the opacity resets change the model between a view's iterations.
+  const bool keeps_depth =
+      o.mv_cached_neighbour_depth && o.mv_geometric_weight == 0 && it > o.densify_until;
   if (keeps_depth && geometry) keep_depth(vi, fwd_.depth);
   const auto t1 = Clock::now();
 
@@ -494,9 +497,11 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
   // The neighbour's entry is fresh only when the neighbour renders with geometry in its own
   // iterations (the normal term, or L_mv of its own neighbours): otherwise it would be written
   // once and then frozen, so it is rendered here.
-  const bool refreshed = (o.normal_weight > 0 && iteration_ + 1 > o.normal_from_iteration) ||
-                         !views_[ni].neighbors.empty();
-  const bool keeps_depth = o.mv_cached_neighbour_depth && o.mv_geometric_weight == 0;
+  const int it = iteration_ + 1;
+  const bool refreshed =
+      (o.normal_weight > 0 && it > o.normal_from_iteration) || !views_[ni].neighbors.empty();
+  const bool keeps_depth =
+      o.mv_cached_neighbour_depth && o.mv_geometric_weight == 0 && it > o.densify_until;
   const bool cached = keeps_depth && refreshed && !depth_cache_[ni].empty();
   if (!cached) {
     MVGSR_TRY_VOID(raster_nb_->forward(state_.params, nb.camera, nro, fwd_nb_));

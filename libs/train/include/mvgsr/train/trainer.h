@@ -99,12 +99,14 @@ struct TrainOptions {
   /// instead of rendering the neighbour again in every iteration (PGSR). Saves the neighbour's
   /// forward pass, about a fifth of an iteration after mv_from_iteration. Only without the
   /// geometric term (mv_geometric_weight = 0), which back-propagates through the neighbour's
-  /// render; a neighbour with no depth yet is rendered (and kept), and so is one that never
-  /// renders with geometry in its own iterations (no neighbours of its own and the normal term
-  /// off). On by default since the twenty-fourth session: on DTU scan24 r = 1.0 with GT masks
-  /// (30k, `mvgsr run`'s final-training options) the loop took 1,861 s instead of 2,244 (−17 %)
-  /// and held out 25.28 dB against 25.42
-  /// (the run-to-run spread there is about 0.5 dB); at 15k 19.76 vs 19.79 dB (README, Performance).
+  /// render, and only after densify_until (before it, densification, the trims, MV-Prune and the
+  /// opacity resets change the model between a view's iterations; `mvgsr run`'s 30k schedule
+  /// starts L_mv at 7,000, after densifying to 3,500). A neighbour with no depth yet is rendered
+  /// (and kept), and so is one that never renders with geometry in its own iterations (no
+  /// neighbours of its own and the normal term off). On by default since the twenty-fourth session:
+  /// on DTU scan24 r = 1.0 with GT masks (30k, `mvgsr run`'s final-training options) the loop took
+  /// 1,861 s instead of 2,244 (−17 %) and held out 25.28 dB against 25.42 (the run-to-run spread
+  /// there is about 0.5 dB); at 15k 19.76 vs 19.79 dB (README, Performance).
   bool mv_cached_neighbour_depth = true;
   MultiViewOptions mv;  ///< patch size, samples, thresholds (threads: taken from `threads`)
   MvPrune mv_prune = MvPrune::kReset;  // measured: scripts/bench_prune.sh (README)
