@@ -175,6 +175,14 @@ double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, dou
   return weight * sum / static_cast<double>(count);
 }
 
+namespace {
+/// Whether training views keep their planar depth for L_mv (TrainOptions::
+/// mv_cached_neighbour_depth) at iteration `it` (counted from 1).
+bool caches_neighbour_depth(const TrainOptions& o, int it) {
+  return o.mv_cached_neighbour_depth && o.mv_geometric_weight == 0 && it > o.densify_until;
+}
+}  // namespace
+
 Result<IterationStats> Trainer::step() {
   using Clock = std::chrono::steady_clock;
   const auto& o = options_;
@@ -199,9 +207,7 @@ Result<IterationStats> Trainer::step() {
   MVGSR_TRY_VOID(raster_->forward(state_.params, view.camera, ro, fwd_));
   // Depths are cached only once densification has ended: before it, densification, the trims,
   // MV-Prune and the opacity resets change the model between a view's iterations.
-  const bool keeps_depth =
-      o.mv_cached_neighbour_depth && o.mv_geometric_weight == 0 && it > o.densify_until;
-  if (keeps_depth && geometry) keep_depth(vi, fwd_.depth);
+  if (caches_neighbour_depth(o, it) && geometry) keep_depth(vi, fwd_.depth);
   const auto t1 = Clock::now();
 
   // Photometric loss and its gradient with respect to the rendered RGB (after the exposure).
@@ -500,8 +506,7 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
   const int it = iteration_ + 1;
   const bool refreshed =
       (o.normal_weight > 0 && it > o.normal_from_iteration) || !views_[ni].neighbors.empty();
-  const bool keeps_depth =
-      o.mv_cached_neighbour_depth && o.mv_geometric_weight == 0 && it > o.densify_until;
+  const bool keeps_depth = caches_neighbour_depth(o, it);
   const bool cached = keeps_depth && refreshed && !depth_cache_[ni].empty();
   if (!cached) {
     MVGSR_TRY_VOID(raster_nb_->forward(state_.params, nb.camera, nro, fwd_nb_));
