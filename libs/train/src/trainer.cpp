@@ -181,6 +181,18 @@ namespace {
 bool caches_neighbour_depth(const TrainOptions& o, int it) {
   return o.mv_cached_neighbour_depth && o.mv_geometric_weight == 0 && it > o.densify_until;
 }
+/// The geometric terms of `view`'s training iteration `it` (counted from 1): the normal term, and
+/// the multi-view terms when the view has neighbours. Either needs the render's geometry maps.
+struct GeometryTerms {
+  bool normal = false;
+  bool mv = false;
+  [[nodiscard]] bool any() const { return normal || mv; }
+};
+GeometryTerms geometry_terms(const TrainOptions& o, const TrainView& view, int it) {
+  return {.normal = o.normal_weight > 0 && it > o.normal_from_iteration,
+          .mv = (o.mv_weight > 0 || o.mv_geometric_weight > 0) && it > o.mv_from_iteration &&
+                !view.neighbors.empty()};
+}
 }  // namespace
 
 Result<IterationStats> Trainer::step() {
@@ -193,10 +205,8 @@ Result<IterationStats> Trainer::step() {
   const std::size_t vi = view_for_iteration(o.seed, iteration_, views_.size());
   st.view = vi;
   const TrainView& view = views_[vi];
-  const bool normal_term = o.normal_weight > 0 && it > o.normal_from_iteration;
-  const bool mv_term = (o.mv_weight > 0 || o.mv_geometric_weight > 0) && it > o.mv_from_iteration &&
-                       !view.neighbors.empty();
-  const bool geometry = normal_term || mv_term;
+  const GeometryTerms terms = geometry_terms(o, view, it);
+  const bool normal_term = terms.normal, mv_term = terms.mv, geometry = terms.any();
 
   const auto t0 = Clock::now();
   splat::RenderOptions ro;
@@ -501,11 +511,9 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
   };
   auto tm = Clock::now();
   // The neighbour's entry is fresh only when the neighbour renders with geometry in its own
-  // iterations (the normal term, or L_mv of its own neighbours): otherwise it would be written
-  // once and then frozen, so it is rendered here.
+  // iterations: otherwise it would be written once and then frozen, so it is rendered here.
   const int it = iteration_ + 1;
-  const bool refreshed =
-      (o.normal_weight > 0 && it > o.normal_from_iteration) || !views_[ni].neighbors.empty();
+  const bool refreshed = geometry_terms(o, views_[ni], it).any();
   const bool keeps_depth = caches_neighbour_depth(o, it);
   const bool cached = keeps_depth && refreshed && !depth_cache_[ni].empty();
   if (!cached) {
