@@ -245,6 +245,34 @@ TEST_CASE("tools/mask: Mask_mv covers a square pasted into the reference photo")
   CHECK(tools::score_mask(s.run({.min_votes = 5}).mask, gt).predicted == 0);
 }
 
+TEST_CASE("tools/mask: the score counts missed pixels far from the mask and the largest missed region") {
+  // Truth: a 20x20 square (covered but for a 1-px rim) and a separate 6x5 block nothing covers.
+  ImageU8 truth(64, 48, 1, 0), predicted(64, 48, 1, 0);
+  for (int y = 4; y < 24; ++y)
+    for (int x = 4; x < 24; ++x) {
+      truth.at(x, y) = 255;
+      if (x > 4 && y > 4 && x < 23 && y < 23) predicted.at(x, y) = 255;
+    }
+  for (int y = 30; y < 35; ++y)
+    for (int x = 50; x < 56; ++x) truth.at(x, y) = 255;
+  const auto s = tools::score_mask(predicted, truth);
+  CHECK(s.truth == 400 + 30);
+  CHECK(s.truth - s.intersection == 76 + 30);  // the rim (20·4 − 4) and the block
+  CHECK(s.missed_far == 30);                   // the rim lies 1 px from the mask
+  CHECK(s.largest_miss == 76);                 // the rim is one 8-connected ring
+  // Nothing predicted: every missed pixel is far; the pooled sum adds counts, keeps the largest.
+  const auto none = tools::score_mask(ImageU8(64, 48, 1, 0), truth);
+  CHECK(none.missed_far == 430);
+  CHECK(none.largest_miss == 400);
+  auto pooled = s;
+  pooled += none;
+  CHECK(pooled.missed_far == 460);
+  CHECK(pooled.largest_miss == 400);
+  // A perfect mask misses nothing.
+  const auto exact = tools::score_mask(truth, truth);
+  CHECK((exact.missed_far == 0 && exact.largest_miss == 0));
+}
+
 TEST_CASE("tools/mask: a pixel flagged by only one neighbour is not a distractor") {
   PlaneScene s;
   // Neighbour 0's render shows something green on the plane area seen by reference pixels

@@ -586,6 +586,8 @@ MaskScore& MaskScore::operator+=(const MaskScore& o) {
   truth += o.truth;
   intersection += o.intersection;
   union_size += o.union_size;
+  missed_far += o.missed_far;
+  largest_miss = std::max(largest_miss, o.largest_miss);
   return *this;
 }
 
@@ -602,6 +604,26 @@ MaskScore score_mask(const ImageU8& predicted, const ImageU8& truth) {
     s.intersection += a && b;
     s.union_size += a || b;
   }
+  if (s.intersection == s.truth) return s;  // nothing missed
+  const int w = truth.width(), h = truth.height();
+  cv::Mat missed(h, w, CV_8U), not_predicted(h, w, CV_8U);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      missed.at<std::uint8_t>(y, x) = truth.at(x, y) != 0 && predicted.at(x, y) == 0;
+      not_predicted.at<std::uint8_t>(y, x) = predicted.at(x, y) == 0;
+    }
+  // Distance of every pixel to the nearest predicted one (none predicted: all far).
+  cv::Mat distance;
+  if (s.predicted > 0) cv::distanceTransform(not_predicted, distance, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      s.missed_far += missed.at<std::uint8_t>(y, x) &&
+                      (s.predicted == 0 || distance.at<float>(y, x) > MaskScore::kMissRimPx);
+  cv::Mat labels, stats, centroids;
+  const int n = cv::connectedComponentsWithStats(missed, labels, stats, centroids, 8, CV_32S);
+  for (int c = 1; c < n; ++c)
+    s.largest_miss =
+        std::max(s.largest_miss, static_cast<std::size_t>(stats.at<int>(c, cv::CC_STAT_AREA)));
   return s;
 }
 

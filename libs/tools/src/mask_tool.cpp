@@ -41,7 +41,9 @@ Json score_json(const MaskScore& s) {
           {"intersection", s.intersection},
           {"precision", optional_json(s.precision())},
           {"recall", optional_json(s.recall())},
-          {"iou", optional_json(s.iou())}};
+          {"iou", optional_json(s.iou())},
+          {"missed_far_px", s.missed_far},
+          {"largest_missed_region_px", s.largest_miss}};
 }
 
 Json means_json(const MaskSummary::Means& m) {
@@ -510,6 +512,13 @@ std::string format_mask_table(const MaskSummary& s) {
                   num(s.pooled_mv.iou()).c_str(), s.pooled_sam.predicted,
                   num(s.pooled_sam.precision()).c_str(), num(s.pooled_sam.recall()).c_str(),
                   num(s.pooled_sam.iou()).c_str());
+    out += line;
+    const MaskScore& ps = s.pooled_sam;
+    std::snprintf(line, sizeof line,
+                  "Mask_sam misses %zu GT pixels: %zu of them farther than %.0f px from the mask "
+                  "(regions it never reached, not rims); the largest missed region %zu px\n",
+                  ps.truth - ps.intersection, ps.missed_far, MaskScore::kMissRimPx,
+                  ps.largest_miss);
     out += line;
     std::snprintf(line, sizeof line,
                   "GT pixels on rendered surface (alpha >= min alpha; Mask_mv's reach): %zu of %zu "

@@ -277,6 +277,13 @@ struct RefineResult {
 /// Pixel counts of a predicted mask against a ground-truth mask (non-zero = set).
 struct MaskScore {
   std::size_t predicted = 0, truth = 0, intersection = 0, union_size = 0;
+  /// Missed truth pixels farther than kMissRimPx from every predicted pixel: whole regions the
+  /// mask never reached, not a rim it drew too tight (a training leaks those as floaters).
+  std::size_t missed_far = 0;
+  /// Pixels of the largest 8-connected region of missed truth pixels (pooled: the largest of any
+  /// view).
+  std::size_t largest_miss = 0;
+  static constexpr double kMissRimPx = 3.0;
   /// |P ∩ G| / |P|; none when nothing is predicted.
   [[nodiscard]] std::optional<double> precision() const;
   /// |P ∩ G| / |G|; none when the truth is empty.
