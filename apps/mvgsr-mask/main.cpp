@@ -158,7 +158,10 @@ int main(int argc, char** argv) {
     o.veto.enabled = veto;
     o.residual.enabled = residual;
     const auto s = MVGSR_TRY(run_mask(o, ctx));
-    if (!flags.quiet) std::fputs(format_mask_table(s).c_str(), stdout);
+    if (!flags.quiet) {
+      std::fputs(format_mask_table(s).c_str(), stdout);
+      std::fflush(stdout);  // before the log line on stderr, also when stdout is a pipe
+    }
     log::info(
         "{} views in {:.1f} s (render {:.1f} s, features {:.1f} s, Mask_mv {:.1f} s, Mask_sam "
         "{:.1f} s, write {:.1f} s) -> {}",
