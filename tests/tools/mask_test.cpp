@@ -245,7 +245,7 @@ TEST_CASE("tools/mask: Mask_mv covers a square pasted into the reference photo")
   CHECK(tools::score_mask(s.run({.min_votes = 5}).mask, gt).predicted == 0);
 }
 
-TEST_CASE("tools/mask: the score counts missed pixels far from the mask and the largest missed region") {
+TEST_CASE("tools/mask: the score counts far misses and the largest missed region") {
   // Truth: a 20x20 square (covered but for a 1-px rim) and a separate 6x5 block nothing covers.
   ImageU8 truth(64, 48, 1, 0), predicted(64, 48, 1, 0);
   for (int y = 4; y < 24; ++y)

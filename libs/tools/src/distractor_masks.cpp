@@ -614,7 +614,8 @@ MaskScore score_mask(const ImageU8& predicted, const ImageU8& truth) {
     }
   // Distance of every pixel to the nearest predicted one (none predicted: all far).
   cv::Mat distance;
-  if (s.predicted > 0) cv::distanceTransform(not_predicted, distance, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+  if (s.predicted > 0)
+    cv::distanceTransform(not_predicted, distance, cv::DIST_L2, cv::DIST_MASK_PRECISE);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x)
       s.missed_far += missed.at<std::uint8_t>(y, x) &&
