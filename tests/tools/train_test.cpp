@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 #include <map>
+#include <numeric>
 #include <thread>
 
 #include "mvgsr/core/fs.h"
@@ -694,6 +695,110 @@ TEST_CASE("train/trainer: per-image exposure absorbs a brightness change of some
   auto t2 = train::Trainer::create(setup.views, setup.init, setup.extent, o).value();
   REQUIRE(t2.load_checkpoint(dir / "c.bin"));
   CHECK(std::equal(e.begin(), e.end(), t2.exposure().begin(), t2.exposure().end()));
+}
+
+TEST_CASE("train/trainer: the whole loss's gradient matches central differences") {
+  // Trainer::evaluate() is what step() differentiates: 0.8·L1 + 0.2·(1 − SSIM) of the exposed
+  // render exp(a)·I + b plus 100 · the mean smallest scale of the visible Gaussians, checked
+  // against central differences of the same float renders for the entries with the largest
+  // gradients in each parameter group, on a trained model with non-zero exposures. Left out
+  // by design: ignore masks (the SSIM windows of counted pixels read the masked render, but no
+  // gradient may reach a masked pixel: tested above) and the geometric terms, whose targets
+  // (the depth normal, the neighbour's weights) are held constant and checked in their own
+  // tests. A few entries per group sit on the rasterizer's cut-offs (3σ, the 1/255 alpha skip)
+  // where the loss jumps; the rasterizer's own tests freeze those decisions, here they are
+  // tolerated: a group agrees when the median of its 40 largest entries is within 0.5 %
+  // (a wrong weight or chain factor moves them all).
+  auto setup = make_setup();
+  for (std::size_t i = 0; i < setup.views.size(); i += 2)
+    for (float& x : setup.views[i].image.data()) x = std::exp(0.2f) * x + 0.03f;
+  auto o = quick_options(60);
+  o.densify_from = o.iterations;  // the model keeps its Gaussians
+  o.normal_from_iteration = o.mv_from_iteration = 1000000;
+  o.exposure = true;
+  o.lr_exposure = 0.02;
+  o.sh_increase_every = 20;
+  const auto trained = [&](const train::TrainOptions& opt) {
+    auto t = train::Trainer::create(setup.views, setup.init, setup.extent, opt).value();
+    for (int i = 0; i < opt.iterations; ++i) REQUIRE(t.step());
+    return t;
+  };
+  auto t = trained(o);
+  REQUIRE(t.active_sh_degree() > 0);
+  const GaussianSet base = t.model();
+  const std::vector<float> expo(t.exposure().begin(), t.exposure().end());
+  REQUIRE(std::abs(expo[0]) > 0.01f);
+  const auto an = t.evaluate(0, base, expo).value();
+  REQUIRE(an.stats.flatten > 0);
+
+  using Value = double (*)(const train::IterationStats&);
+  const Value total = [](const train::IterationStats& st) { return st.loss; };
+  // The relative error |fd − g| / max(|fd|, |g|) of each of the `count` entries with the largest
+  // |g|, sorted.
+  const auto fd_errors = [&](const std::string& name, auto&& param_of,
+                             const std::vector<float>& grad, double h, int count, Value value) {
+    std::vector<std::size_t> order(grad.size());
+    std::iota(order.begin(), order.end(), std::size_t{0});
+    std::partial_sort(
+        order.begin(), order.begin() + count, order.end(),
+        [&](std::size_t a, std::size_t b) { return std::abs(grad[a]) > std::abs(grad[b]); });
+    const auto at = [&](double step, std::size_t j) {
+      GaussianSet g = base;
+      std::vector<float> e = expo;
+      param_of(g, e)[j] += static_cast<float>(step);
+      return value(t.evaluate(0, g, e).value().stats);
+    };
+    std::vector<double> err;
+    for (int k = 0; k < count; ++k) {
+      const std::size_t j = order[static_cast<std::size_t>(k)];
+      const double fd = (at(h, j) - at(-h, j)) / (2 * h), g = grad[j];
+      err.push_back(std::abs(fd - g) / std::max(std::abs(fd), std::abs(g)));
+      if (err.back() > 0.01)
+        MESSAGE(name << "[" << j << "]: analytic " << g << ", central difference " << fd);
+    }
+    std::sort(err.begin(), err.end());
+    MESSAGE(name << ": relative error median " << err[err.size() / 2] << ", 75th percentile "
+                 << err[err.size() * 3 / 4 - (err.size() > 1)] << ", largest " << err.back());
+    return err;
+  };
+  // A group agrees when its median entry is within 0.5 % (float renders: their noise is ~0.3 %).
+  const auto agrees = [](const std::vector<double>& err) { return err[err.size() / 2] < 5e-3; };
+  const auto group = [](auto member) {
+    return
+        [member](GaussianSet& g, std::vector<float>&) -> std::vector<float>& { return g.*member; };
+  };
+  const auto& gm = an.model;
+  CHECK(agrees(fd_errors("means", group(&GaussianSet::means), gm.means, 1e-4, 40, total)));
+  CHECK(agrees(
+      fd_errors("log_scales", group(&GaussianSet::log_scales), gm.log_scales, 3e-4, 40, total)));
+  CHECK(agrees(fd_errors("quats", group(&GaussianSet::quats), gm.quats, 3e-3, 40, total)));
+  CHECK(agrees(fd_errors("opacity_logits", group(&GaussianSet::opacity_logits), gm.opacity_logits,
+                         1e-3, 40, total)));
+  CHECK(agrees(fd_errors("sh", group(&GaussianSet::sh), gm.sh, 1e-3, 40, total)));
+  const auto exposure_of = [](GaussianSet&, std::vector<float>& e) -> std::vector<float>& {
+    return e;
+  };
+  CHECK(fd_errors("exposure", exposure_of, an.exposure, 1e-3, 2, total).back() < 1e-2);
+
+  // The flattening term alone: its gradient is the difference to a twin trainer without it (same
+  // views and SH degree), against central differences of the term's value.
+  auto o_flat0 = o;
+  o_flat0.flatten_weight = 0;
+  auto twin = trained(o_flat0);
+  const auto an0 = twin.evaluate(0, base, expo).value();
+  CHECK(an0.stats.flatten == 0);
+  CHECK(an0.stats.loss == doctest::Approx(an.stats.loss - an.stats.flatten).epsilon(1e-9));
+  std::vector<float> flat_grad(gm.log_scales.size());
+  for (std::size_t i = 0; i < flat_grad.size(); ++i)
+    flat_grad[i] = gm.log_scales[i] - an0.model.log_scales[i];
+  const Value flatten = [](const train::IterationStats& st) { return st.flatten; };
+  CHECK(fd_errors("flattening", group(&GaussianSet::log_scales), flat_grad, 1e-3, 40, flatten)
+            .back() < 1e-2);
+  // Nothing of the optimisation moved.
+  CHECK(t.model() == base);
+  CHECK(std::equal(expo.begin(), expo.end(), t.exposure().begin(), t.exposure().end()));
+  CHECK_FALSE(t.evaluate(setup.views.size(), base, expo));
+  CHECK_FALSE(t.evaluate(0, base, std::vector<float>(3, 0.f)));
 }
 
 TEST_CASE(

@@ -193,17 +193,24 @@ GeometryTerms geometry_terms(const TrainOptions& o, const TrainView& view, int i
           .mv = (o.mv_weight > 0 || o.mv_geometric_weight > 0) && it > o.mv_from_iteration &&
                 !view.neighbors.empty()};
 }
+/// Per-Gaussian loops run in fixed chunks on the threads; sums are kept per chunk and added in
+/// chunk order, so nothing depends on the thread count.
+constexpr std::size_t kChunk = 8192;
+template <class Fn>
+void for_chunks(std::size_t n, int threads, Fn&& fn) {
+  const std::size_t chunks = (n + kChunk - 1) / kChunk;
+  parallel_for(static_cast<std::int64_t>(chunks), threads, [&](std::int64_t c) {
+    const std::size_t begin = static_cast<std::size_t>(c) * kChunk;
+    fn(static_cast<std::size_t>(c), begin, std::min(n, begin + kChunk));
+  });
+}
 }  // namespace
 
-Result<IterationStats> Trainer::step() {
+Result<void> Trainer::loss_and_gradient(std::size_t vi, IterationStats& st, bool& nb_backward,
+                                        bool keep_depths, std::size_t& n_visible) {
   using Clock = std::chrono::steady_clock;
   const auto& o = options_;
-  IterationStats st;
-  const int it = iteration_ + 1;  // 3DGS counts from 1
-  st.iteration = it;
-  if (it % o.sh_increase_every == 0) active_sh_ = std::min(active_sh_ + 1, o.max_sh_degree);
-  const std::size_t vi = view_for_iteration(o.seed, iteration_, views_.size());
-  st.view = vi;
+  const int it = st.iteration;
   const TrainView& view = views_[vi];
   const GeometryTerms terms = geometry_terms(o, view, it);
   const bool normal_term = terms.normal, mv_term = terms.mv, geometry = terms.any();
@@ -217,7 +224,7 @@ Result<IterationStats> Trainer::step() {
   MVGSR_TRY_VOID(raster_->forward(state_.params, view.camera, ro, fwd_));
   // Depths are cached only once densification has ended: before it, densification, the trims,
   // MV-Prune and the opacity resets change the model between a view's iterations.
-  if (caches_neighbour_depth(o, it) && geometry) keep_depth(vi, fwd_.depth);
+  if (keep_depths && caches_neighbour_depth(o, it) && geometry) keep_depth(vi, fwd_.depth);
   const auto t1 = Clock::now();
 
   // Photometric loss and its gradient with respect to the rendered RGB (after the exposure).
@@ -277,10 +284,10 @@ Result<IterationStats> Trainer::step() {
     st.normal = normal_consistency(fwd_, view, o.normal_weight, map_grads_.normal, o.threads);
     st.loss += st.normal;
   }
-  bool nb_backward = false;
+  nb_backward = false;
   if (mv_term) {
     const auto tm = Clock::now();
-    MVGSR_TRY_VOID(multiview_terms(view, ro, st, nb_backward));
+    MVGSR_TRY_VOID(multiview_terms(view, ro, st, nb_backward, keep_depths));
     st.mv_ms = std::chrono::duration<double, std::milli>(Clock::now() - tm).count();
   }
   st.psnr = psnr(pred, view.image, ignore ? &valid_masks_[vi] : nullptr, o.threads);
@@ -302,38 +309,68 @@ Result<IterationStats> Trainer::step() {
     add(grads_.means, grads_nb_.means), add(grads_.log_scales, grads_nb_.log_scales),
         add(grads_.quats, grads_nb_.quats), add(grads_.opacity_logits, grads_nb_.opacity_logits);
   }
-  const auto t2 = Clock::now();
 
-  auto& g = state_.params;
+  const auto& g = state_.params;
   const std::size_t n = g.size();
-  // Per-Gaussian loops in fixed chunks on the threads; sums per chunk, added in chunk order, so
-  // nothing depends on the thread count.
-  constexpr std::size_t kChunk = 8192;
   const std::size_t chunks = (n + kChunk - 1) / kChunk;
-  const auto for_chunks = [&](auto&& fn) {
-    parallel_for(static_cast<std::int64_t>(chunks), o.threads, [&](std::int64_t c) {
-      const std::size_t begin = static_cast<std::size_t>(c) * kChunk;
-      fn(static_cast<std::size_t>(c), begin, std::min(n, begin + kChunk));
-    });
-  };
   std::vector<std::size_t> visible_in(chunks, 0);
-  for_chunks([&](std::size_t c, std::size_t begin, std::size_t end) {
+  for_chunks(n, o.threads, [&](std::size_t c, std::size_t begin, std::size_t end) {
     std::size_t count = 0;
     for (std::size_t i = begin; i < end; ++i) count += fwd_.visible[i] != 0;
     visible_in[c] = count;
   });
-  const std::size_t n_visible =
-      std::accumulate(visible_in.begin(), visible_in.end(), std::size_t{0});
-  // Flattening: mean over visible Gaussians of the smallest scale (gradient on its log-scale).
+  n_visible = std::accumulate(visible_in.begin(), visible_in.end(), std::size_t{0});
+  // Flattening: the mean over visible Gaussians of the smallest scale (gradient on its
+  // log-scale).
+  if (o.flatten_weight > 0 && n_visible > 0) {
+    const float k_flat = static_cast<float>(o.flatten_weight / static_cast<double>(n_visible));
+    std::vector<double> flat_in(chunks, 0.0);
+    for_chunks(n, o.threads, [&](std::size_t c, std::size_t begin, std::size_t end) {
+      double flat = 0;
+      for (std::size_t i = begin; i < end; ++i) {
+        if (!fwd_.visible[i]) continue;
+        std::size_t a = 3 * i;
+        for (std::size_t b = 3 * i + 1; b < 3 * i + 3; ++b)
+          if (g.log_scales[b] < g.log_scales[a]) a = b;
+        const float sc = std::exp(g.log_scales[a]);
+        flat += sc;
+        grads_.log_scales[a] += k_flat * sc;
+      }
+      flat_in[c] = flat;
+    });
+    const double flat = std::accumulate(flat_in.begin(), flat_in.end(), 0.0);
+    st.flatten = o.flatten_weight * flat / static_cast<double>(n_visible);
+    st.loss += st.flatten;
+  }
+  const auto t2 = Clock::now();
+  st.forward_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
+  st.backward_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
+  return {};
+}
+
+Result<IterationStats> Trainer::step() {
+  using Clock = std::chrono::steady_clock;
+  const auto& o = options_;
+  IterationStats st;
+  const int it = iteration_ + 1;  // 3DGS counts from 1
+  st.iteration = it;
+  if (it % o.sh_increase_every == 0) active_sh_ = std::min(active_sh_ + 1, o.max_sh_degree);
+  const std::size_t vi = view_for_iteration(o.seed, iteration_, views_.size());
+  st.view = vi;
+  const TrainView& view = views_[vi];
+  const ImageU8* ignore = view.ignore_mask ? &*view.ignore_mask : nullptr;
+  bool nb_backward = false;
+  std::size_t n_visible = 0;
+  MVGSR_TRY_VOID(loss_and_gradient(vi, st, nb_backward, /*keep_depths=*/true, n_visible));
+  const auto t2 = Clock::now();
+
+  auto& g = state_.params;
+  const std::size_t n = g.size();
   // Densification statistics in 3DGS's NDC units (sqrt of the sum of squares, not std::hypot:
   // the values are far from overflow and hypot's care costs ~20 ns per call, 15+ ms per
   // iteration at 400k Gaussians).
-  const bool flatten = o.flatten_weight > 0 && n_visible > 0;
-  const float k_flat =
-      flatten ? static_cast<float>(o.flatten_weight / static_cast<double>(n_visible)) : 0.f;
   const float half_w = 0.5f * static_cast<float>(fwd_.rgb.width()),
               half_h = 0.5f * static_cast<float>(fwd_.rgb.height());
-  std::vector<double> flat_in(chunks, 0.0);
   // TrainOptions::densify_masked_centres: is Gaussian i's projected centre on a masked pixel?
   const bool mask_centres = ignore != nullptr && o.densify_masked_centres;
   const auto centre_masked = [&](std::size_t i) {
@@ -343,19 +380,10 @@ Result<IterationStats> Trainer::step() {
     return q.z() > 0 && u >= 0 && v >= 0 && u < ignore->width() && v < ignore->height() &&
            ignore->at(static_cast<int>(u), static_cast<int>(v)) != 0;
   };
-  for_chunks([&](std::size_t c, std::size_t begin, std::size_t end) {
+  for_chunks(n, o.threads, [&](std::size_t, std::size_t begin, std::size_t end) {
     const auto norm2 = [](float a, float b) { return std::sqrt(a * a + b * b); };
-    double flat = 0;
     for (std::size_t i = begin; i < end; ++i) {
       if (!fwd_.visible[i]) continue;
-      if (flatten) {
-        std::size_t a = 3 * i;
-        for (std::size_t b = 3 * i + 1; b < 3 * i + 3; ++b)
-          if (g.log_scales[b] < g.log_scales[a]) a = b;
-        const float sc = std::exp(g.log_scales[a]);
-        flat += sc;
-        grads_.log_scales[a] += k_flat * sc;
-      }
       state_.max_radius[i] = std::max(state_.max_radius[i], fwd_.radius[i]);
       if (mask_centres && centre_masked(i)) continue;
       state_.grad_accum[i] +=
@@ -364,13 +392,7 @@ Result<IterationStats> Trainer::step() {
           norm2(grads_.mean2d_abs[2 * i] * half_w, grads_.mean2d_abs[2 * i + 1] * half_h);
       state_.denom[i] += 1;
     }
-    flat_in[c] = flat;
   });
-  if (flatten) {
-    const double flat = std::accumulate(flat_in.begin(), flat_in.end(), 0.0);
-    st.flatten = o.flatten_weight * flat / static_cast<double>(n_visible);
-    st.loss += st.flatten;
-  }
 
   // Adam steps with the per-group learning rates.
   const float lr_pos = static_cast<float>(exponential_lr(
@@ -448,10 +470,39 @@ Result<IterationStats> Trainer::step() {
   const auto t3 = Clock::now();
   iteration_ = it;
   st.gaussians = state_.size();
-  st.forward_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
-  st.backward_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
   st.step_ms = std::chrono::duration<double, std::milli>(t3 - t2).count();
   return st;
+}
+
+Result<Trainer::LossGradient> Trainer::evaluate(std::size_t view, const GaussianSet& model,
+                                                std::span<const float> exposure) {
+  if (view >= views_.size())
+    return fail(ErrorCode::kInvalidArgument,
+                "evaluate: view " + std::to_string(view) + " of " + std::to_string(views_.size()));
+  if (options_.exposure && exposure.size() != exposure_.size())
+    return fail(ErrorCode::kInvalidArgument, "evaluate: " + std::to_string(exposure.size()) +
+                                                 " exposure values for " +
+                                                 std::to_string(views_.size()) + " views (2 each)");
+  // The trainer's own buffers serve the evaluation: swap the parameters in, and back on every
+  // path out.
+  GaussianSet params = model;
+  std::vector<float> expo =
+      options_.exposure ? std::vector<float>(exposure.begin(), exposure.end()) : exposure_;
+  std::swap(state_.params, params);
+  std::swap(exposure_, expo);
+  LossGradient out;
+  out.stats.iteration = iteration_ + 1;
+  out.stats.view = view;
+  bool nb_backward = false;
+  std::size_t n_visible = 0;
+  auto done = loss_and_gradient(view, out.stats, nb_backward, /*keep_depths=*/false, n_visible);
+  std::swap(state_.params, params);
+  std::swap(exposure_, expo);
+  if (!done) return fail(done.error());
+  out.stats.gaussians = model.size();
+  out.model = grads_;
+  out.exposure = options_.exposure ? exposure_grad_ : std::vector<float>(exposure_.size(), 0.f);
+  return out;
 }
 
 bool resets_opacity_at(const TrainOptions& o, int it) {
@@ -493,7 +544,7 @@ void Trainer::keep_depth(std::size_t view, const ImageF& depth) {
 }
 
 Result<void> Trainer::multiview_terms(const TrainView& view, const splat::RenderOptions& ro,
-                                      IterationStats& st, bool& nb_backward) {
+                                      IterationStats& st, bool& nb_backward, bool keep_depths) {
   const auto& o = options_;
   Rng pick = Rng::for_item(o.seed ^ 0x4E16ull, static_cast<std::uint64_t>(st.iteration));
   const std::size_t ni = view.neighbors[static_cast<std::size_t>(
@@ -512,13 +563,13 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
   auto tm = Clock::now();
   // The neighbour's entry is fresh only when the neighbour renders with geometry in its own
   // iterations: otherwise it would be written once and then frozen, so it is rendered here.
-  const int it = iteration_ + 1;
+  const int it = st.iteration;
   const bool refreshed = geometry_terms(o, views_[ni], it).any();
   const bool keeps_depth = caches_neighbour_depth(o, it);
   const bool cached = keeps_depth && refreshed && !depth_cache_[ni].empty();
   if (!cached) {
     MVGSR_TRY_VOID(raster_nb_->forward(state_.params, nb.camera, nro, fwd_nb_));
-    if (keeps_depth && refreshed) keep_depth(ni, fwd_nb_.depth);
+    if (keep_depths && keeps_depth && refreshed) keep_depth(ni, fwd_nb_.depth);
   }
   const ImageF& nb_depth = cached ? depth_cache_[ni] : fwd_nb_.depth;
   st.mv_render_ms = ms_since(tm);

@@ -200,6 +200,20 @@ class Trainer {
 
   /// Runs one iteration (the next view of a seeded per-epoch permutation).
   [[nodiscard]] Result<IterationStats> step();
+
+  /// What step() differentiates, without the update: the loss of the next iteration's terms on
+  /// training view `view` (at the current SH degree) for the parameters `model` and the per-view
+  /// exposures `exposure` (2 per view: a, b; read only with TrainOptions::exposure), and its
+  /// gradient. Nothing of the optimisation changes (no statistics, caches or steps): a handle for
+  /// finite-difference checks of the whole loss. Errors: kInvalidArgument for a view out of range
+  /// or an exposure of the wrong size; the rasterizer's for a model it cannot render.
+  struct LossGradient {
+    IterationStats stats;  ///< the loss and its terms
+    splat::GaussianGradients model;
+    std::vector<float> exposure;  ///< 2 per view; zero but for `view`'s pair
+  };
+  [[nodiscard]] Result<LossGradient> evaluate(std::size_t view, const GaussianSet& model,
+                                              std::span<const float> exposure);
   [[nodiscard]] int iteration() const { return iteration_; }
   [[nodiscard]] const TrainState& state() const { return state_; }
   [[nodiscard]] const GaussianSet& model() const { return state_.params; }
@@ -227,8 +241,16 @@ class Trainer {
   [[nodiscard]] std::vector<Camera> view_cameras() const;
   /// Renders a neighbour of `view` and adds the multi-view terms to the loss and map gradients.
   void keep_depth(std::size_t view, const ImageF& depth);  ///< into depth_cache_
+  /// Depth caches are written only with `keep_depths` (step(), not evaluate()).
   [[nodiscard]] Result<void> multiview_terms(const TrainView& view, const splat::RenderOptions& ro,
-                                             IterationStats& st, bool& nb_backward);
+                                             IterationStats& st, bool& nb_backward,
+                                             bool keep_depths);
+  /// The forward pass of view `vi` for st.iteration's terms, the loss into `st`, the gradient
+  /// into grads_ (+ exposure_grad_); `nb_backward`: the neighbour's render was back-propagated;
+  /// `n_visible`: the Gaussians the view sees.
+  [[nodiscard]] Result<void> loss_and_gradient(std::size_t vi, IterationStats& st,
+                                               bool& nb_backward, bool keep_depths,
+                                               std::size_t& n_visible);
   std::vector<TrainView> views_;
   TrainState state_;
   TrainOptions options_;
