@@ -96,3 +96,31 @@ TEST_CASE("io/npz: corrupt archives give errors naming the file") {
   REQUIRE_FALSE(t);
   CHECK(t.error().what().find("t.npz") != std::string::npos);
 }
+
+TEST_CASE("io/npz: a shape whose element count overflows is an error naming the file") {
+  // 2^61 elements of 8 bytes: count × width wraps to 0 in 64 bits, which once slipped past the
+  // truncation check and reached an allocation.
+  test::ScratchDir dir("npz_overflow");
+  const std::vector<double> a(4, 1.0);
+  std::vector<std::uint8_t> npy = encode_npy(a, std::vector<std::size_t>{4}, NpyDtype::kFloat64);
+  std::string text(npy.begin(), npy.end());
+  const std::size_t at = text.find("(4,)");
+  REQUIRE(at != std::string::npos);
+  text.replace(at, 4, "(2305843009213693952,)");
+  // Keep the header's length a multiple of 64 as numpy writes it: pad with spaces before '\n'.
+  const std::size_t nl = text.find('\n');
+  REQUIRE(nl != std::string::npos);
+  std::string header = text.substr(10, nl - 10);
+  while ((10 + header.size() + 1) % 64 != 0) header += ' ';
+  const std::uint16_t len = static_cast<std::uint16_t>(header.size() + 1);
+  text = text.substr(0, 8) + std::string(1, static_cast<char>(len & 0xff)) +
+         std::string(1, static_cast<char>(len >> 8)) + header + text.substr(nl);
+  const std::vector<NpzEntry> entries = {
+      {"a", std::vector<std::uint8_t>(text.begin(), text.end())}};
+  REQUIRE(write_npz(dir / "big.npz", entries, false));
+  const auto r = read_npz(dir / "big.npz");
+  REQUIRE_FALSE(r);
+  MESSAGE(r.error().what());
+  CHECK(r.error().what().find("big.npz") != std::string::npos);
+  CHECK(r.error().what().find("elements") != std::string::npos);
+}

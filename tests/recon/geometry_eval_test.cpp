@@ -133,4 +133,18 @@ TEST_CASE("recon/geometry-eval: crop, k nearest neighbours and bad input") {
   CHECK(k2[1] == doctest::Approx(std::sqrt(1.0 + 0.04)).epsilon(1e-6));
   CHECK_FALSE(evaluate_point_clouds({}, b, o));
   CHECK_FALSE(evaluate_point_clouds(a, b, {.f1_threshold = 0}));
+  // Meshes: a spacing that would need more samples than memory holds, and a mesh without faces,
+  // are refused before anything is allocated.
+  TriangleMesh tri;
+  tri.vertices = {Eigen::Vector3f(0, 0, 0), Eigen::Vector3f(1, 0, 0), Eigen::Vector3f(0, 1, 0)};
+  tri.faces = {Eigen::Vector3i(0, 1, 2)};
+  const auto tiny = evaluate_meshes(tri, tri, 1e-12, {});
+  REQUIRE_FALSE(tiny);
+  CHECK(tiny.error().what().find("spacing") != std::string::npos);
+  CHECK(evaluate_meshes(tri, tri, 0.05, {}));
+  TriangleMesh no_faces;
+  no_faces.vertices = tri.vertices;
+  const auto empty = evaluate_meshes(no_faces, tri, 0.05, {});
+  REQUIRE_FALSE(empty);
+  CHECK(empty.error().what().find("predicted mesh has no faces") != std::string::npos);
 }

@@ -86,8 +86,16 @@ Result<NpyArray> parse_npy(std::span<const std::uint8_t> b, std::string_view sou
   NpyArray arr;
   bool fortran = false;
   MVGSR_TRY_VOID(parse_header(header, arr.dtype, fortran, arr.shape, src));
+  // Element and byte counts checked against the data present before anything is sized by them
+  // (a corrupt shape would otherwise overflow them).
+  const std::size_t available = b.size() - (offset + header_len);
   std::size_t count = 1;
-  for (auto d : arr.shape) count *= d;
+  for (auto d : arr.shape) {
+    if (d != 0 && count > available / d)
+      return fail(ErrorCode::kParse, src + ": npy shape claims more elements than the file's " +
+                                         std::to_string(available) + " data bytes");
+    count *= d;
+  }
   const std::string& dt = arr.dtype;
   if (dt.size() < 3 || dt[0] == '>')
     return fail(ErrorCode::kUnsupported,
@@ -100,6 +108,10 @@ Result<NpyArray> parse_npy(std::span<const std::uint8_t> b, std::string_view sou
         (kind == 'b' && width == 1)))
     return fail(ErrorCode::kUnsupported, src + ": dtype " + dt + " not supported");
   const std::uint8_t* p = b.data() + offset + header_len;
+  if (width != 0 && count > available / width)
+    return fail(ErrorCode::kParse, src + ": truncated npy data: " + std::to_string(count) +
+                                       " elements of " + std::to_string(width) + " bytes, have " +
+                                       std::to_string(available) + " bytes");
   const std::size_t need = count * width;
   if (static_cast<std::size_t>(b.data() + b.size() - p) < need)
     return fail(ErrorCode::kParse, src + ": truncated npy data: expected " + std::to_string(need) +

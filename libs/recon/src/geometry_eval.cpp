@@ -82,16 +82,27 @@ std::vector<double> NearestNeighbors::distances(std::span<const Eigen::Vector3f>
   return knn_distances(queries, 1, threads);
 }
 
+namespace {
+double triangle_area(const TriangleMesh& mesh, std::size_t f) {
+  const auto& F = mesh.faces[f];
+  const Eigen::Vector3d a = mesh.vertices[static_cast<std::size_t>(F[0])].cast<double>();
+  const Eigen::Vector3d b = mesh.vertices[static_cast<std::size_t>(F[1])].cast<double>();
+  const Eigen::Vector3d c = mesh.vertices[static_cast<std::size_t>(F[2])].cast<double>();
+  return 0.5 * (b - a).cross(c - a).norm();
+}
+double surface_area(const TriangleMesh& mesh) {
+  double total = 0;
+  for (std::size_t f = 0; f < mesh.faces.size(); ++f) total += triangle_area(mesh, f);
+  return total;
+}
+}  // namespace
+
 std::vector<Eigen::Vector3f> sample_surface(const TriangleMesh& mesh, double spacing,
                                             std::uint64_t seed) {
   std::vector<double> cumulative(mesh.faces.size());
   double total = 0;
   for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
-    const auto& F = mesh.faces[f];
-    const Eigen::Vector3d a = mesh.vertices[static_cast<std::size_t>(F[0])].cast<double>();
-    const Eigen::Vector3d b = mesh.vertices[static_cast<std::size_t>(F[1])].cast<double>();
-    const Eigen::Vector3d c = mesh.vertices[static_cast<std::size_t>(F[2])].cast<double>();
-    total += 0.5 * (b - a).cross(c - a).norm();
+    total += triangle_area(mesh, f);
     cumulative[f] = total;
   }
   std::vector<Eigen::Vector3f> out;
@@ -175,6 +186,22 @@ Result<GeometryEvalResult> evaluate_meshes(const TriangleMesh& prediction,
                                            const TriangleMesh& ground_truth, double spacing,
                                            const GeometryEvalOptions& options) {
   if (!(spacing > 0)) return fail(ErrorCode::kInvalidArgument, "sampling spacing must be > 0");
+  // One sample per spacing² of area: refuse what would not fit in memory (a spacing typed in the
+  // wrong unit) before allocating it.
+  constexpr double kMaxSamples = 2e8;
+  for (const auto* m : {&prediction, &ground_truth}) {
+    if (m->faces.empty())
+      return fail(ErrorCode::kInvalidArgument,
+                  std::string(m == &prediction ? "the predicted" : "the ground-truth") +
+                      " mesh has no faces");
+    const double samples = surface_area(*m) / (spacing * spacing);
+    if (samples > kMaxSamples)
+      return fail(ErrorCode::kInvalidArgument,
+                  "sampling spacing " + std::to_string(spacing) + " gives " +
+                      std::to_string(samples) + " samples on the " +
+                      (m == &prediction ? "predicted" : "ground-truth") +
+                      " mesh (at most 2e8): use a larger spacing");
+  }
   const auto a = sample_surface(prediction, spacing, 1);
   const auto b = sample_surface(ground_truth, spacing, 2);
   return evaluate_point_clouds(a, b, options);
