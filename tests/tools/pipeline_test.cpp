@@ -130,3 +130,27 @@ TEST_CASE(
   CHECK(scaled(1).densify_until == 1);
   CHECK(scaled(60000).densify_until == 3500);
 }
+
+TEST_CASE("tools/pipeline: every stage's options are checked before the first stage runs") {
+  auto o = tools::PipelineOptions::mvgsr_defaults();
+  o.input = "in";
+  o.run_dir = "out";
+  CHECK(o.validate());
+  auto dino = o;
+  dino.masks.features.backend = "dinov2";  // no weights file
+  const auto r = dino.validate();
+  REQUIRE_FALSE(r);
+  CHECK(r.error().what().find("mask options") != std::string::npos);
+  CHECK(r.error().what().find("weights") != std::string::npos);
+  auto mesh = o;
+  mesh.mesh.voxel = 0;
+  REQUIRE_FALSE(mesh.validate());
+  CHECK(mesh.validate().error().what().find("--voxel") != std::string::npos);
+  auto train = o;
+  train.train.mask_dilate_px = -1;
+  REQUIRE_FALSE(train.validate());
+  CHECK(train.validate().error().what().find("final training options") != std::string::npos);
+  auto no_masks = dino;  // the mask stage does not run: its options do not matter
+  no_masks.final_masks = tools::PipelineMasks::kNone;
+  CHECK(no_masks.validate());
+}

@@ -18,6 +18,7 @@
 #include "mvgsr/splat/surface_gaussians.h"
 #include "mvgsr/tools/bench_train.h"
 #include "mvgsr/tools/import.h"
+#include "mvgsr/tools/train_tool.h"
 #include "mvgsr/train/trainer.h"
 #include "test_util.h"
 
@@ -799,6 +800,79 @@ TEST_CASE("train/trainer: the whole loss's gradient matches central differences"
   CHECK(std::equal(expo.begin(), expo.end(), t.exposure().begin(), t.exposure().end()));
   CHECK_FALSE(t.evaluate(setup.views.size(), base, expo));
   CHECK_FALSE(t.evaluate(0, base, std::vector<float>(3, 0.f)));
+}
+
+TEST_CASE("tools/train: a photo or mask of the wrong size is named, and no stage folder is left") {
+  test::ScratchDir dir("train_bad_sizes");
+  const fs::path run = dir / "run";
+  fs::copy(small_run(), run, fs::copy_options::recursive);
+  const RunDir rd(run);
+  const auto scene = tools::load_scene(rd).value();
+  const View& v = scene.view(scene.indices(Split::kTrain)[1]);
+  const ImageF small(32, 24, 3);
+  tools::TrainToolOptions o;
+  o.run_dir = run;
+  o.stage = "bad";
+  o.train.iterations = 5;
+  const tools::ToolContext quiet{.tool = "test", .progress_style = ProgressOptions::Style::kSilent};
+  // A mask of the wrong size (given as the user's ignore mask of that view).
+  const fs::path mask = rd.scene().mask(MaskKind::kIgnoreUser, v.name);
+  fs::create_directories(mask.parent_path());
+  REQUIRE(write_mask(mask, ImageU8(32, 24, 1)));
+  auto scene_json = read_json(rd.scene().scene_json()).value();
+  for (auto& jv : scene_json["views"])
+    if (jv["name"] == v.name) jv["masks"]["ignore"] = true;
+  REQUIRE(write_json(rd.scene().scene_json(), scene_json));
+  o.masks = tools::TrainMasks::kAuto;  // the views with an ignore mask use it
+  const auto m = tools::run_train(o, quiet);
+  REQUIRE_FALSE(m);
+  MESSAGE(m.error().what());
+  CHECK(m.error().what().find(mask.string()) != std::string::npos);
+  CHECK(m.error().what().find("32x24") != std::string::npos);
+  CHECK_FALSE(fs::exists(run / "bad"));
+  // A photo of the wrong size.
+  REQUIRE(write_image(rd.scene().image(v.name), small));
+  o.masks = tools::TrainMasks::kNone;
+  const auto p = tools::run_train(o, quiet);
+  REQUIRE_FALSE(p);
+  MESSAGE(p.error().what());
+  CHECK(p.error().what().find(rd.scene().image(v.name).string()) != std::string::npos);
+  CHECK(p.error().what().find("the photo is 32x24") != std::string::npos);
+  CHECK_FALSE(fs::exists(run / "bad"));
+}
+
+TEST_CASE(
+    "tools/train: a fresh run removes an earlier run's checkpoints; --resume takes the newest") {
+  test::ScratchDir dir("train_stale_ckpt");
+  const fs::path run = dir / "run";
+  fs::copy(small_run(), run, fs::copy_options::recursive);
+  tools::TrainToolOptions o;
+  o.run_dir = run;
+  o.stage = "s";
+  o.train.iterations = 30;
+  o.checkpoint_every = 10;
+  o.train.threads = 2;
+  const tools::ToolContext quiet{.tool = "test", .progress_style = ProgressOptions::Style::kSilent};
+  // An earlier, longer run's checkpoint, numbered past what this run writes.
+  const fs::path ckpts = run / "s" / "checkpoints";
+  fs::create_directories(ckpts);
+  REQUIRE(write_file_atomic(ckpts / "ckpt_000900.bin", std::string_view("an earlier run")));
+  REQUIRE(tools::run_train(o, quiet));
+  CHECK_FALSE(fs::exists(ckpts / "ckpt_000900.bin"));
+  // Past 999,999 iterations the names outgrow %06d: --resume must take the newest by iteration,
+  // not by name (ckpt_1000000 < ckpt_999999 as text). A stand-in for the newest that is not a
+  // checkpoint makes the resume fail, which shows it was the one picked.
+  fs::remove_all(run / "s");
+  o.train.iterations = 20;
+  REQUIRE(tools::run_train(o, quiet));  // final model; checkpoints are removed at the end
+  fs::create_directories(ckpts);
+  REQUIRE(write_file_atomic(ckpts / "ckpt_999999.bin", std::string_view("not a checkpoint")));
+  REQUIRE(write_file_atomic(ckpts / "ckpt_1000000.bin", std::string_view("newest")));
+  o.resume = true;
+  const auto r = tools::run_train(o, quiet);
+  REQUIRE_FALSE(r);
+  MESSAGE(r.error().what());
+  CHECK(r.error().what().find("ckpt_1000000.bin") != std::string::npos);
 }
 
 TEST_CASE(

@@ -74,6 +74,22 @@ Result<void> PipelineOptions::validate() const {
   if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
   if (coarse.stage == train.stage)
     return fail(ErrorCode::kInvalidArgument, "coarse and final training need different stages");
+  // Every stage's options as the stages will see them, before the first stage runs (a bad mask
+  // option must not wait for the end of the coarse training).
+  TrainToolOptions c = coarse, t = train;
+  c.run_dir = t.run_dir = run_dir;
+  MVGSR_TRY_VOID_CTX(c.validate(), "coarse training options");
+  MVGSR_TRY_VOID_CTX(t.validate(), "final training options");
+  if (final_masks == PipelineMasks::kMvgsr) {
+    MaskToolOptions m = masks;
+    m.run_dir = run_dir;
+    m.model_stage = coarse.stage;
+    MVGSR_TRY_VOID_CTX(m.validate(), "mask options");
+  }
+  MeshToolOptions me = mesh;
+  me.run_dir = run_dir;
+  me.model_stage = train.stage;
+  MVGSR_TRY_VOID_CTX(me.validate(), "mesh options");
   return ok();
 }
 

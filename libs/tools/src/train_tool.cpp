@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <deque>
 #include <memory>
 #include <optional>
@@ -61,7 +62,13 @@ std::vector<fs::path> list_checkpoints(const fs::path& dir) {
     const auto name = e.path().filename().string();
     if (name.starts_with("ckpt_") && name.ends_with(".bin")) out.push_back(e.path());
   }
-  std::sort(out.begin(), out.end());
+  // By iteration, not by name: ckpt_%06d sorts by name only up to 999,999.
+  const auto iteration_of = [](const fs::path& p) {
+    return std::strtoll(p.filename().string().c_str() + 5, nullptr, 10);
+  };
+  std::sort(out.begin(), out.end(), [&](const fs::path& a, const fs::path& b) {
+    return iteration_of(a) < iteration_of(b);
+  });
   return out;
 }
 
@@ -74,28 +81,41 @@ Result<std::vector<train::TrainView>> load_train_views(const RunDir& run, const 
     const View& v = scene.view(idx);
     train::TrainView tv;
     tv.camera = v.camera;
-    tv.image = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
+    const fs::path photo = run.scene().image(v.name);
+    tv.image = MVGSR_TRY(read_image(photo)).rgb;
+    const auto size_text = [](int w, int h) { return std::to_string(w) + "x" + std::to_string(h); };
+    if (tv.image.width() != v.camera.intrinsics.width ||
+        tv.image.height() != v.camera.intrinsics.height)
+      return fail(ErrorCode::kInconsistent,
+                  photo.string() + ": the photo is " +
+                      size_text(tv.image.width(), tv.image.height()) + ", its camera " +
+                      size_text(v.camera.intrinsics.width, v.camera.intrinsics.height));
+    std::optional<fs::path> mask;
     if (masks == TrainMasks::kMvgsrSam || masks == TrainMasks::kMvgsrMv) {
-      const fs::path m = run.root() / "masks" / (masks == TrainMasks::kMvgsrSam ? "sam" : "mv") /
-                         (v.name + ".png");
-      if (!fs::exists(m))
-        return fail(ErrorCode::kNotFound,
-                    m.string() + ": no distractor mask for view " + v.name + " (run mvgsr-mask)");
-      tv.ignore_mask = dilate_mask(MVGSR_TRY(read_mask(m)), dilate_px);
-      views.push_back(std::move(tv));
-      continue;
+      mask = run.root() / "masks" / (masks == TrainMasks::kMvgsrSam ? "sam" : "mv") /
+             (v.name + ".png");
+      if (!fs::exists(*mask))
+        return fail(ErrorCode::kNotFound, mask->string() + ": no distractor mask for view " +
+                                              v.name + " (run mvgsr-mask)");
     }
     std::optional<MaskKind> kind;
     if (masks == TrainMasks::kIgnore || (masks == TrainMasks::kAuto && v.has_ignore_mask))
       kind = MaskKind::kIgnoreUser;
     if (masks == TrainMasks::kDistractorGt) kind = MaskKind::kDistractorGt;
     if (kind) {
+      mask = run.scene().mask(*kind, v.name);
       const bool present = *kind == MaskKind::kIgnoreUser ? v.has_ignore_mask : v.has_distractor_gt;
       if (!present)
-        return fail(ErrorCode::kNotFound, run.scene().mask(*kind, v.name).string() +
-                                              ": the scene has no such mask for view " + v.name);
-      tv.ignore_mask =
-          dilate_mask(MVGSR_TRY(read_mask(run.scene().mask(*kind, v.name))), dilate_px);
+        return fail(ErrorCode::kNotFound,
+                    mask->string() + ": the scene has no such mask for view " + v.name);
+    }
+    if (mask) {
+      ImageU8 m = MVGSR_TRY(read_mask(*mask));
+      if (m.width() != tv.image.width() || m.height() != tv.image.height())
+        return fail(ErrorCode::kInconsistent,
+                    mask->string() + ": the mask is " + size_text(m.width(), m.height()) +
+                        ", its photo " + size_text(tv.image.width(), tv.image.height()));
+      tv.ignore_mask = dilate_mask(std::move(m), dilate_px);
     }
     views.push_back(std::move(tv));
   }
@@ -132,8 +152,13 @@ Result<std::vector<HeldOutView>> load_heldout(const RunDir& run, const Scene& sc
         h.photo.height() != v.camera.intrinsics.height)
       return fail(ErrorCode::kInconsistent, run.scene().image(v.name).string() +
                                                 ": the photo's size differs from its camera's");
-    if (v.has_object_mask)
-      h.object = MVGSR_TRY(read_mask(run.scene().mask(MaskKind::kObject, v.name)));
+    if (v.has_object_mask) {
+      const fs::path m = run.scene().mask(MaskKind::kObject, v.name);
+      h.object = MVGSR_TRY(read_mask(m));
+      if (h.object->width() != h.photo.width() || h.object->height() != h.photo.height())
+        return fail(ErrorCode::kInconsistent,
+                    m.string() + ": the object mask's size differs from its photo's");
+    }
     out.push_back(std::move(h));
   }
   if (out.empty())
@@ -209,9 +234,6 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   auto views = MVGSR_TRY(load_train_views(run, scene, o.masks, o.mask_dilate_px));
   const fs::path out_dir = run.stage_dir(o.stage);
   const fs::path ckpt_dir = out_dir / "checkpoints";
-  MVGSR_TRY_VOID(ensure_dir(ckpt_dir));
-  remove_stale_temps(out_dir);
-  remove_stale_temps(ckpt_dir);
 
   std::vector<ScenePoint> init_points = scene.points;
   if (init_points.empty()) {
@@ -228,6 +250,19 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   const double extent = scene.normalization.camera_radius;
   auto trainer =
       MVGSR_TRY(train::Trainer::create(std::move(views), std::move(initial), extent, o.train));
+  // The stage folder only once the inputs are known to be good.
+  MVGSR_TRY_VOID(ensure_dir(ckpt_dir));
+  remove_stale_temps(out_dir);
+  remove_stale_temps(ckpt_dir);
+  if (!o.resume) {
+    // A fresh run must not leave an earlier run's checkpoints for a later --resume to pick up
+    // (pruning keeps the two newest by iteration, which could be the earlier run's).
+    const auto old = list_checkpoints(ckpt_dir);
+    for (const auto& c : old) remove_checkpoint(c);
+    if (!old.empty())
+      log::info("{}: removed {} checkpoint(s) of an earlier run in {} (not --resume)", ctx.tool,
+                old.size(), ckpt_dir.string());
+  }
   TrainSummary sum;
   double seconds_before = 0;  // wall time up to the resumed checkpoint, earlier invocations
   std::size_t peak_before = 0;

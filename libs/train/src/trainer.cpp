@@ -44,16 +44,29 @@ Result<Trainer> Trainer::create(std::vector<TrainView> views, GaussianSet initia
     return fail(ErrorCode::kInvalidArgument, "the model stores SH degree " +
                                                  std::to_string(initial.sh_degree) + " < max " +
                                                  std::to_string(options.max_sh_degree));
-  for (const auto& v : views) {
+  for (std::size_t k = 0; k < views.size(); ++k) {
+    const TrainView& v = views[k];
+    const auto which = [&] {
+      return "training view " + std::to_string(k) + " of " + std::to_string(views.size()) + ": ";
+    };
+    const auto size = [](int w, int h) { return std::to_string(w) + "x" + std::to_string(h); };
     if (v.image.width() != v.camera.intrinsics.width ||
         v.image.height() != v.camera.intrinsics.height || v.image.channels() != 3)
-      return fail(ErrorCode::kInconsistent, "a training image does not match its camera size");
+      return fail(ErrorCode::kInconsistent,
+                  which() + "the image (" + size(v.image.width(), v.image.height()) + ", " +
+                      std::to_string(v.image.channels()) +
+                      " channels) does not match its camera (" +
+                      size(v.camera.intrinsics.width, v.camera.intrinsics.height) + ", RGB)");
     if (v.ignore_mask &&
         (v.ignore_mask->width() != v.image.width() || v.ignore_mask->height() != v.image.height()))
-      return fail(ErrorCode::kInconsistent, "a training mask does not match its image size");
+      return fail(ErrorCode::kInconsistent,
+                  which() + "the mask (" + size(v.ignore_mask->width(), v.ignore_mask->height()) +
+                      ") does not match its image (" + size(v.image.width(), v.image.height()) +
+                      ")");
     for (std::size_t nb : v.neighbors)
-      if (nb >= views.size() || &views[nb] == &v)
-        return fail(ErrorCode::kInconsistent, "a training view's neighbour index is out of range");
+      if (nb >= views.size() || nb == k)
+        return fail(ErrorCode::kInconsistent,
+                    which() + "neighbour index " + std::to_string(nb) + " is out of range");
   }
   MVGSR_TRY_VOID(options.mv.validate());
   Trainer t;
