@@ -12,6 +12,7 @@
 #include "mvgsr/core/json.h"
 #include "mvgsr/core/random.h"
 #include "mvgsr/io/gaussian_ply.h"
+#include "mvgsr/io/image_io.h"
 #include "mvgsr/io/mesh_io.h"
 #include "mvgsr/recon/geometry_eval.h"
 #include "mvgsr/recon/tsdf.h"
@@ -62,6 +63,17 @@ const fs::path& ideal_run() {
 
 std::string read_text(const fs::path& p) {
   return read_file_text(p).value_or("");
+}
+
+/// The sample imported at 64x48 into `run` with a small ideal model in stage "ideal", for tests
+/// that break the run's files (ideal_run() is shared).
+void small_ideal_run(const fs::path& run) {
+  import_sample(run, 4);
+  const auto gt = read_mesh_ply(RunDir(run).scene().gt_mesh_ply()).value();
+  const auto model =
+      splat::sample_surface_gaussians(gt, {.count = 8000, .sh_degree = 0, .min_opacity = 0.6f})
+          .value();
+  REQUIRE(write_gaussian_ply(run / "ideal" / "point_cloud.ply", model));
 }
 
 }  // namespace
@@ -286,6 +298,65 @@ TEST_CASE(
   CHECK(j["pairs"].get<std::size_t>() == t.pairs);
   o.neighbors = 0;
   CHECK_FALSE(tools::run_eval_consistency(o, kQuiet));
+}
+
+TEST_CASE("tools/eval: a photo or object mask of another size than its view is an error") {
+  // It named neither file: the image metrics aborted on the size mismatch (images), or the mask
+  // was read out of bounds and the run exited 0 (consistency).
+  test::ScratchDir dir("eval_sizes");
+  const fs::path run = dir / "run";
+  small_ideal_run(run);
+  const RunDir r(run);
+  const Scene scene = tools::load_scene(r).value();
+  const View& test_view = scene.view(scene.indices(Split::kTest).front());
+  const View& train_view = scene.view(scene.indices(Split::kTrain).front());
+  REQUIRE(test_view.has_object_mask);
+  REQUIRE(train_view.has_object_mask);
+  REQUIRE(test_view.camera.intrinsics.width == 64);
+  REQUIRE(test_view.camera.intrinsics.height == 48);
+  tools::EvalImagesOptions o{.run_dir = run, .model_stage = "ideal", .threads = 2};
+  REQUIRE(tools::run_eval_images(o, kQuiet));
+  fs::remove_all(run / "eval");
+  const auto expect_error = [](const auto& result, const fs::path& file) {
+    REQUIRE_FALSE(result);
+    const std::string what = result.error().what();
+    INFO(what);
+    CHECK(result.error().code() == ErrorCode::kInconsistent);
+    CHECK(what.find(file.string()) != std::string::npos);
+    CHECK(what.find("16x12") != std::string::npos);
+    CHECK(what.find("64x48") != std::string::npos);
+  };
+  // An object mask of a test view.
+  const fs::path mask = r.scene().mask(MaskKind::kObject, test_view.name);
+  const auto mask_bytes = read_file_bytes(mask).value();
+  REQUIRE(write_mask(mask, ImageU8(16, 12, 1)));
+  expect_error(tools::run_eval_images(o, kQuiet), mask);
+  REQUIRE(write_file_atomic(mask, mask_bytes));
+  // A test photo.
+  const fs::path photo = r.scene().image(test_view.name);
+  const auto photo_bytes = read_file_bytes(photo).value();
+  REQUIRE(write_image(photo, ImageF(16, 12, 3)));
+  expect_error(tools::run_eval_images(o, kQuiet), photo);
+  REQUIRE(write_file_atomic(photo, photo_bytes));
+  // The photo of a --reference run (same cameras: a copy of the run).
+  const fs::path ref = dir / "ref";
+  fs::create_directories(ref);
+  fs::copy(run / "scene", ref / "scene", fs::copy_options::recursive);
+  const fs::path ref_photo = RunDir(ref).scene().image(test_view.name);
+  REQUIRE(write_image(ref_photo, ImageF(16, 12, 3)));
+  o.reference = ref;
+  expect_error(tools::run_eval_images(o, kQuiet), ref_photo);
+  CHECK_FALSE(fs::exists(run / "eval"));  // nothing written
+  o.reference.clear();
+  CHECK(tools::run_eval_images(o, kQuiet));
+  // A training view's object mask for the consistency check.
+  const fs::path train_mask = r.scene().mask(MaskKind::kObject, train_view.name);
+  REQUIRE(write_mask(train_mask, ImageU8(16, 12, 1)));
+  tools::EvalConsistencyOptions c{.run_dir = run, .model_stage = "ideal", .threads = 2};
+  expect_error(tools::run_eval_consistency(c, kQuiet), train_mask);
+  CHECK_FALSE(fs::exists(run / "eval" / "consistency.json"));
+  c.object_masks = false;  // the masks unused: fine
+  CHECK(tools::run_eval_consistency(c, kQuiet));
 }
 
 TEST_CASE("tools/eval: --sh-degree renders and scores below the model's SH degree") {

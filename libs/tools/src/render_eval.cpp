@@ -229,6 +229,35 @@ ViewScore score_image(std::string name, const ImageF& render, const ImageF& phot
   return s;
 }
 
+namespace {
+
+/// kInconsistent unless `w`x`h`, the size of `what` in `path`, is the size of `view`'s camera.
+Result<void> check_view_size(const fs::path& path, const char* what, int w, int h,
+                             const View& view) {
+  const Intrinsics& k = view.camera.intrinsics;
+  if (w == k.width && h == k.height) return ok();
+  return fail(ErrorCode::kInconsistent, path.string() + ": " + what + " is " + std::to_string(w) +
+                                            "x" + std::to_string(h) + " but the camera of view " +
+                                            view.name + " is " + std::to_string(k.width) + "x" +
+                                            std::to_string(k.height));
+}
+
+}  // namespace
+
+Result<ImageF> read_view_photo(const SceneLayout& scene, const View& view) {
+  const fs::path path = scene.image(view.name);
+  ImageF photo = MVGSR_TRY(read_image(path)).rgb;
+  MVGSR_TRY_VOID(check_view_size(path, "the photo", photo.width(), photo.height(), view));
+  return photo;
+}
+
+Result<ImageU8> read_view_object_mask(const SceneLayout& scene, const View& view) {
+  const fs::path path = scene.mask(MaskKind::kObject, view.name);
+  ImageU8 mask = MVGSR_TRY(read_mask(path));
+  MVGSR_TRY_VOID(check_view_size(path, "the object mask", mask.width(), mask.height(), view));
+  return mask;
+}
+
 Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const ToolContext& ctx) {
   const RunDir run(o.run_dir);
   const Scene scene = MVGSR_TRY(load_scene(run));
@@ -285,7 +314,7 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
   std::size_t geometry_views = 0, object_views = 0;
   for (const auto idx : test) {
     const View& v = scene.view(idx);
-    const ImageF gt = MVGSR_TRY(read_image(gt_scene.image(v.name))).rgb;
+    const ImageF gt = MVGSR_TRY(read_view_photo(gt_scene, v));
     const fs::path gt_maps = run.scene().gt_maps(v.name);
     const bool has_maps = fs::exists(gt_maps);
     MVGSR_TRY_VOID(raster->forward(model, v.camera,
@@ -295,8 +324,7 @@ Result<EvalImagesSummary> run_eval_images(const EvalImagesOptions& o, const Tool
                                     .geometry = has_maps},
                                    f));
     std::optional<ImageU8> object;
-    if (v.has_object_mask)
-      object = MVGSR_TRY(read_mask(run.scene().mask(MaskKind::kObject, v.name)));
+    if (v.has_object_mask) object = MVGSR_TRY(read_view_object_mask(run.scene(), v));
     ViewScore score = score_image(v.name, f.rgb, gt, object ? &*object : nullptr, o.threads);
     if (score.psnr_object) {
       object_sum += *score.psnr_object;
@@ -445,7 +473,7 @@ Result<EvalConsistencySummary> run_eval_consistency(const EvalConsistencyOptions
     const View& v = scene.views[r];
     std::optional<ImageU8> object;
     if (o.object_masks && v.has_object_mask)
-      object = MVGSR_TRY(read_mask(run.scene().mask(MaskKind::kObject, v.name)));
+      object = MVGSR_TRY(read_view_object_mask(run.scene(), v));
     MVGSR_TRY_VOID(render(r));
     const auto& nbs = neighbors[r];
     for (std::size_t k = 0; k < nbs.size() && static_cast<int>(k) < o.neighbors; ++k) {

@@ -15,6 +15,7 @@
 #include "mvgsr/core/image.h"
 #include "mvgsr/core/result.h"
 #include "mvgsr/geometry/camera.h"
+#include "mvgsr/scene/scene.h"
 #include "mvgsr/tools/tool.h"
 
 namespace mvgsr::tools {
@@ -99,6 +100,12 @@ struct EvalImagesSummary {
 /// held-out views with the same function, so its log and eval/images.json agree.
 [[nodiscard]] ViewScore score_image(std::string name, const ImageF& render, const ImageF& photo,
                                     const ImageU8* object, int threads);
+
+/// The photo of `view` in `scene` (its RGB), checked to have the size of the view's camera, the
+/// size it renders at. Errors: those of read_image; kInconsistent naming the file and both sizes.
+[[nodiscard]] Result<ImageF> read_view_photo(const SceneLayout& scene, const View& view);
+/// The object mask of `view` (scene/masks/object/<name>.png), checked the same way.
+[[nodiscard]] Result<ImageU8> read_view_object_mask(const SceneLayout& scene, const View& view);
 
 struct EvalGeometryOptions {
   std::filesystem::path run_dir;
