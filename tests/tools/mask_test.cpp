@@ -8,6 +8,7 @@
 #include <array>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
+#include <sstream>
 #include <tuple>
 
 #include "mvgsr/core/fs.h"
@@ -271,6 +272,85 @@ TEST_CASE("tools/mask: the score counts far misses and the largest missed region
   // A perfect mask misses nothing.
   const auto exact = tools::score_mask(truth, truth);
   CHECK((exact.missed_far == 0 && exact.largest_miss == 0));
+}
+
+TEST_CASE("tools/mask: precision/recall/IoU and the miss figures match a numpy/scipy reference") {
+  // Random blob masks (truth, and a prediction that shifts, grows and speckles it); the
+  // reference computes every figure of score_mask independently: numpy counts,
+  // scipy.ndimage's exact Euclidean distance transform for the far misses and its 8-connected
+  // labelling for the largest missed region.
+  if (!test::have_command("/usr/bin/python3") ||
+      test::run_command("/usr/bin/python3 -c 'import numpy, scipy.ndimage, cv2' 2>/dev/null") !=
+          0) {
+    MESSAGE("skipped: /usr/bin/python3 with numpy, scipy and cv2 not available");
+    return;
+  }
+  test::ScratchDir dir("mask_score_ref");
+  Rng rng(Rng::mix(41));
+  const int w = 96, h = 72;
+  std::vector<tools::MaskScore> ours;
+  std::string list;
+  for (int k = 0; k < 4; ++k) {
+    ImageU8 truth(w, h, 1, 0), pred(w, h, 1, 0);
+    for (int b = 0; b < 5; ++b) {
+      const double cx = rng.uniform() * w, cy = rng.uniform() * h, r = 3 + rng.uniform() * 12;
+      const double dx = (rng.uniform() - 0.5) * 8, dy = (rng.uniform() - 0.5) * 8;
+      const double grow = (rng.uniform() - 0.3) * 4;
+      const bool found = rng.uniform() < 0.7 || k == 3;  // some blobs go unpredicted
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+          if (std::hypot(x - cx, y - cy) < r) truth.at(x, y) = 255;
+          if (found && std::hypot(x - cx - dx, y - cy - dy) < r + grow) pred.at(x, y) = 255;
+        }
+    }
+    for (int n = 0; n < 40; ++n)
+      pred.at(static_cast<int>(rng.uniform() * w), static_cast<int>(rng.uniform() * h)) = 255;
+    if (k == 2) pred = ImageU8(w, h, 1, 0);  // nothing predicted
+    const fs::path tp = dir / ("truth" + std::to_string(k) + ".png"),
+                   pp = dir / ("pred" + std::to_string(k) + ".png");
+    REQUIRE(write_mask(tp, truth));
+    REQUIRE(write_mask(pp, pred));
+    list += " " + pp.string() + " " + tp.string();
+    ours.push_back(tools::score_mask(pred, truth));
+  }
+  const fs::path script = dir / "ref.py", out = dir / "ref.txt";
+  REQUIRE(write_file_atomic(script, std::string_view(R"PY(
+import sys, numpy as np, cv2, scipy.ndimage as nd
+a = sys.argv[1:]
+for pp, tp in zip(a[0::2], a[1::2]):
+    P = cv2.imread(pp, cv2.IMREAD_UNCHANGED) > 127
+    G = cv2.imread(tp, cv2.IMREAD_UNCHANGED) > 127
+    inter, union = int((P & G).sum()), int((P | G).sum())
+    miss = G & ~P
+    if P.any():
+        dist = nd.distance_transform_edt(~P)
+        far = int((miss & (dist > 3.0)).sum())
+    else:
+        far = int(miss.sum())
+    lab, n = nd.label(miss, structure=np.ones((3, 3)))
+    largest = int(np.bincount(lab.ravel())[1:].max()) if n else 0
+    print(int(P.sum()), int(G.sum()), inter, union, far, largest)
+)PY")));
+  REQUIRE(test::run_command("/usr/bin/python3 " + script.string() + list + " > " + out.string()) ==
+          0);
+  std::istringstream ref(read_file_text(out).value());
+  for (const auto& s : ours) {
+    std::size_t p = 0, g = 0, i = 0, u = 0, far = 0, largest = 0;
+    ref >> p >> g >> i >> u >> far >> largest;
+    REQUIRE(ref);
+    CHECK(s.predicted == p);
+    CHECK(s.truth == g);
+    CHECK(s.intersection == i);
+    CHECK(s.union_size == u);
+    CHECK(s.missed_far == far);
+    CHECK(s.largest_miss == largest);
+    if (p > 0) CHECK(*s.precision() == doctest::Approx(double(i) / double(p)).epsilon(1e-15));
+    CHECK_EQ(s.precision().has_value(), p > 0);
+    CHECK(*s.recall() == doctest::Approx(double(i) / double(g)).epsilon(1e-15));
+    CHECK(*s.iou() == doctest::Approx(double(i) / double(u)).epsilon(1e-15));
+  }
+  CHECK(ours[2].predicted == 0);
+  CHECK(ours[3].missed_far > 0);
 }
 
 TEST_CASE("tools/mask: a pixel flagged by only one neighbour is not a distractor") {
