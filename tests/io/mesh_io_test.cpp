@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <random>
@@ -339,5 +340,132 @@ print(acc['count'], '%.6f' % xyz[1])
     CHECK(test::run_command(cmd) == 0);
   } else {
     MESSAGE("trimesh not installed: only the standard-library reader was used");
+  }
+}
+
+TEST_CASE("io/mesh_io: Open3D reads our mesh PLY and we read Open3D's (binary and ascii)") {
+  if (!test::have_command("/usr/bin/python3") ||
+      test::run_command("/usr/bin/python3 -c 'import open3d' >/dev/null 2>&1") != 0) {
+    MESSAGE("skipped: open3d is not importable by /usr/bin/python3");
+    return;
+  }
+  test::ScratchDir dir("mesh-open3d");
+  // "read IN OUT": Open3D reads IN and dumps it to OUT. "write DIR": Open3D builds a sphere with
+  // normals and colours, writes DIR/o3d_{bin,ascii}.ply and dumps what it reads back from each.
+  // Dump: "nv nt nn nc", then vertex, normal and colour rows (%.9g), then triangle rows.
+  const auto script = dir / "o3d.py";
+  write_text(script, R"(import sys
+import numpy as np
+import open3d as o3d
+
+def dump(mesh, path):
+    v = np.asarray(mesh.vertices)
+    t = np.asarray(mesh.triangles)
+    n = np.asarray(mesh.vertex_normals) if mesh.has_vertex_normals() else np.zeros((0, 3))
+    c = np.asarray(mesh.vertex_colors) if mesh.has_vertex_colors() else np.zeros((0, 3))
+    with open(path, 'w') as f:
+        f.write('%d %d %d %d\n' % (len(v), len(t), len(n), len(c)))
+        for rows in (v, n, c):
+            for r in rows:
+                f.write('%.9g %.9g %.9g\n' % tuple(r))
+        for r in t:
+            f.write('%d %d %d\n' % tuple(r))
+
+if sys.argv[1] == 'read':
+    dump(o3d.io.read_triangle_mesh(sys.argv[2]), sys.argv[3])
+else:
+    m = o3d.geometry.TriangleMesh.create_sphere(radius=1.5, resolution=12)
+    m.translate((0.25, -1.0, 4.0))
+    m.compute_vertex_normals()
+    v = np.asarray(m.vertices)
+    m.vertex_colors = o3d.utility.Vector3dVector(
+        np.clip(np.stack([0.5 + 0.3 * v[:, 0], 0.2 + 0.1 * (v[:, 1] + 2.5),
+                          (v[:, 2] - 2.5) / 3.0], axis=1), 0.0, 1.0))
+    for name, ascii in (('o3d_bin', False), ('o3d_ascii', True)):
+        path = sys.argv[2] + '/' + name + '.ply'
+        assert o3d.io.write_triangle_mesh(path, m, write_ascii=ascii)
+        dump(o3d.io.read_triangle_mesh(path), sys.argv[2] + '/' + name + '.txt')
+)");
+  const auto python = "/usr/bin/python3 " + script.string() + " ";
+  const auto load_dump = [](const fs::path& p) {
+    std::ifstream f(p);
+    std::size_t nv = 0, nt = 0, nn = 0, nc = 0;
+    f >> nv >> nt >> nn >> nc;
+    TriangleMesh m;
+    const auto read_rows = [&f](std::vector<Eigen::Vector3f>& rows, std::size_t count) {
+      for (std::size_t i = 0; i < count; ++i) {
+        double x = 0, y = 0, z = 0;
+        f >> x >> y >> z;
+        rows.emplace_back(static_cast<float>(x), static_cast<float>(y), static_cast<float>(z));
+      }
+    };
+    read_rows(m.vertices, nv);
+    read_rows(m.normals, nn);
+    read_rows(m.colors, nc);
+    for (std::size_t i = 0; i < nt; ++i) {
+      int a = 0, b = 0, c = 0;
+      f >> a >> b >> c;
+      m.faces.emplace_back(a, b, c);
+    }
+    REQUIRE_MESSAGE(!f.fail(), "cannot parse Open3D dump " << p.string());
+    return m;
+  };
+  const auto check_close = [](const TriangleMesh& ref, const TriangleMesh& got, float col_tol) {
+    REQUIRE(got.vertices.size() == ref.vertices.size());
+    REQUIRE(got.normals.size() == ref.normals.size());
+    REQUIRE(got.colors.size() == ref.colors.size());
+    CHECK(got.faces == ref.faces);
+    float pos = 0, nrm = 0, col = 0;
+    for (std::size_t i = 0; i < ref.vertices.size(); ++i) {
+      pos = std::max(pos, (got.vertices[i] - ref.vertices[i]).cwiseAbs().maxCoeff());
+      nrm = std::max(nrm, (got.normals[i] - ref.normals[i]).cwiseAbs().maxCoeff());
+      col = std::max(col, (got.colors[i] - ref.colors[i]).cwiseAbs().maxCoeff());
+    }
+    CHECK(pos <= 1e-6f);
+    CHECK(nrm <= 1e-6f);
+    CHECK(col <= col_tol);
+  };
+
+  // (1) Our writer, Open3D's reader: a wavy 20 × 16 grid with normals and unquantised colours.
+  TriangleMesh grid;
+  constexpr int kW = 20, kH = 16;
+  for (int j = 0; j < kH; ++j)
+    for (int i = 0; i < kW; ++i) {
+      const float x = -1.3f + 0.137f * static_cast<float>(i);
+      const float y = 0.7f - 0.093f * static_cast<float>(j);
+      const float z = 3.0f + 0.2f * std::sin(2.0f * x) * std::cos(3.0f * y);
+      grid.vertices.emplace_back(x, y, z);
+      const Eigen::Vector3f dz(-0.4f * std::cos(2.0f * x) * std::cos(3.0f * y),
+                               0.6f * std::sin(2.0f * x) * std::sin(3.0f * y), 1.0f);
+      grid.normals.push_back(dz.normalized());
+      grid.colors.emplace_back(static_cast<float>(i) / (kW - 1), static_cast<float>(j) / (kH - 1),
+                               0.5f + 0.5f * std::sin(x * y));
+    }
+  for (int j = 0; j + 1 < kH; ++j)
+    for (int i = 0; i + 1 < kW; ++i) {
+      const int a = j * kW + i;
+      grid.faces.emplace_back(a, a + 1, a + kW + 1);
+      grid.faces.emplace_back(a, a + kW + 1, a + kW);
+    }
+  REQUIRE(write_mesh_ply(dir / "ours.ply", grid));
+  REQUIRE(test::run_command(python + "read " + (dir / "ours.ply").string() + " " +
+                            (dir / "ours.txt").string()) == 0);
+  const TriangleMesh seen = load_dump(dir / "ours.txt");
+  CHECK(seen.faces.size() == std::size_t{2 * (kW - 1) * (kH - 1)});
+  check_close(grid, seen, 1.0f / 255.0f);
+
+  // (2) Open3D's writer, our reader, in both encodings, against what Open3D reads back.
+  REQUIRE(test::run_command(python + "write " + dir.path().string()) == 0);
+  for (const std::string name : {"o3d_bin", "o3d_ascii"}) {
+    CAPTURE(name);
+    const std::string header = read_all(dir / (name + ".ply")).substr(0, 40);
+    CHECK(header.rfind(name == "o3d_bin" ? "ply\nformat binary_little_endian 1.0\n"
+                                         : "ply\nformat ascii 1.0\n",
+                       0) == 0);
+    const TriangleMesh ref = load_dump(dir / (name + ".txt"));
+    CHECK(ref.vertices.size() > 200);
+    const auto r = read_mesh_ply(dir / (name + ".ply"));
+    REQUIRE_MESSAGE(r, r.error().what());
+    check_close(ref, *r, 1e-6f);
   }
 }
