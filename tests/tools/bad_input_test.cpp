@@ -137,6 +137,23 @@ TEST_CASE("tools/bad-input: mask of the wrong size") {
   expect_clean_failure(o, dir / "run", {"001.png", "16x16", "32x24"});
 }
 
+TEST_CASE("tools/bad-input: a masks folder given explicitly that is missing or not a folder") {
+  // --ignore-masks imported without any masks, silently.
+  test::ScratchDir dir("bad_masks_dir");
+  test::make_colmap_dataset(dir / "data", 4);
+  const std::string import =
+      bin("mvgsr-import") + " " + (dir / "data").string() + " -o " + (dir / "run").string();
+  for (const char* flag : {"--ignore-masks", "--object-masks"}) {
+    INFO(flag);
+    const auto missing = dir / "no_such_masks";
+    expect_clean_failure(run_tool(import + " " + flag + " " + missing.string(), dir), dir / "run",
+                         {missing.string().c_str(), flag, "does not exist"});
+    const auto file = dir / "data" / "images" / "000.png";
+    expect_clean_failure(run_tool(import + " " + flag + " " + file.string(), dir), dir / "run",
+                         {file.string().c_str(), flag, "not a folder"});
+  }
+}
+
 TEST_CASE("tools/bad-input: unknown camera model") {
   test::ScratchDir dir("bad_model");
   test::make_colmap_dataset(dir / "data", 4);

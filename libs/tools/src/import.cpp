@@ -25,6 +25,15 @@ Result<void> ImportOptions::validate() const {
     return fail(ErrorCode::kInvalidArgument, "downscale must be in 1..64");
   MVGSR_TRY_VOID(split.validate());
   MVGSR_TRY_VOID(neighbors.validate());
+  // A masks folder given explicitly must be there: a typo would import silently without masks.
+  for (const auto& [dir, flag] :
+       {std::pair{&ignore_masks, "--ignore-masks"}, std::pair{&object_masks, "--object-masks"}}) {
+    std::error_code ec;
+    if (dir->empty() || fs::is_directory(*dir, ec)) continue;
+    if (!fs::exists(*dir, ec))
+      return fail(ErrorCode::kNotFound, dir->string() + ": " + flag + " folder does not exist");
+    return fail(ErrorCode::kInvalidArgument, dir->string() + ": " + flag + " is not a folder");
+  }
   return ok();
 }
 
