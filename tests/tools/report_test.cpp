@@ -12,6 +12,7 @@
 #include "mvgsr/core/random.h"
 #include "mvgsr/core/run_dir.h"
 #include "mvgsr/io/gaussian_ply.h"
+#include "mvgsr/io/mesh_io.h"
 #include "mvgsr/splat/rasterizer.h"
 #include "mvgsr/tools/import.h"
 #include "mvgsr/tools/robustify.h"
@@ -42,6 +43,16 @@ GaussianSet random_model(std::size_t n, int degree, std::uint64_t seed) {
   for (auto& v : g.opacity_logits) v = static_cast<float>(rng.uniform(-4, 4));
   for (auto& v : g.sh) v = static_cast<float>(rng.uniform(-0.3, 0.3));
   return g;
+}
+
+/// One triangle with normals and colours.
+TriangleMesh triangle_mesh() {
+  TriangleMesh m;
+  m.vertices = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+  m.normals = {{0, 0, 1}, {0, 0, 1}, {0, 0, 1}};
+  m.colors = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+  m.faces = {{0, 1, 2}};
+  return m;
 }
 
 /// A fake built bundle: what the report needs of web/dist, nothing more.
@@ -322,7 +333,7 @@ TEST_CASE("tools/report: writes one self-contained page with the run's data, ato
   for (const auto& e : fs::directory_iterator(root))
     CHECK_MESSAGE(e.path().filename().string().find(".tmp-") == std::string::npos, e.path());
   // A mesh given explicitly is embedded as it is.
-  REQUIRE(write_file_atomic(dir / "m.glb", std::string("glTF-bytes")));
+  REQUIRE(write_mesh_glb(dir / "m.glb", triangle_mesh()));
   o.mesh = dir / "m.glb";
   o.sh_degree = 0;
   const auto s2 = tools::run_report(o, quiet_ctx());
@@ -331,7 +342,36 @@ TEST_CASE("tools/report: writes one self-contained page with the run's data, ato
   CHECK(s2->sh_degree == 0);
   const Json data2 = embedded_data(*read_file_text(root / "report" / "report.html"));
   CHECK(base64_decode(data2["files"]["mesh/mesh.glb"]["base64"]) ==
-        std::vector<std::uint8_t>{'g', 'l', 'T', 'F', '-', 'b', 'y', 't', 'e', 's'});
+        read_file_bytes(dir / "m.glb").value());
+}
+
+TEST_CASE("tools/report: a mesh that is not a valid glb is an error naming it, nothing written") {
+  // It was embedded as it was: the page then had a mesh the viewer could not load.
+  test::ScratchDir dir("report-bad-mesh");
+  const fs::path root = make_run(dir, random_model(10, 0, 2));
+  tools::ReportOptions o{.run_dir = root, .web_dirs = {fake_bundle(dir / "web")}};
+  const auto expect_error = [&](const fs::path& mesh, const char* problem) {
+    o.mesh = mesh;
+    const auto r = tools::run_report(o, quiet_ctx());
+    REQUIRE_FALSE(r.has_value());
+    const std::string what = r.error().what();
+    INFO(what);
+    CHECK(what.find(mesh.string()) != std::string::npos);
+    CHECK(what.find(problem) != std::string::npos);
+    CHECK_FALSE(fs::exists(root / "report"));
+  };
+  REQUIRE(write_file_atomic(dir / "garbage.glb", std::string("not a glb at all")));
+  expect_error(dir / "garbage.glb", "not a valid glb");
+  REQUIRE(write_mesh_ply(dir / "mesh.ply", triangle_mesh()));
+  expect_error(dir / "mesh.ply", ".glb");
+  // The default, <run>/mesh/mesh.glb, is checked the same way.
+  REQUIRE(write_file_atomic(root / "mesh" / "mesh.glb", std::string("glTF truncated")));
+  expect_error({}, "mesh.glb: not a valid glb");
+  REQUIRE(write_mesh_glb(root / "mesh" / "mesh.glb", triangle_mesh()));
+  o.mesh.clear();
+  const auto ok = tools::run_report(o, quiet_ctx());
+  REQUIRE_MESSAGE(ok.has_value(), ok.error().what());
+  CHECK(ok->mesh);
 }
 
 TEST_CASE("tools/report: a missing or unusable web bundle is a clear error and writes nothing") {

@@ -1,6 +1,7 @@
 #include "mvgsr/tools/report.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -15,6 +16,7 @@
 #include "mvgsr/core/progress.h"
 #include "mvgsr/core/run_dir.h"
 #include "mvgsr/io/gaussian_ply.h"
+#include "mvgsr/io/mesh_io.h"
 
 namespace mvgsr::tools {
 
@@ -485,6 +487,18 @@ Result<ReportSummary> run_report(const ReportOptions& o, const ToolContext& ctx)
     return fail(ErrorCode::kNotFound, mesh_path.string() + ": no such mesh");
   }
   if (!mesh_path.empty()) {
+    // Embedded as it is, so it must be a glb the viewer can load: read it once to be sure.
+    std::string ext = mesh_path.extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(),
+                   [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    if (ext != ".glb")
+      return fail(ErrorCode::kUnsupported,
+                  mesh_path.string() +
+                      ": the report embeds a binary glTF mesh (.glb); convert it with "
+                      "mvgsr-convert first");
+    const TriangleMesh mesh = MVGSR_TRY(read_mesh_glb(mesh_path));
+    if (mesh.vertices.empty())
+      return fail(ErrorCode::kParse, mesh_path.string() + ": the mesh has no vertices");
     files["mesh/mesh.glb"] = blob_entry(MVGSR_TRY(read_file_bytes(mesh_path)), "model/gltf-binary");
     s.mesh = true;
     inputs.push_back(fs::absolute(mesh_path).string());
