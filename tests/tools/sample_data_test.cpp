@@ -113,3 +113,40 @@ TEST_CASE("tools/sample: end to end with the real binaries — import, GT maps, 
   CHECK(manifest.summary["affected_views"].get<int>() == 14);
   CHECK(manifest.summary["object_coverage"].get<double>() > 0.02);
 }
+
+TEST_CASE("tools/synth: an existing -o is replaced only when empty or an earlier synth dataset") {
+  // Any folder given as -o was replaced whole, its contents deleted.
+  test::ScratchDir dir("synth_output");
+  const std::string err = (dir / "err.txt").string();
+  const auto synth = [&](const fs::path& out) {
+    return test::run_command(bin("mvgsr-synth") +
+                             " -q --views 2 --width 16 --height 16 --sparse-points 50 -j 1 -o " +
+                             out.string() + " 2> " + err);
+  };
+  const auto stderr_text = [&] { return read_file_text(err).value_or(""); };
+  // A folder of something else: refused, named, untouched.
+  const fs::path other = dir / "precious";
+  REQUIRE(write_file_atomic(other / "keep.txt", std::string("data")));
+  CHECK(synth(other) == 1);
+  CHECK(stderr_text().find(other.string() + ": the folder is not empty and not an mvgsr-synth") !=
+        std::string::npos);
+  CHECK(read_file_text(other / "keep.txt").value_or("") == "data");
+  CHECK_FALSE(fs::exists(other / "synth.json"));
+  // A regular file: refused, named, untouched.
+  const fs::path file = dir / "file.txt";
+  REQUIRE(write_file_atomic(file, std::string("text")));
+  CHECK(synth(file) == 1);
+  CHECK(stderr_text().find(file.string() + ": exists and is not a folder") != std::string::npos);
+  CHECK(read_file_text(file).value_or("") == "text");
+  // An empty folder, and then the dataset written there: replaced.
+  const fs::path empty = dir / "empty";
+  fs::create_directories(empty);
+  REQUIRE(synth(empty) == 0);
+  CHECK(fs::exists(empty / "synth.json"));
+  REQUIRE(write_file_atomic(empty / "stale.txt", std::string("old")));
+  REQUIRE(synth(empty) == 0);
+  CHECK(fs::exists(empty / "synth.json"));
+  CHECK_FALSE(fs::exists(empty / "stale.txt"));
+  for (const auto& e : fs::directory_iterator(dir.path()))
+    CHECK_MESSAGE(e.path().filename().string().find(".tmp-") == std::string::npos, e.path());
+}

@@ -19,6 +19,9 @@ Result<void> SynthToolOptions::validate() const {
 
 namespace {
 
+/// The file every mvgsr-synth dataset has: what makes an existing -o folder replaceable.
+constexpr const char* kSynthMarker = "synth.json";
+
 ColmapModel to_colmap(const SynthScene& s) {
   ColmapModel m;
   const auto& k = s.cameras.front().intrinsics;
@@ -109,7 +112,7 @@ Result<SynthSummary> synth_impl(const SynthToolOptions& o, const ToolContext& ct
                        {"height", ob.height}});
   const auto& so = o.synth;
   MVGSR_TRY_VOID(write_json(
-      dir / "synth.json",
+      dir / kSynthMarker,
       Json{{"tool", ctx.tool},
            {"argv", ctx.argv},
            {"options",
@@ -138,10 +141,27 @@ Result<SynthSummary> synth_impl(const SynthToolOptions& o, const ToolContext& ct
   return sum;
 }
 
+/// An existing -o is replaced whole: only an empty folder or an earlier mvgsr-synth dataset may be.
+Result<void> check_replaceable_output(const fs::path& out) {
+  std::error_code ec;
+  const auto status = fs::status(out, ec);
+  if (status.type() == fs::file_type::not_found) return ok();
+  if (ec) return fail(ErrorCode::kIo, out.string() + ": cannot inspect: " + ec.message());
+  if (status.type() != fs::file_type::directory)
+    return fail(ErrorCode::kInvalidArgument,
+                out.string() + ": exists and is not a folder; mvgsr-synth writes a dataset folder");
+  if (fs::is_empty(out, ec) && !ec) return ok();
+  if (fs::is_regular_file(out / kSynthMarker, ec)) return ok();
+  return fail(ErrorCode::kInvalidArgument,
+              out.string() + ": the folder is not empty and not an mvgsr-synth dataset (no " +
+                  kSynthMarker + "); refusing to replace it (give another -o or remove it)");
+}
+
 }  // namespace
 
 Result<SynthSummary> run_synth(const SynthToolOptions& o, const ToolContext& ctx) {
   MVGSR_TRY_VOID(o.validate());
+  MVGSR_TRY_VOID(check_replaceable_output(o.output));
   return synth_impl(o, ctx);
 }
 

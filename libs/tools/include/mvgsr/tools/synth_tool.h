@@ -19,7 +19,9 @@
 namespace mvgsr::tools {
 
 struct SynthToolOptions {
-  std::filesystem::path output;  ///< dataset folder (replaced atomically)
+  /// Dataset folder, replaced atomically. An existing one must be empty or an earlier
+  /// mvgsr-synth dataset (it has synth.json): anything else is refused, not deleted.
+  std::filesystem::path output;
   SynthOptions synth;
   bool gt_maps = true;         ///< write gt/NNNN.npz (import re-renders them from the mesh anyway)
   bool colmap_binary = false;  ///< COLMAP .bin instead of .txt
