@@ -96,7 +96,8 @@ struct ReportSummary {
 /// scene.json or an explicitly given model/mesh that does not exist, and for a missing web bundle
 /// (the message lists the folders tried and says to run web/scripts/build.sh); kParse for a
 /// bundle whose index.html lacks the placeholder or the app script tag, or whose app.js contains
-/// "</script"; errors of the readers (PLY, JSON, images) naming the file; kIo.
+/// "</script"; errors of the readers (PLY, glb, JSON, images) naming the file, the mesh being read
+/// with read_mesh_glb before it is embedded (kUnsupported for a mesh that is not .glb); kIo.
 /// Where the built bundle is looked for when none is given: $MVGSR_WEB_DIR, then
 /// <bin>/../share/mvgsr/web next to the running binary, then the source tree's web/dist.
 [[nodiscard]] std::vector<std::filesystem::path> default_web_dirs();
