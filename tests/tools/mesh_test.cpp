@@ -5,7 +5,9 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstring>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include "mvgsr/core/fs.h"
@@ -16,6 +18,7 @@
 #include "mvgsr/io/mesh_io.h"
 #include "mvgsr/recon/geometry_eval.h"
 #include "mvgsr/recon/tsdf.h"
+#include "mvgsr/splat/rasterizer.h"
 #include "mvgsr/splat/surface_gaussians.h"
 #include "mvgsr/tools/import.h"
 #include "mvgsr/tools/mesh_tool.h"
@@ -357,6 +360,133 @@ TEST_CASE("tools/eval: a photo or object mask of another size than its view is a
   CHECK_FALSE(fs::exists(run / "eval" / "consistency.json"));
   c.object_masks = false;  // the masks unused: fine
   CHECK(tools::run_eval_consistency(c, kQuiet));
+}
+
+TEST_CASE("tools/render: --out-stage must be a folder of its own in the run dir") {
+  // It wrote into scene/, a model's folder (their manifests overwritten) or outside the run.
+  test::ScratchDir dir("render_stage");
+  const fs::path run = dir / "run";
+  small_ideal_run(run);
+  fs::create_directories(run / "train");
+  fs::copy_file(run / "ideal" / "point_cloud.ply", run / "train" / "point_cloud.ply");
+  const std::string scene_manifest = read_text(run / "scene" / "manifest.json");
+  for (const std::string out :
+       {std::string("scene"), std::string("ideal"), std::string("train"), std::string(""),
+        std::string("."), std::string(".."), std::string("../x"), std::string("sub/dir"),
+        (dir / "abs").string()}) {
+    INFO(out);
+    tools::RenderToolOptions ro{.run_dir = run, .model_stage = "ideal", .out_stage = out};
+    const auto r = tools::run_render(ro, kQuiet);
+    REQUIRE_FALSE(r);
+    CHECK(r.error().code() == ErrorCode::kInvalidArgument);
+    CHECK(r.error().what().find("--out-stage") != std::string::npos);
+  }
+  CHECK(read_text(run / "scene" / "manifest.json") == scene_manifest);
+  CHECK_FALSE(fs::exists(run / "scene" / "test"));
+  CHECK_FALSE(fs::exists(run / "train" / "manifest.json"));
+  CHECK_FALSE(fs::exists(run / "ideal" / "manifest.json"));
+  CHECK_FALSE(fs::exists(dir / "x"));
+  CHECK_FALSE(fs::exists(dir / "abs"));
+  CHECK_FALSE(fs::exists(run / "sub"));
+  // The binary says which option and why.
+  const std::string err = (dir / "err.txt").string();
+  CHECK(test::run_command(bin("mvgsr-render") + " " + run.string() +
+                          " --model-stage ideal --out-stage scene 2> " + err) == 1);
+  CHECK(read_text(err).find("--out-stage must not be empty or 'scene'") != std::string::npos);
+  CHECK(read_text(run / "scene" / "manifest.json") == scene_manifest);
+}
+
+TEST_CASE("tools/render: a failed render leaves the previous frames, or no stage folder") {
+  // The frames were written straight into the stage: a failure left a partial set behind.
+  test::ScratchDir dir("render_staged");
+  const fs::path run = dir / "run";
+  small_ideal_run(run);
+  tools::RenderToolOptions ro{.run_dir = run, .model_stage = "ideal", .threads = 2};
+  REQUIRE(tools::run_render(ro, kQuiet));
+  ro.views = tools::ViewSet::kTrain;  // another set in the same stage
+  REQUIRE(tools::run_render(ro, kQuiet));
+  ro.views = tools::ViewSet::kTest;
+  const auto listing = [](const fs::path& d) {
+    std::map<std::string, std::vector<std::uint8_t>> files;
+    for (const auto& e : fs::recursive_directory_iterator(d))
+      if (e.is_regular_file())
+        files[e.path().lexically_relative(d).string()] = read_file_bytes(e.path()).value();
+    return files;
+  };
+  const auto before = listing(run / "render");
+  REQUIRE(before.count("manifest.json"));
+  CHECK(Json::parse(read_text(run / "render" / "manifest.json"))["outputs"][0] == "render/train/");
+  // The last test view gets a name no file can have: its frames fail after the others were
+  // rendered, here with another model (other pixels).
+  auto model = read_gaussian_ply(run / "ideal" / "point_cloud.ply").value();
+  for (float& m : model.means) m += 0.02f;
+  REQUIRE(write_gaussian_ply(run / "moved" / "point_cloud.ply", model));
+  Json scene = Json::parse(read_text(RunDir(run).scene().scene_json()));
+  std::size_t last_test = 0, tests = 0;
+  for (std::size_t i = 0; i < scene["views"].size(); ++i)
+    if (scene["views"][i]["split"] == "test") {
+      last_test = i;
+      ++tests;
+    }
+  REQUIRE(tests >= 2);
+  scene["views"][last_test]["name"] = std::string(300, 'v');
+  REQUIRE(write_json(RunDir(run).scene().scene_json(), scene));
+  ro.model_stage = "moved";
+  const auto failed = tools::run_render(ro, kQuiet);
+  REQUIRE_FALSE(failed);
+  MESSAGE(failed.error().what());
+  CHECK(listing(run / "render") == before);  // no frame replaced, no staging folder left
+  // Into a new stage: no folder at all.
+  ro.out_stage = "render_new";
+  CHECK_FALSE(tools::run_render(ro, kQuiet));
+  CHECK_FALSE(fs::exists(run / "render_new"));
+}
+
+TEST_CASE("tools/render: the float depth TIFF read back by an independent reader") {
+  if (test::run_command("/usr/bin/python3 -c 'import cv2, numpy' >/dev/null 2>&1") != 0) {
+    MESSAGE("skipped: /usr/bin/python3 with cv2 and numpy not available");
+    return;
+  }
+  test::ScratchDir dir("render_tiff");
+  const fs::path run = dir / "run";
+  small_ideal_run(run);
+  REQUIRE(test::run_command(bin("mvgsr-render") + " " + run.string() +
+                            " -q --model-stage ideal --out-stage render_tiff -j 2") == 0);
+  const Scene scene = tools::load_scene(RunDir(run)).value();
+  const View& v = scene.view(scene.indices(Split::kTest).front());
+  const fs::path tiff = run / "render_tiff" / "test" / (v.name + "_depth.tiff");
+  const fs::path raw = dir / "depth.f32";
+  const fs::path out = dir / "out.txt";
+  REQUIRE(
+      test::run_command("/usr/bin/python3 -c \"import cv2, sys; a = cv2.imread(sys.argv[1], "
+                        "cv2.IMREAD_UNCHANGED); print(a.dtype, a.shape); a.tofile(sys.argv[2])\" " +
+                        tiff.string() + " " + raw.string() + " > " + out.string()) == 0);
+  const int w = v.camera.intrinsics.width, h = v.camera.intrinsics.height;
+  CHECK(read_text(out) == "float32 (" + std::to_string(h) + ", " + std::to_string(w) + ")\n");
+  const auto bytes = read_file_bytes(raw).value();
+  REQUIRE(bytes.size() == sizeof(float) * static_cast<std::size_t>(w * h));
+  std::vector<float> depth(static_cast<std::size_t>(w * h));
+  std::memcpy(depth.data(), bytes.data(), bytes.size());
+  // The renderer's own depth of that view, as mvgsr-render draws it.
+  const auto model = read_gaussian_ply(run / "ideal" / "point_cloud.ply").value();
+  auto raster = splat::make_rasterizer(splat::Backend::kCpu).value();
+  splat::ForwardOutput f;
+  REQUIRE(raster->forward(model, v.camera, {.sh_degree = model.sh_degree, .threads = 2}, f));
+  std::size_t surface = 0;
+  float worst = 0;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const float d = depth[static_cast<std::size_t>(y * w + x)];
+      worst = std::max(worst, std::abs(d - f.depth.at(x, y)));
+      surface += d > 0;
+    }
+  CHECK(worst <= 1e-6f);
+  CHECK(surface > static_cast<std::size_t>(w * h) / 10);  // the objects and the ground are there
+  // OpenCV cannot encode an empty image: an error naming the file, no temp file left.
+  const auto bad = write_float_tiff(dir / "empty" / "d.tiff", ImageF(0, 0, 1));
+  REQUIRE_FALSE(bad);
+  CHECK(bad.error().what().find((dir / "empty" / "d.tiff").string()) != std::string::npos);
+  CHECK(fs::is_empty(dir / "empty"));
 }
 
 TEST_CASE("tools/eval: --sh-degree renders and scores below the model's SH degree") {

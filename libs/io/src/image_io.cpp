@@ -39,7 +39,8 @@ Result<void> imwrite_atomic(const std::filesystem::path& path, const cv::Mat& m)
   try {
     okw = cv::imwrite(tmp.string(), m);
   } catch (const cv::Exception& e) {
-    std::filesystem::remove(tmp);
+    std::error_code ec;
+    std::filesystem::remove(tmp, ec);
     return fail(ErrorCode::kIo, path.string() + ": cannot encode: " + e.what());
   }
   if (!okw) {
@@ -141,6 +142,12 @@ Result<void> write_mask(const std::filesystem::path& path, const ImageU8& mask) 
   MVGSR_CHECK(mask.channels() == 1, "write_mask needs 1 channel");
   const cv::Mat m(mask.height(), mask.width(), CV_8UC1,
                   const_cast<std::uint8_t*>(mask.data().data()));
+  return imwrite_atomic(path, m);
+}
+
+Result<void> write_float_tiff(const std::filesystem::path& path, const ImageF& img) {
+  MVGSR_CHECK(img.channels() == 1, "write_float_tiff needs 1 channel");
+  const cv::Mat m(img.height(), img.width(), CV_32FC1, const_cast<float*>(img.data().data()));
   return imwrite_atomic(path, m);
 }
 

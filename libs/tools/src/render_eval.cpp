@@ -45,7 +45,8 @@ const char* view_set_name(ViewSet views) {
 }  // namespace
 
 Result<void> RenderToolOptions::validate() const {
-  if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
+  MVGSR_TRY_VOID(
+      validate_stage_folders(run_dir, out_stage, model_stage, model, "the renders", "--out-stage"));
   if (views == ViewSet::kOrbit && orbit_frames < 1)
     return fail(ErrorCode::kInvalidArgument, "orbit needs >= 1 frame");
   if (sh_degree < -1 || sh_degree > 3)
@@ -132,15 +133,6 @@ ImageF colour_depth(const ImageF& depth) {
   return out;
 }
 
-Result<void> write_float_tiff(const fs::path& path, const ImageF& img) {
-  const cv::Mat m(img.height(), img.width(), CV_32FC1, const_cast<float*>(img.data().data()));
-  MVGSR_TRY_VOID(ensure_dir(path.parent_path()));
-  const auto tmp = temp_sibling(path);
-  if (!cv::imwrite(tmp.string(), m))
-    return fail(ErrorCode::kIo, path.string() + ": cannot write float TIFF");
-  return commit_temp(tmp, path);
-}
-
 Result<void> write_frame(const fs::path& dir, const std::string& name,
                          const splat::ForwardOutput& f) {
   MVGSR_TRY_VOID(write_image(dir / (name + "_rgb.png"), f.rgb));
@@ -158,10 +150,7 @@ Result<void> write_frame(const fs::path& dir, const std::string& name,
   return write_float_tiff(dir / (name + "_depth.tiff"), f.depth);
 }
 
-}  // namespace
-
-Result<RenderSummary> run_render(const RenderToolOptions& o, const ToolContext& ctx) {
-  MVGSR_TRY_VOID(o.validate());
+Result<RenderSummary> run_render_impl(const RenderToolOptions& o, const ToolContext& ctx) {
   const RunDir run(o.run_dir);
   const Scene scene = MVGSR_TRY(load_scene(run));
   const GaussianSet model = MVGSR_TRY(load_model(run, o.model, o.model_stage));
@@ -184,7 +173,12 @@ Result<RenderSummary> run_render(const RenderToolOptions& o, const ToolContext& 
     set = view_set_name(o.views);
   }
   auto raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
-  const fs::path dir = run.stage_dir(o.out_stage) / set;
+  // The frames go into a staging folder swapped in for <stage>/<set> when all are written: a
+  // failed or killed render leaves the previous frames (or none), never a partial set. The other
+  // sets rendered into the stage stay.
+  const fs::path stage_dir = run.stage_dir(o.out_stage);
+  auto staging = MVGSR_TRY(StagingDir::create(stage_dir / set));
+  const fs::path& dir = staging.path();
   Progress progress("render", frames.size(),
                     {.jsonl_path = run.progress_jsonl(), .style = ctx.progress_style});
   splat::ForwardOutput f;
@@ -212,9 +206,22 @@ Result<RenderSummary> run_render(const RenderToolOptions& o, const ToolContext& 
                {"ms_per_frame",
                 frames.empty() ? 0.0 : 1000 * render_s / static_cast<double>(frames.size())}};
   m.elapsed_s = timer.seconds();
-  MVGSR_TRY_VOID(write_manifest(run.stage_dir(o.out_stage), m));
+  // The manifest describes the set last rendered: the old one goes before the swap, so a stage
+  // interrupted between the two has none (unfinished) rather than one about other frames.
+  std::error_code ec;
+  fs::remove(manifest_in(stage_dir), ec);
+  MVGSR_TRY_VOID(staging.commit());
+  MVGSR_TRY_VOID(write_manifest(stage_dir, m));
   return RenderSummary{frames.size(),
                        frames.empty() ? 0.0 : 1000 * render_s / static_cast<double>(frames.size())};
+}
+
+}  // namespace
+
+Result<RenderSummary> run_render(const RenderToolOptions& o, const ToolContext& ctx) {
+  MVGSR_TRY_VOID(o.validate());
+  return remove_new_dir_on_failure(RunDir(o.run_dir).stage_dir(o.out_stage),
+                                   [&] { return run_render_impl(o, ctx); });
 }
 
 ViewScore score_image(std::string name, const ImageF& render, const ImageF& photo,

@@ -27,6 +27,10 @@ struct LoadedImage {
 /// Writes a 16-bit PNG of a float image (0..1 → 0..65535), lossless enough for GT maps.
 [[nodiscard]] Result<void> write_image16(const std::filesystem::path& path, const ImageF& img);
 
+/// Writes a one-channel float image losslessly as a 32-bit float TIFF (depth maps), atomically.
+/// Errors: kIo naming the file when OpenCV cannot encode or write it (no temp file is left).
+[[nodiscard]] Result<void> write_float_tiff(const std::filesystem::path& path, const ImageF& img);
+
 /// Resizes with area averaging (downscale) — the DTU preprocessing convention.
 [[nodiscard]] ImageF resize_area(const ImageF& img, int width, int height);
 /// Nearest-neighbour resize for masks.

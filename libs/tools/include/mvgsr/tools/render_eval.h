@@ -2,6 +2,8 @@
 /// `mvgsr-render`: renders a trained model for train, test or all views, or along an orbit:
 ///   <run>/<out>/<set>/<name>_rgb.png, _alpha.png, _normal.png (camera-space normal as colour),
 ///   _depth.png (colour-mapped for viewing) and _depth.tiff (planar depth, 32-bit float, lossless).
+///   Each set is written into a staging folder and swapped in whole (other sets of the stage stay),
+///   then <run>/<out>/manifest.json about it; <out> is checked by validate_stage_folders().
 /// `mvgsr-eval images`: PSNR and SSIM (scikit-image convention) of the test views against the
 /// scene's images, per view and mean, as eval/images.csv and eval/images.json (training or all
 /// views: eval/images_train.*, eval/images_all.*).

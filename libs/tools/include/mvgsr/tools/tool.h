@@ -36,19 +36,32 @@ inline std::filesystem::path model_path(const RunDir& run, const std::filesystem
 }
 
 /// Checks the folders of a stage that reads a model and writes `out_stage`: a run dir is given,
-/// the output is not scene/ and does not replace the model's folder. `what` names the output in
-/// the error ("the mesh").
+/// the output is one plain folder name inside it (not absolute, no '/', not '.' or '..'), not
+/// scene/, does not replace the model's folder and holds no model of its own (train/, coarse/:
+/// <out_stage>/point_cloud.ply). `what` names the output in the error ("the mesh"), `flag` the
+/// option that sets `out_stage`.
 inline Result<void> validate_stage_folders(const std::filesystem::path& run_dir,
                                            const std::string& out_stage,
                                            const std::string& model_stage,
                                            const std::filesystem::path& model,
-                                           const std::string& what) {
+                                           const std::string& what,
+                                           const std::string& flag = "--stage") {
   if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
   if (out_stage.empty() || out_stage == "scene")
-    return fail(ErrorCode::kInvalidArgument, "--stage must not be empty or 'scene'");
+    return fail(ErrorCode::kInvalidArgument, flag + " must not be empty or 'scene'");
+  if (out_stage == "." || out_stage == ".." || out_stage.find('/') != std::string::npos)
+    return fail(ErrorCode::kInvalidArgument,
+                flag + " '" + out_stage +
+                    "' must be a folder name inside the run dir (no '/', not '.' or '..')");
   if (model.empty() && out_stage == model_stage)
     return fail(ErrorCode::kInvalidArgument,
-                "--stage must differ from --model-stage (" + what + " would replace the model)");
+                flag + " must differ from --model-stage (" + what + " would replace the model)");
+  std::error_code ec;
+  const std::filesystem::path model_there = run_dir / out_stage / "point_cloud.ply";
+  if (std::filesystem::exists(model_there, ec))
+    return fail(ErrorCode::kInvalidArgument, model_there.string() + ": " + flag +
+                                                 " names a model's folder (" + what +
+                                                 " must not go there); give another folder name");
   return ok();
 }
 
