@@ -81,15 +81,8 @@ Result<std::vector<train::TrainView>> load_train_views(const RunDir& run, const 
     const View& v = scene.view(idx);
     train::TrainView tv;
     tv.camera = v.camera;
-    const fs::path photo = run.scene().image(v.name);
-    tv.image = MVGSR_TRY(read_image(photo)).rgb;
+    tv.image = MVGSR_TRY(read_view_photo(run.scene(), v));
     const auto size_text = [](int w, int h) { return std::to_string(w) + "x" + std::to_string(h); };
-    if (tv.image.width() != v.camera.intrinsics.width ||
-        tv.image.height() != v.camera.intrinsics.height)
-      return fail(ErrorCode::kInconsistent,
-                  photo.string() + ": the photo is " +
-                      size_text(tv.image.width(), tv.image.height()) + ", its camera " +
-                      size_text(v.camera.intrinsics.width, v.camera.intrinsics.height));
     std::optional<fs::path> mask;
     if (masks == TrainMasks::kMvgsrSam || masks == TrainMasks::kMvgsrMv) {
       mask = run.root() / "masks" / (masks == TrainMasks::kMvgsrSam ? "sam" : "mv") /
@@ -147,18 +140,8 @@ Result<std::vector<HeldOutView>> load_heldout(const RunDir& run, const Scene& sc
   std::vector<HeldOutView> out;
   for (const auto idx : scene.indices(Split::kTest)) {
     const View& v = scene.view(idx);
-    HeldOutView h{v.camera, MVGSR_TRY(read_image(run.scene().image(v.name))).rgb, std::nullopt};
-    if (h.photo.width() != v.camera.intrinsics.width ||
-        h.photo.height() != v.camera.intrinsics.height)
-      return fail(ErrorCode::kInconsistent, run.scene().image(v.name).string() +
-                                                ": the photo's size differs from its camera's");
-    if (v.has_object_mask) {
-      const fs::path m = run.scene().mask(MaskKind::kObject, v.name);
-      h.object = MVGSR_TRY(read_mask(m));
-      if (h.object->width() != h.photo.width() || h.object->height() != h.photo.height())
-        return fail(ErrorCode::kInconsistent,
-                    m.string() + ": the object mask's size differs from its photo's");
-    }
+    HeldOutView h{v.camera, MVGSR_TRY(read_view_photo(run.scene(), v)), std::nullopt};
+    if (v.has_object_mask) h.object = MVGSR_TRY(read_view_object_mask(run.scene(), v));
     out.push_back(std::move(h));
   }
   if (out.empty())
