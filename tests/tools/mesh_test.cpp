@@ -370,7 +370,7 @@ TEST_CASE("tools/render: --out-stage must be a folder of its own in the run dir"
   fs::create_directories(run / "train");
   fs::copy_file(run / "ideal" / "point_cloud.ply", run / "train" / "point_cloud.ply");
   const std::string scene_manifest = read_text(run / "scene" / "manifest.json");
-  for (const std::string out :
+  for (const std::string& out :
        {std::string("scene"), std::string("ideal"), std::string("train"), std::string(""),
         std::string("."), std::string(".."), std::string("../x"), std::string("sub/dir"),
         (dir / "abs").string()}) {
