@@ -853,11 +853,18 @@ TEST_CASE(
   o.checkpoint_every = 10;
   o.train.threads = 2;
   const tools::ToolContext quiet{.tool = "test", .progress_style = ProgressOptions::Style::kSilent};
-  // An earlier, longer run's checkpoint, numbered past what this run writes.
+  // An earlier, longer run's checkpoint, numbered past what this run writes. A finished run
+  // removes its checkpoints anyway; what matters is that the fresh run drops it at its start
+  // (a kill before the end would otherwise leave it for --resume): the log says so.
   const fs::path ckpts = run / "s" / "checkpoints";
   fs::create_directories(ckpts);
   REQUIRE(write_file_atomic(ckpts / "ckpt_000900.bin", std::string_view("an earlier run")));
-  REQUIRE(tools::run_train(o, quiet));
+  const fs::path log = dir / "log.txt";
+  REQUIRE(test::run_command(bin("mvgsr-train") + " " + run.string() +
+                            " --iterations 30 --checkpoint-every 10 --stage s -j 2 2> " +
+                            log.string()) == 0);
+  CHECK(read_file_text(log).value().find("removed 1 checkpoint(s) of an earlier run") !=
+        std::string::npos);
   CHECK_FALSE(fs::exists(ckpts / "ckpt_000900.bin"));
   // Past 999,999 iterations the names outgrow %06d: --resume must take the newest by iteration,
   // not by name (ckpt_1000000 < ckpt_999999 as text). A stand-in for the newest that is not a
