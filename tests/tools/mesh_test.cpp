@@ -49,16 +49,22 @@ void import_sample(const fs::path& run_dir, int downscale) {
   REQUIRE(tools::run_import(o, kQuiet));
 }
 
+/// The sample imported at 1/`downscale` into `run`, with `count` opaque Gaussians sampled on
+/// its GT mesh as the model of stage "ideal".
+void import_with_ideal_model(const fs::path& run, int downscale, std::size_t count) {
+  import_sample(run, downscale);
+  const auto gt = read_mesh_ply(RunDir(run).scene().gt_mesh_ply()).value();
+  const auto model =
+      splat::sample_surface_gaussians(gt, {.count = count, .sh_degree = 0, .min_opacity = 0.6f})
+          .value();
+  REQUIRE(write_gaussian_ply(run / "ideal" / "point_cloud.ply", model));
+}
+
 const fs::path& ideal_run() {
   static const test::ScratchDir scratch("mesh_sample-" + std::to_string(::getpid()));
   static const fs::path dir = [] {
     const fs::path d = scratch.path() / "run";
-    import_sample(d, 2);
-    const auto gt = read_mesh_ply(RunDir(d).scene().gt_mesh_ply()).value();
-    const auto model =
-        splat::sample_surface_gaussians(gt, {.count = 60000, .sh_degree = 0, .min_opacity = 0.6f})
-            .value();
-    REQUIRE(write_gaussian_ply(d / "ideal" / "point_cloud.ply", model));
+    import_with_ideal_model(d, 2, 60000);
     return d;
   }();
   return dir;
@@ -71,12 +77,7 @@ std::string read_text(const fs::path& p) {
 /// The sample imported at 64x48 into `run` with a small ideal model in stage "ideal", for tests
 /// that break the run's files (ideal_run() is shared).
 void small_ideal_run(const fs::path& run) {
-  import_sample(run, 4);
-  const auto gt = read_mesh_ply(RunDir(run).scene().gt_mesh_ply()).value();
-  const auto model =
-      splat::sample_surface_gaussians(gt, {.count = 8000, .sh_degree = 0, .min_opacity = 0.6f})
-          .value();
-  REQUIRE(write_gaussian_ply(run / "ideal" / "point_cloud.ply", model));
+  import_with_ideal_model(run, 4, 8000);
 }
 
 }  // namespace
