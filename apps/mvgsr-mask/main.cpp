@@ -132,6 +132,15 @@ int main(int argc, char** argv) {
                "explains and that differ from the lowered render only as view-dependent colour "
                "does (darker in every channel, or a grey highlight)")
       ->default_str(o.residual.view_dependent_exempt ? "true" : "false");
+  app.add_option("--residual.agreement-views", o.residual.agreement_views,
+                 "Mask_res: do not flag pixels whose colour this many neighbours' photos show at "
+                 "the point the supported model's depth puts them (static scene the coarse model "
+                 "got wrong; 0: off)")
+      ->check(CLI::NonNegativeNumber)
+      ->default_val(o.residual.agreement_views);
+  app.add_option("--residual.agreement-max-difference", o.residual.agreement_max_difference,
+                 "Mask_res: largest per-channel |difference| of two photos that agree")
+      ->default_val(o.residual.agreement_max_difference);
   app.add_option("--max-hole", o.max_hole,
                  "Fill the holes of Mask_sam up to this fraction of the image (0: none)")
       ->default_val(o.max_hole);

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 #include <tuple>
@@ -737,6 +738,86 @@ TEST_CASE("tools/mask: Mask_res exempts what only view-dependent colour explains
   CHECK_FALSE(tools::residual_mask(photo, dc, o, &small));
 }
 
+TEST_CASE("tools/mask: photo agreement counts the neighbours whose photo shows the same colour") {
+  // The reference photo of the textured plane with a green square pasted in; the neighbours'
+  // photos are the clean plane, and the depth is the plane's.
+  PlaneScene s;
+  paint(s.photo, 44, 22, 60, 38, kGreen);
+  std::vector<tools::PhotoNeighbour> nbs;
+  for (const auto& v : s.nbs) nbs.push_back({v.camera, v.render.rgb});
+  const auto run = [&](const ImageF& depth, std::span<const tools::PhotoNeighbour> list) {
+    auto r = tools::photo_agreement(s.ref.camera, s.photo, depth, list, 0.1, 2);
+    REQUIRE_MESSAGE(r, (r ? "" : r.error().what()));
+    return std::move(*r);
+  };
+  const ImageU8 a = run(s.ref.render.depth, nbs);
+  CHECK(a.at(30, 30) == 4);  // static texture, inside every neighbour
+  CHECK(a.at(52, 30) == 0);  // the square: no neighbour shows green there
+  CHECK(count_in(a, 44, 22, 60, 38, 0) == 16 * 16);
+  // A neighbour whose own photo has the square at the same plane point agrees there (and only
+  // it): the count is of photos, so one other view's coincidence is one vote.
+  ImageF nb0 = s.nbs[0].render.rgb;
+  double box[4];
+  s.world_box_of(44, 22, 60, 38, box);
+  s.for_world_box(0, box[0], box[1], box[2], box[3],
+                  [&](PlaneView&, int x, int y) { paint(nb0, x, y, x + 1, y + 1, kGreen); });
+  std::vector<tools::PhotoNeighbour> with_copy{{s.nbs[0].camera, nb0}};
+  for (std::size_t k = 1; k < s.nbs.size(); ++k) with_copy.push_back(nbs[k]);
+  CHECK(run(s.ref.render.depth, with_copy).at(52, 30) == 1);
+  // Pixels without depth, or whose point falls behind or outside every neighbour, count 0.
+  ImageF no_depth = s.ref.render.depth;
+  no_depth.at(30, 30) = 0;
+  no_depth.at(31, 30) = std::numeric_limits<float>::quiet_NaN();
+  const ImageU8 b = run(no_depth, nbs);
+  CHECK(b.at(30, 30) == 0);
+  CHECK(b.at(31, 30) == 0);
+  CHECK(b.at(32, 30) == 4);
+  CHECK(std::all_of(run(s.ref.render.depth, {}).data().begin(),
+                    run(s.ref.render.depth, {}).data().end(), [](auto v) { return v == 0; }));
+  // Bad input.
+  CHECK_FALSE(tools::photo_agreement(s.ref.camera, s.photo, s.ref.render.depth, nbs, 0));
+  CHECK_FALSE(tools::photo_agreement(s.ref.camera, s.photo, s.ref.render.depth, nbs, 1));
+  const ImageF small(79, 60, 3);
+  CHECK_FALSE(tools::photo_agreement(s.ref.camera, small, s.ref.render.depth, nbs, 0.1));
+  const std::vector<tools::PhotoNeighbour> bad{{s.nbs[0].camera, small}};
+  CHECK_FALSE(tools::photo_agreement(s.ref.camera, s.photo, s.ref.render.depth, bad, 0.1));
+}
+
+TEST_CASE("tools/mask: Mask_res exempts residuals that the neighbours' photos agree with") {
+  // The coarse model got region A wrong (dark where the plane is textured: a model error that
+  // every photo contradicts) and does not show the green square (a distractor, in this photo
+  // only). Both are strong residuals; the photo agreement exempts A only.
+  PlaneScene s;
+  paint(s.photo, 44, 22, 60, 38, kGreen);
+  ImageF render = s.ref.render.rgb;
+  paint(render, 14, 20, 30, 36, {0.02f, 0.02f, 0.02f});
+  std::vector<tools::PhotoNeighbour> nbs;
+  for (const auto& v : s.nbs) nbs.push_back({v.camera, v.render.rgb});
+  const ImageU8 agree =
+      tools::photo_agreement(s.ref.camera, s.photo, s.ref.render.depth, nbs, 0.1).value();
+  const tools::ResidualMaskOptions o{.open_px = 1, .min_area = 0, .agreement_views = 2};
+  const ImageU8 with = tools::residual_mask(s.photo, render, o, nullptr, &agree).value();
+  const ImageU8 without = tools::residual_mask(s.photo, render, o).value();
+  CHECK(count_in(without, 14, 20, 30, 36) == 16 * 16);
+  CHECK(count_in(without, 44, 22, 60, 38) == 16 * 16);
+  CHECK(count_in(with, 14, 20, 30, 36) == 0);
+  CHECK(count_in(with, 44, 22, 60, 38) == 16 * 16);
+  // More agreeing views than there are neighbours: no exemption; 0: off.
+  tools::ResidualMaskOptions five = o, off = o;
+  five.agreement_views = 5;
+  off.agreement_views = 0;
+  CHECK(tools::residual_mask(s.photo, render, five, nullptr, &agree).value() == without);
+  CHECK(tools::residual_mask(s.photo, render, off, nullptr, &agree).value() == without);
+  const ImageU8 wrong(79, 60, 1);
+  CHECK_FALSE(tools::residual_mask(s.photo, render, o, nullptr, &wrong));
+  tools::ResidualMaskOptions bad = o;
+  bad.agreement_views = -1;
+  CHECK_FALSE(bad.validate());
+  bad = o;
+  bad.agreement_max_difference = 0;
+  CHECK_FALSE(bad.validate());
+}
+
 TEST_CASE("tools/mask: dilate_mask grows a mask by a disk") {
   ImageU8 m(21, 21, 1);
   m.at(10, 10) = 255;
@@ -902,6 +983,9 @@ TEST_CASE("tools/mask: Mask_res compares with the supported render at its own SH
     o.residual.sh_degree = degree;
     // The exemption reads the full-SH render, which the painting changes (its own test below).
     o.residual.view_dependent_exempt = false;
+    // The photo agreement would exempt the added colour too (the photos agree with each other
+    // there: a model error, not a distractor); this test is of the SH degree alone.
+    o.residual.agreement_views = 0;
     const auto s = tools::run_mask(o, kQuiet, ex, *seg);
     REQUIRE_MESSAGE(s, (s ? "" : s.error().what()));
     std::vector<std::size_t> px;

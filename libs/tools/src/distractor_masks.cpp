@@ -490,17 +490,89 @@ Result<void> ResidualMaskOptions::validate() const {
     return fail(ErrorCode::kInvalidArgument, "residual mask: min area must be in [0, 1)");
   if (sh_degree < 0 || sh_degree > 3)
     return fail(ErrorCode::kInvalidArgument, "residual mask: the SH degree must be 0..3");
+  if (agreement_views < 0)
+    return fail(ErrorCode::kInvalidArgument, "residual mask: agreement views must be >= 0");
+  if (!(agreement_max_difference > 0 && agreement_max_difference < 1))
+    return fail(ErrorCode::kInvalidArgument,
+                "residual mask: the agreement's max difference must be in (0, 1)");
   return ok();
 }
 
+Result<ImageU8> photo_agreement(const Camera& camera, const ImageF& photo, const ImageF& depth,
+                                std::span<const PhotoNeighbour> neighbours, double max_difference,
+                                int threads) {
+  if (!(max_difference > 0 && max_difference < 1))
+    return fail(ErrorCode::kInvalidArgument,
+                "photo agreement: the max difference must be in (0, 1)");
+  MVGSR_TRY_VOID(camera.intrinsics.validate());
+  const int w = camera.intrinsics.width, h = camera.intrinsics.height;
+  MVGSR_TRY_VOID(check_map(photo, w, h, 3, "photo agreement: reference photo"));
+  MVGSR_TRY_VOID(check_map(depth, w, h, 1, "photo agreement: reference depth"));
+  struct Pair {
+    Mat3 KR;  // K_n R_rel K_r^-1: a pixel ray of the reference into the neighbour's pixels
+    Vec3 Kt;  // K_n t_rel
+  };
+  std::vector<Pair> pairs;
+  pairs.reserve(neighbours.size());
+  const Mat3 K_r_inv = camera.intrinsics.K().inverse();
+  for (std::size_t k = 0; k < neighbours.size(); ++k) {
+    const PhotoNeighbour& nb = neighbours[k];
+    MVGSR_TRY_VOID(nb.camera.intrinsics.validate());
+    MVGSR_TRY_VOID(check_map(nb.photo, nb.camera.intrinsics.width, nb.camera.intrinsics.height, 3,
+                             "photo agreement: neighbour " + std::to_string(k) + " photo"));
+    const Mat3 R_rel = nb.camera.cam_from_world.R * camera.cam_from_world.R.transpose();
+    const Vec3 t_rel = nb.camera.cam_from_world.t - R_rel * camera.cam_from_world.t;
+    const Mat3 K_n = nb.camera.intrinsics.K();
+    pairs.push_back({K_n * R_rel * K_r_inv, K_n * t_rel});
+  }
+  const auto limit = static_cast<float>(max_difference);
+  ImageU8 out(w, h, 1);
+  parallel_for(h, threads, [&](std::int64_t yi) {
+    const int y = static_cast<int>(yi);
+    for (int x = 0; x < w; ++x) {
+      const float z = depth.at(x, y);
+      if (!(z > 0) || !std::isfinite(z)) continue;
+      const Vec3 pixel(x + 0.5, y + 0.5, 1.0);
+      int agree = 0;
+      for (std::size_t k = 0; k < neighbours.size(); ++k) {
+        const ImageF& np = neighbours[k].photo;
+        const Vec3 q = pairs[k].KR * (z * pixel) + pairs[k].Kt;
+        if (!(q.z() > 0)) continue;
+        const double un = q.x() / q.z(), vn = q.y() / q.z();
+        if (!(un >= 0 && vn >= 0 && un < np.width() && vn < np.height())) continue;
+        const int cx = static_cast<int>(un), cy = static_cast<int>(vn);
+        float best = 1e9f;
+        for (int yy = std::max(cy - 1, 0); yy <= std::min(cy + 1, np.height() - 1); ++yy)
+          for (int xx = std::max(cx - 1, 0); xx <= std::min(cx + 1, np.width() - 1); ++xx) {
+            float d = 0;
+            for (int c = 0; c < 3; ++c) d = std::max(d, std::abs(photo.at(x, y, c) - np.at(xx, yy, c)));
+            best = std::min(best, d);
+          }
+        if (best <= limit) ++agree;
+      }
+      out.at(x, y) = static_cast<std::uint8_t>(std::min(agree, 255));
+    }
+  });
+  return out;
+}
+
 Result<ImageU8> residual_mask(const ImageF& photo, const ImageF& supported_rgb,
-                              const ResidualMaskOptions& o, const ImageF* full_rgb) {
+                              const ResidualMaskOptions& o, const ImageF* full_rgb,
+                              const ImageU8* agreement) {
   MVGSR_TRY_VOID(o.validate());
   MVGSR_TRY_VOID(check_rgb_pair(photo, supported_rgb, "residual mask"));
   if (full_rgb) MVGSR_TRY_VOID(check_rgb_pair(photo, *full_rgb, "residual mask (full-SH render)"));
   const int w = photo.width(), h = photo.height();
+  if (agreement && (agreement->width() != w || agreement->height() != h ||
+                    agreement->channels() != 1))
+    return fail(ErrorCode::kInvalidArgument,
+                "residual mask: the photo-agreement map must be 1 channel of the photo's size");
   if (!o.enabled) return ImageU8(w, h, 1);
   cv::Mat flag = residual_above(photo, supported_rgb, o.min_residual);
+  if (agreement && o.agreement_views > 0)
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x)
+        if (agreement->at(x, y) >= o.agreement_views) flag.at<std::uint8_t>(y, x) = 0;
   if (full_rgb && o.view_dependent_exempt)
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x)

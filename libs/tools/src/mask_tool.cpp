@@ -75,6 +75,7 @@ std::size_t count_set(const ImageU8& m) {
 
 /// What phase 1 keeps of every training view.
 struct ViewData {
+  ImageF image;                   ///< the real photo (Mask_res's photo agreement; else empty)
   ImageF depth;                   ///< rendered planar depth
   features::FeatureMap rendered;  ///< features of the render
   features::FeatureMap photo;     ///< features of the real photo
@@ -163,6 +164,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
     data[k].photo = MVGSR_TRY_CTX(extractor.extract(photo), "features of photo " + v.name);
     sum.features_s += feature_timer.seconds();
     data[k].depth = f.depth;
+    if (o.residual.enabled && o.residual.agreement_views > 0) data[k].image = photo;
     progress.update(k + 1, "features " + v.name);
   }
 
@@ -183,10 +185,12 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
                        "rendering view " + v.name);
     sum.render_s += render_timer.seconds();
     std::vector<MaskNeighbour> nbs;
+    std::vector<PhotoNeighbour> photo_nbs;
     for (const ViewIdx nb : neighbors[train_idx[k].value()]) {
       const auto pos = position[nb.value()];
       if (!pos || *pos == k) continue;
       nbs.push_back({scene.view(nb).camera, data[*pos].rendered, data[*pos].depth});
+      if (!data[*pos].image.empty()) photo_nbs.push_back({scene.view(nb).camera, data[*pos].image});
     }
     vr.neighbours = nbs.size();
     const Stopwatch mv_timer;
@@ -235,8 +239,16 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
             "rendering view " + v.name + " for Mask_res");
         sum.render_s += res_timer.seconds();
       }
+      // What the neighbours' photos agree on at the supported model's depth is static scene.
+      std::optional<ImageU8> agreement;
+      if (o.residual.enabled && o.residual.agreement_views > 0)
+        agreement = MVGSR_TRY_CTX(photo_agreement(v.camera, photo, veto_model ? fv.depth : f.depth,
+                                                  photo_nbs, o.residual.agreement_max_difference,
+                                                  o.threads),
+                                  "photo agreement of " + v.name);
       res_masks[k] = MVGSR_TRY_CTX(residual_mask(photo, own_render ? fr.rgb : supported, o.residual,
-                                                 own_render ? &supported : nullptr),
+                                                 own_render ? &supported : nullptr,
+                                                 agreement ? &*agreement : nullptr),
                                    "Mask_res of " + v.name);
       vr.res_pixels = count_set(res_masks[k]);
     }
@@ -441,7 +453,9 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         {"open_px", o.residual.open_px},
         {"min_area", o.residual.min_area},
         {"sh_degree", o.residual.sh_degree},
-        {"view_dependent_exempt", o.residual.view_dependent_exempt}}},
+        {"view_dependent_exempt", o.residual.view_dependent_exempt},
+        {"agreement_views", o.residual.agreement_views},
+        {"agreement_max_difference", o.residual.agreement_max_difference}}},
       {"max_hole", o.max_hole},
       {"render_background", "black"}};
   std::size_t mv_total = 0, sam_total = 0, vetoed_total = 0;

@@ -230,7 +230,9 @@ class Driver {
                   {m.residual.enabled ? 1.0 : 0.0, m.residual.min_residual,
                    static_cast<double>(m.residual.open_px), m.residual.min_area,
                    static_cast<double>(m.residual.sh_degree),
-                   m.residual.view_dependent_exempt ? 1.0 : 0.0}},
+                   m.residual.view_dependent_exempt ? 1.0 : 0.0,
+                   static_cast<double>(m.residual.agreement_views),
+                   m.residual.agreement_max_difference}},
                  {"max_hole", m.max_hole}}
                 .dump();
       MVGSR_TRY_VOID(stage("masks", m.out_stage, key, [&]() -> Result<std::string> {

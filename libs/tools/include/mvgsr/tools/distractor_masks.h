@@ -208,8 +208,37 @@ struct ResidualMaskOptions {
   /// spread < 0.1: a specular highlight). On DTU scan24 the mask stage's Mask_res false-positive
   /// pixels fall from 11,585 to 1,900 at r = 0.3 and from 12,790 to 5,652 at r = 1.0 (README).
   bool view_dependent_exempt = true;
+  /// With a photo-agreement count passed to residual_mask() (photo_agreement()): a pixel is not
+  /// unexplained where at least this many neighbours' *photos* show its colour at the point the
+  /// coarse model's depth puts it. A distractor is in one photo only; what the photos agree on is
+  /// the static scene, and a residual there is the coarse model's error (on DTU scan24 a haze that
+  /// extends the white table over the dark surroundings), where the final training needs the
+  /// supervision most. 0: no exemption (the default until its training A/B is in). ≥ 0.
+  int agreement_views = 0;
+  /// Largest per-channel |difference| of two photos that still agree; in (0, 1).
+  double agreement_max_difference = 0.1;
   [[nodiscard]] Result<void> validate() const;
 };
+
+/// One neighbour of photo_agreement(). Non-owning.
+struct PhotoNeighbour {
+  const Camera& camera;
+  const ImageF& photo;  ///< RGB, the neighbour's image size
+};
+
+/// For each reference pixel with a rendered depth (camera z > 0, finite), the number of
+/// neighbours whose photo shows the reference photo's colour at that point: the pixel centre
+/// lifted with `depth`, moved into the neighbour, projected (in front of it, inside its image),
+/// and the smallest largest-per-channel |difference| over the 3×3 pixels around the projection
+/// at most `max_difference` (the slack absorbs a pixel of misregistration). No visibility test:
+/// a point that is occluded in a neighbour, or that the depth puts in the wrong place, shows
+/// another colour there, so the count errs low. 1 channel, the reference size; 0 without depth.
+/// Errors: kInconsistent (a map of another size or channel count), kInvalidArgument
+/// (max_difference outside (0, 1)).
+[[nodiscard]] Result<ImageU8> photo_agreement(const Camera& camera, const ImageF& photo,
+                                              const ImageF& depth,
+                                              std::span<const PhotoNeighbour> neighbours,
+                                              double max_difference, int threads = 0);
 
 /// Mask_res: the large connected regions (8-connected, after the opening) where the photo differs
 /// strongly from a render of the coarse model's multi-view supported Gaussians
@@ -222,10 +251,13 @@ struct ResidualMaskOptions {
 /// test PSNR at r = 0.3; the 2 % floor drops them (README). With enabled = false the mask is empty.
 /// `full_rgb`: the same Gaussians rendered at their full SH degree, when `supported_rgb` is at a
 /// lowered one (ResidualMaskOptions::view_dependent_exempt; null: no exemption).
+/// `agreement`: photo_agreement() of the view (1 channel, the photo's size; null: no
+/// exemption); pixels with at least options.agreement_views are exempt before the opening.
 /// Sizes must match (all RGB). Errors: kInvalidArgument.
 [[nodiscard]] Result<ImageU8> residual_mask(const ImageF& photo, const ImageF& supported_rgb,
                                             const ResidualMaskOptions& options = {},
-                                            const ImageF* full_rgb = nullptr);
+                                            const ImageF* full_rgb = nullptr,
+                                            const ImageU8* agreement = nullptr);
 
 /// Sets the holes of `mask` (1 channel): 4-connected regions of unset pixels that do not touch
 /// the image border and cover at most `max_area` × the image area (in [0, 1]; 0: none). A hole
