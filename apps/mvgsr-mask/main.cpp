@@ -132,6 +132,11 @@ int main(int argc, char** argv) {
                "explains and that differ from the lowered render only as view-dependent colour "
                "does (darker in every channel, or a grey highlight)")
       ->default_str(o.residual.view_dependent_exempt ? "true" : "false");
+  app.add_flag("--residual.view-dependent-darker,!--no-residual.view-dependent-darker",
+               o.residual.view_dependent_darker,
+               "Mask_res: the view-dependent exemption also spares pixels darker in every channel "
+               "(off: only grey highlights; the photo agreement then decides the dark ones)")
+      ->default_str(o.residual.view_dependent_darker ? "true" : "false");
   app.add_option("--residual.agreement-views", o.residual.agreement_views,
                  "Mask_res: do not flag pixels whose colour this many neighbours' photos show at "
                  "the point the supported model's depth puts them (static scene the coarse model "

@@ -734,6 +734,13 @@ TEST_CASE("tools/mask: Mask_res exempts what only view-dependent colour explains
   };
   CHECK(set(with) == 2 * 256);
   CHECK(set(without) == 4 * 256);
+  // Without the darker half only the grey highlight (b) is spared.
+  tools::ResidualMaskOptions no_darker = o;
+  no_darker.view_dependent_darker = false;
+  const ImageU8 highlight_only = tools::residual_mask(photo, dc, no_darker, &full).value();
+  CHECK(highlight_only.at(10, 10) == 255);
+  CHECK(highlight_only.at(36, 10) == 0);
+  CHECK(set(highlight_only) == 3 * 256);
   const ImageF small(kW - 1, kH, 3);
   CHECK_FALSE(tools::residual_mask(photo, dc, o, &small));
 }

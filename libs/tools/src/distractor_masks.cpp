@@ -373,7 +373,7 @@ cv::Mat residual_above(const ImageF& photo, const ImageF& render, double thresho
 /// colour does, while the full-degree `full` render explains it (ResidualMaskOptions::
 /// view_dependent_exempt): darker in every channel, or brighter by a near-grey offset.
 bool view_dependent_only(const ImageF& photo, const ImageF& render, const ImageF& full, int x,
-                         int y, double threshold) {
+                         int y, double threshold, bool darker) {
   constexpr float kDarker = 0.02f, kGreySpread = 0.1f;
   if (max_residual(photo, full, x, y) > threshold) return false;
   float lo = 1e9f, hi = -1e9f;
@@ -382,7 +382,7 @@ bool view_dependent_only(const ImageF& photo, const ImageF& render, const ImageF
     lo = std::min(lo, d);
     hi = std::max(hi, d);
   }
-  return hi < -kDarker || (lo > 0 && hi - lo < kGreySpread);
+  return (darker && hi < -kDarker) || (lo > 0 && hi - lo < kGreySpread);
 }
 
 /// kInvalidArgument unless both are RGB images of one size.
@@ -577,7 +577,8 @@ Result<ImageU8> residual_mask(const ImageF& photo, const ImageF& supported_rgb,
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x)
         if (flag.at<std::uint8_t>(y, x) &&
-            view_dependent_only(photo, supported_rgb, *full_rgb, x, y, o.min_residual))
+            view_dependent_only(photo, supported_rgb, *full_rgb, x, y, o.min_residual,
+                                o.view_dependent_darker))
           flag.at<std::uint8_t>(y, x) = 0;
   const cv::Mat kernel = o.open_px > 1
                              ? cv::getStructuringElement(cv::MORPH_ELLIPSE, {o.open_px, o.open_px})

@@ -231,6 +231,7 @@ class Driver {
                    static_cast<double>(m.residual.open_px), m.residual.min_area,
                    static_cast<double>(m.residual.sh_degree),
                    m.residual.view_dependent_exempt ? 1.0 : 0.0,
+                   m.residual.view_dependent_darker ? 1.0 : 0.0,
                    static_cast<double>(m.residual.agreement_views),
                    m.residual.agreement_max_difference}},
                  {"max_hole", m.max_hole}}

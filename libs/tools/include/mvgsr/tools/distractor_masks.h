@@ -208,6 +208,10 @@ struct ResidualMaskOptions {
   /// spread < 0.1: a specular highlight). On DTU scan24 the mask stage's Mask_res false-positive
   /// pixels fall from 11,585 to 1,900 at r = 0.3 and from 12,790 to 5,652 at r = 1.0 (README).
   bool view_dependent_exempt = true;
+  /// The "darker in every channel" half of that exemption (false: only the grey highlight half).
+  /// The photo agreement below covers its static cases (another view's baked-in distractor that
+  /// this photo shows as the scene) by evidence rather than by the sign of the difference.
+  bool view_dependent_darker = true;
   /// With a photo-agreement count passed to residual_mask() (photo_agreement()): a pixel is not
   /// unexplained where at least this many neighbours' *photos* show its colour at the point the
   /// coarse model's depth puts it. A distractor is in one photo only; what the photos agree on is
