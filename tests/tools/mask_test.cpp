@@ -715,7 +715,7 @@ TEST_CASE("tools/mask: Mask_res exempts what only view-dependent colour explains
   fill(full, 4, 36, {0.9f, 0.1f, 0.9f});
   fill(dc, 56, 36, {0.5f, 0.5f, 0.9f});  // (e)
   fill(full, 56, 36, {0.5f, 0.5f, 0.9f});
-  const tools::ResidualMaskOptions o{.open_px = 1, .min_area = 0};
+  const tools::ResidualMaskOptions o{.open_px = 1, .min_area = 0, .view_dependent_darker = true};
   const ImageU8 with = tools::residual_mask(photo, dc, o, &full).value();
   const ImageU8 without = tools::residual_mask(photo, dc, o).value();
   tools::ResidualMaskOptions no_exempt = o;

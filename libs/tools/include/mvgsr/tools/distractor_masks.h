@@ -211,14 +211,20 @@ struct ResidualMaskOptions {
   /// The "darker in every channel" half of that exemption (false: only the grey highlight half).
   /// The photo agreement below covers its static cases (another view's baked-in distractor that
   /// this photo shows as the scene) by evidence rather than by the sign of the difference.
-  bool view_dependent_darker = true;
+  /// On DTU scan24 at r = 1.0, with the agreement at 1 view, Mask_sam's missed pixels fall from
+  /// 23,961 to 19,914 (the largest missed region from 6,485 to 2,581 px) for 9 more false
+  /// positives (README).
+  bool view_dependent_darker = false;
   /// With a photo-agreement count passed to residual_mask() (photo_agreement()): a pixel is not
   /// unexplained where at least this many neighbours' *photos* show its colour at the point the
   /// coarse model's depth puts it. A distractor is in one photo only; what the photos agree on is
   /// the static scene, and a residual there is the coarse model's error (on DTU scan24 a haze that
   /// extends the white table over the dark surroundings), where the final training needs the
-  /// supervision most. 0: no exemption (the default until its training A/B is in). ≥ 0.
-  int agreement_views = 0;
+  /// supervision most. 0: no exemption. ≥ 0. 1, the default: on DTU scan24 at r = 0.3 the
+  /// masks' false positives at the far table edge beside held-out view 47 go (Mask_sam's false
+  /// positives 15,439 → 14,305 px, misses 2,439 → 2,597) and the 30k final training holds out
+  /// 26.97 dB instead of 25.10 (README); 2 removed only a fifth of them.
+  int agreement_views = 1;
   /// Largest per-channel |difference| of two photos that still agree; in (0, 1).
   double agreement_max_difference = 0.1;
   [[nodiscard]] Result<void> validate() const;
