@@ -715,7 +715,7 @@ TEST_CASE("tools/mask: Mask_res exempts what only view-dependent colour explains
   fill(full, 4, 36, {0.9f, 0.1f, 0.9f});
   fill(dc, 56, 36, {0.5f, 0.5f, 0.9f});  // (e)
   fill(full, 56, 36, {0.5f, 0.5f, 0.9f});
-  const tools::ResidualMaskOptions o{.open_px = 1, .min_area = 0, .view_dependent_darker = true};
+  const tools::ResidualMaskOptions o{.open_px = 1, .min_area = 0};
   const ImageU8 with = tools::residual_mask(photo, dc, o, &full).value();
   const ImageU8 without = tools::residual_mask(photo, dc, o).value();
   tools::ResidualMaskOptions no_exempt = o;
@@ -779,8 +779,8 @@ TEST_CASE("tools/mask: photo agreement counts the neighbours whose photo shows t
   CHECK(b.at(30, 30) == 0);
   CHECK(b.at(31, 30) == 0);
   CHECK(b.at(32, 30) == 4);
-  CHECK(std::all_of(run(s.ref.render.depth, {}).data().begin(),
-                    run(s.ref.render.depth, {}).data().end(), [](auto v) { return v == 0; }));
+  const ImageU8 alone = run(s.ref.render.depth, {});  // no neighbours: nothing agrees
+  CHECK(std::all_of(alone.data().begin(), alone.data().end(), [](auto v) { return v == 0; }));
   // Bad input.
   CHECK_FALSE(tools::photo_agreement(s.ref.camera, s.photo, s.ref.render.depth, nbs, 0));
   CHECK_FALSE(tools::photo_agreement(s.ref.camera, s.photo, s.ref.render.depth, nbs, 1));

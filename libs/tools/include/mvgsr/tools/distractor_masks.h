@@ -211,10 +211,12 @@ struct ResidualMaskOptions {
   /// The "darker in every channel" half of that exemption (false: only the grey highlight half).
   /// The photo agreement below covers its static cases (another view's baked-in distractor that
   /// this photo shows as the scene) by evidence rather than by the sign of the difference.
-  /// On DTU scan24 at r = 1.0, with the agreement at 1 view, Mask_sam's missed pixels fall from
-  /// 23,961 to 19,914 (the largest missed region from 6,485 to 2,581 px) for 9 more false
-  /// positives (README).
-  bool view_dependent_darker = false;
+  /// Off, on DTU scan24 at r = 1.0 with the agreement at 1 view, Mask_sam's missed pixels fall
+  /// from 23,961 to 19,914 (the largest missed region from 6,485 to 2,581 px) for 9 more false
+  /// positives, but those sit on the far table edge (view-dependent: dark from near views, white
+  /// from far ones, which the full-SH render explains) and the final training lost 0.9 dB held
+  /// out at 19k (README), so it stays on.
+  bool view_dependent_darker = true;
   /// With a photo-agreement count passed to residual_mask() (photo_agreement()): a pixel is not
   /// unexplained where at least this many neighbours' *photos* show its colour at the point the
   /// coarse model's depth puts it. A distractor is in one photo only; what the photos agree on is
