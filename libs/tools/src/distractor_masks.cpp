@@ -545,7 +545,8 @@ Result<ImageU8> photo_agreement(const Camera& camera, const ImageF& photo, const
         for (int yy = std::max(cy - 1, 0); yy <= std::min(cy + 1, np.height() - 1); ++yy)
           for (int xx = std::max(cx - 1, 0); xx <= std::min(cx + 1, np.width() - 1); ++xx) {
             float d = 0;
-            for (int c = 0; c < 3; ++c) d = std::max(d, std::abs(photo.at(x, y, c) - np.at(xx, yy, c)));
+            for (int c = 0; c < 3; ++c)
+              d = std::max(d, std::abs(photo.at(x, y, c) - np.at(xx, yy, c)));
             best = std::min(best, d);
           }
         if (best <= limit) ++agree;
@@ -563,8 +564,8 @@ Result<ImageU8> residual_mask(const ImageF& photo, const ImageF& supported_rgb,
   MVGSR_TRY_VOID(check_rgb_pair(photo, supported_rgb, "residual mask"));
   if (full_rgb) MVGSR_TRY_VOID(check_rgb_pair(photo, *full_rgb, "residual mask (full-SH render)"));
   const int w = photo.width(), h = photo.height();
-  if (agreement && (agreement->width() != w || agreement->height() != h ||
-                    agreement->channels() != 1))
+  if (agreement &&
+      (agreement->width() != w || agreement->height() != h || agreement->channels() != 1))
     return fail(ErrorCode::kInvalidArgument,
                 "residual mask: the photo-agreement map must be 1 channel of the photo's size");
   if (!o.enabled) return ImageU8(w, h, 1);

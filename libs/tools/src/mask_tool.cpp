@@ -242,14 +242,14 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
       // What the neighbours' photos agree on at the supported model's depth is static scene.
       std::optional<ImageU8> agreement;
       if (o.residual.enabled && o.residual.agreement_views > 0)
-        agreement = MVGSR_TRY_CTX(photo_agreement(v.camera, photo, veto_model ? fv.depth : f.depth,
-                                                  photo_nbs, o.residual.agreement_max_difference,
-                                                  o.threads),
-                                  "photo agreement of " + v.name);
-      res_masks[k] = MVGSR_TRY_CTX(residual_mask(photo, own_render ? fr.rgb : supported, o.residual,
-                                                 own_render ? &supported : nullptr,
-                                                 agreement ? &*agreement : nullptr),
-                                   "Mask_res of " + v.name);
+        agreement = MVGSR_TRY_CTX(
+            photo_agreement(v.camera, photo, veto_model ? fv.depth : f.depth, photo_nbs,
+                            o.residual.agreement_max_difference, o.threads),
+            "photo agreement of " + v.name);
+      res_masks[k] = MVGSR_TRY_CTX(
+          residual_mask(photo, own_render ? fr.rgb : supported, o.residual,
+                        own_render ? &supported : nullptr, agreement ? &*agreement : nullptr),
+          "Mask_res of " + v.name);
       vr.res_pixels = count_set(res_masks[k]);
     }
     progress.update(n_views + k + 1, "Mask_mv " + v.name,
