@@ -210,7 +210,10 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
     mv_masks[k] = std::move(mv.mask);
     surface_masks[k] = std::move(mv.surface_mask);
     {
-      const ImageF photo = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
+      // Phase 1 kept the photo when the photo agreement needs it; otherwise it is read again.
+      ImageF reread;
+      if (data[k].image.empty()) reread = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
+      const ImageF& photo = data[k].image.empty() ? reread : data[k].image;
       empty_masks[k] = MVGSR_TRY_CTX(empty_space_mask(photo, f.rgb, f.alpha, o.empty),
                                      "Mask_empty of " + v.name);
       vr.empty_pixels = count_set(empty_masks[k]);
