@@ -595,6 +595,14 @@ TEST_CASE("tools/train: --eval-every scores the test views as mvgsr-eval does, m
   CHECK(lines[2]["views"] == eval.views.size());
   CHECK(lines[2]["psnr"].get<double>() == doctest::Approx(eval.mean_psnr).epsilon(1e-12));
   CHECK(lines[2]["ssim"].get<double>() == doctest::Approx(eval.mean_ssim).epsilon(1e-12));
+  // Each view's scores, in the order and with the figures of mvgsr-eval's per-view rows.
+  REQUIRE(lines[2]["per_view"].size() == eval.views.size());
+  for (std::size_t i = 0; i < eval.views.size(); ++i) {
+    const Json& pv = lines[2]["per_view"][i];
+    CHECK(pv["view"] == eval.views[i].name);
+    CHECK(pv["psnr"].get<double>() == doctest::Approx(eval.views[i].psnr).epsilon(1e-12));
+    CHECK(pv["ssim"].get<double>() == doctest::Approx(eval.views[i].ssim).epsilon(1e-12));
+  }
   CHECK(lines[2]["psnr"].get<double>() > lines[0]["psnr"].get<double>());  // it learns
   CHECK(sum.last_heldout == lines[2]);
   CHECK(read_manifest(RunDir(run), "scored").value().summary["heldout"] == lines[2]);

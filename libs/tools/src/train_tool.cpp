@@ -131,6 +131,7 @@ namespace {
 
 /// A test view for the held-out evaluation (`eval_every`): its photo and object mask, loaded once.
 struct HeldOutView {
+  std::string name;
   Camera camera;
   ImageF photo;
   std::optional<ImageU8> object;
@@ -140,7 +141,7 @@ Result<std::vector<HeldOutView>> load_heldout(const RunDir& run, const Scene& sc
   std::vector<HeldOutView> out;
   for (const auto idx : scene.indices(Split::kTest)) {
     const View& v = scene.view(idx);
-    HeldOutView h{v.camera, MVGSR_TRY(read_view_photo(run.scene(), v)), std::nullopt};
+    HeldOutView h{v.name, v.camera, MVGSR_TRY(read_view_photo(run.scene(), v)), std::nullopt};
     if (v.has_object_mask) h.object = MVGSR_TRY(read_view_object_mask(run.scene(), v));
     out.push_back(std::move(h));
   }
@@ -152,12 +153,13 @@ Result<std::vector<HeldOutView>> load_heldout(const RunDir& run, const Scene& sc
 }
 
 /// Mean PSNR / SSIM of `model` over the held-out views, rendered and scored as run_eval_images()
-/// does with its defaults (the model's SH degree, black background).
+/// does with its defaults (the model's SH degree, black background), and each view's scores.
 Result<Json> score_heldout(splat::Rasterizer& raster, const GaussianSet& model,
                            std::span<const HeldOutView> views, int threads, int iteration) {
   splat::ForwardOutput f;
   double psnr_sum = 0, ssim_sum = 0, object_sum = 0;
   std::size_t objects = 0;
+  Json per_view = Json::array();
   for (const auto& v : views) {
     MVGSR_TRY_VOID(raster.forward(
         model, v.camera,
@@ -166,17 +168,17 @@ Result<Json> score_heldout(splat::Rasterizer& raster, const GaussianSet& model,
     const ViewScore s = score_image({}, f.rgb, v.photo, v.object ? &*v.object : nullptr, threads);
     psnr_sum += s.psnr;
     ssim_sum += s.ssim;
+    Json jv{{"view", v.name}, {"psnr", s.psnr}, {"ssim", s.ssim}};
     if (s.psnr_object) {
       object_sum += *s.psnr_object;
       ++objects;
+      jv["psnr_object"] = *s.psnr_object;
     }
+    per_view.push_back(std::move(jv));
   }
   const auto n = static_cast<double>(views.size());
-  Json j{{"iteration", iteration},
-         {"psnr", psnr_sum / n},
-         {"ssim", ssim_sum / n},
-         {"views", views.size()},
-         {"gaussians", model.size()}};
+  Json j{{"iteration", iteration}, {"psnr", psnr_sum / n},      {"ssim", ssim_sum / n},
+         {"views", views.size()},  {"gaussians", model.size()}, {"per_view", std::move(per_view)}};
   if (objects > 0) j["psnr_object"] = object_sum / static_cast<double>(objects);
   return j;
 }
