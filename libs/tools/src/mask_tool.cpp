@@ -258,6 +258,9 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
     progress.update(n_views + k + 1, "Mask_mv " + v.name,
                     Json{{"view", v.name}, {"mv_pixels", vr.mv_pixels}});
   }
+  // The features go; the photos the agreement kept serve phase 3 too.
+  std::vector<ImageF> photos(n_views);
+  for (std::size_t k = 0; k < n_views; ++k) photos[k] = std::move(data[k].image);
   data.clear();
 
   // Phase 3: refinement, GT scores and files; parallel over views when the segmenter allows.
@@ -271,7 +274,9 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         const View& v = scene.view(train_idx[k]);
         MaskViewResult& vr = sum.views[k];
         const ImageU8& mv = mv_masks[k];
-        const ImageF photo = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
+        ImageF reread;
+        if (photos[k].empty()) reread = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
+        const ImageF& photo = photos[k].empty() ? reread : photos[k];
         ImageU8 sam = mv, vetoed;
         if (!o.no_refine) {
           RefineOptions refine = o.refine;
