@@ -2,7 +2,7 @@
 # The DTU-Robust-style table of issue 6 on a scene with a GT mesh (default data/sample): for each
 # distractor rate, mvgsr-robustify (seed 1) and four trainings through `mvgsr run`:
 #   (a) no masks, (b) MVGSR masks (coarse -> Mask_mv -> Mask_sam), (c) GT distractor masks,
-#   (d) clean photos (once). Prints Mask_mv / Mask_sam precision, recall, IoU (pooled over pixels),
+#   (d) clean photos (once). Prints Mask_mv / Mask_empty / Mask_res / Mask_sam precision, recall, IoU (pooled over pixels),
 # test PSNR/SSIM and mesh Chamfer of (a)-(d), and the Gaussian count of (b).
 # Usage: scripts/bench_robust.sh [iterations=3000] [coarse=1500] [rates="0.3 0.5 0.8 1.0"]
 #        [out=runs/bench_robust] [source=data/sample]
@@ -40,13 +40,13 @@ def ev(d):
     m = json.load(open(os.path.join(d, "train", "manifest.json")))
     return e["mean_psnr"], e["mean_ssim"], g["chamfer"], m["summary"]["gaussians"]
 d = ev(os.path.join(out, "clean"))
-print("| rate | Mask_mv P / R / IoU | Mask_empty P / R / IoU | Mask_sam P / R / IoU | PSNR (a) none | (b) MVGSR | (c) GT | (d) clean "
+print("| rate | Mask_mv P / R / IoU | Mask_empty P / R / IoU | Mask_res P / R / IoU | Mask_sam P / R / IoU | PSNR (a) none | (b) MVGSR | (c) GT | (d) clean "
       "| Chamfer (a) | (b) | (c) | (d) | Gaussians (b) |")
-print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 for r in rates:
     a, b, c = (ev(os.path.join(out, f"r{r}", m)) for m in ("none", "mvgsr", "gt"))
     mm = json.load(open(os.path.join(out, f"r{r}", "mvgsr", "masks", "metrics.json")))["pooled"]
-    f = lambda k: f"{mm[k]['precision']:.3f} / {mm[k]['recall']:.3f} / {mm[k]['iou']:.3f}" if mm[k]['precision'] is not None else "-"
-    print(f"| {r} | {f('mv')} | {f('empty')} | {f('sam')} | {a[0]:.2f} | {b[0]:.2f} | {c[0]:.2f} | {d[0]:.2f} "
+    f = lambda k: f"{mm[k]['precision']:.3f} / {mm[k]['recall']:.3f} / {mm[k]['iou']:.3f}" if mm.get(k) and mm[k]['precision'] is not None else "-"
+    print(f"| {r} | {f('mv')} | {f('empty')} | {f('res')} | {f('sam')} | {a[0]:.2f} | {b[0]:.2f} | {c[0]:.2f} | {d[0]:.2f} "
           f"| {a[2]:.5f} | {b[2]:.5f} | {c[2]:.5f} | {d[2]:.5f} | {b[3]} |")
 PY
