@@ -90,6 +90,11 @@ int main(int argc, char** argv) {
                    "Gaussian orders timed per row: sorted (Morton, the trainer's default), "
                    "stored")
       ->default_str("sorted");
+  train
+      ->add_option("--bounds", to.bounds,
+                   "Rasterizer binning timed per row: opacity (the opacity bound, the default), "
+                   "3sigma (the whole 3σ box; the same bits)")
+      ->default_str("opacity");
   CLI::App* densify = app.add_subcommand(
       "densify", "One densification step: the trainer's one-gather form vs the stepwise form");
   DensifyBenchOptions dbo;

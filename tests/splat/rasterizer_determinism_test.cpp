@@ -1,6 +1,8 @@
 // Thread-count independence and workspace reuse: renders and gradients must be bit-identical.
 #include <doctest/doctest.h>
 
+#include <cmath>
+
 #include "mvgsr/splat/cpu_rasterizer.h"
 #include "mvgsr/splat/rasterizer.h"
 #include "mvgsr/splat/surface_gaussians.h"
@@ -268,4 +270,60 @@ TEST_CASE(
   CHECK(visible > 100);
   CHECK(visible < n / 2);
   CHECK(mismatches == 0);
+}
+
+TEST_CASE("splat/rasterizer: the opacity bound changes no bit, and bins fewer pairs") {
+  // Opacities log-uniform over [1e-3, 1] (a trained model has a third of its Gaussians below
+  // 0.05): most are binned over fewer tiles and rows with opacity_bounds, those below 1/255
+  // over none; the images, per-Gaussian statistics and gradients must keep every bit.
+  const int W = 160, H = 120;
+  const Camera cam = oblique_camera(W, H);
+  GaussianSet g = surface_scene(12000);
+  const GaussianSet extra = random_scene(cam, 300, 19);
+  for (std::size_t i = 0; i < extra.size(); ++i) {
+    const std::size_t j = g.size();
+    g.resize(j + 1);
+    std::copy_n(&extra.means[3 * i], 3, &g.means[3 * j]);
+    std::copy_n(&extra.log_scales[3 * i], 3, &g.log_scales[3 * j]);
+    std::copy_n(&extra.quats[4 * i], 4, &g.quats[4 * j]);
+    std::copy_n(&extra.sh[48 * i], 48, &g.sh[48 * j]);
+  }
+  Rng rng(5);
+  for (float& logit : g.opacity_logits) {
+    const double o = std::pow(10.0, rng.uniform(-3.0, 0.0));
+    logit = static_cast<float>(std::log(o / (1.0 - std::min(o, 0.999))));
+  }
+  // Some exactly at the edges of the bound: 1/255 (a single pixel at most) and e^4.5/255
+  // (where the bound meets the 3σ ellipse).
+  for (std::size_t i = 0; i < g.size(); i += 97) {
+    const double o = i % 2 ? 1.0 / 255.0 : std::exp(4.5) / 255.0;
+    g.opacity_logits[i] = static_cast<float>(std::log(o / (1.0 - o)));
+  }
+  const MapGradients mg = all_map_gradients(W, H, 13);
+  for (const bool observe : {false, true}) {
+    CAPTURE(observe);
+    RenderOptions opt;
+    opt.background = Eigen::Vector3f(0.2f, 0.3f, 0.1f);
+    opt.threads = 2;
+    opt.max_transmittance = observe;
+    ForwardOutput out[2];
+    GaussianGradients grads[2];
+    for (int k = 0; k < 2; ++k) {
+      auto rast = make_rasterizer(Backend::kCpu).value();
+      opt.opacity_bounds = k == 1;
+      REQUIRE(rast->forward(g, cam, opt, out[k]));
+      REQUIRE(rast->backward(mg, grads[k]));
+    }
+    MESSAGE("tile pairs " << out[0].counters.tile_pairs << " -> " << out[1].counters.tile_pairs
+                          << ", evaluations " << out[0].counters.evaluations << " -> "
+                          << out[1].counters.evaluations);
+    CHECK(out[1].counters.tile_pairs < out[0].counters.tile_pairs * 3 / 4);
+    CHECK(out[1].counters.evaluations < out[0].counters.evaluations * 3 / 4);
+    CHECK(out[0].alpha.at(W / 2, H / 2) > 0.5f);
+    check_same_maps(out[0], out[1]);
+    CHECK(out[0].radius == out[1].radius);
+    CHECK(out[0].visible == out[1].visible);
+    CHECK(out[0].max_weight == out[1].max_weight);
+    check_same(grads[0], grads[1]);
+  }
 }

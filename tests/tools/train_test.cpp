@@ -370,6 +370,37 @@ TEST_CASE("train/trainer: the spatial sort changes only the order of the Gaussia
   CHECK(worst < 0.02f);
 }
 
+TEST_CASE("train/trainer: the opacity bound changes no bit of a training") {
+  // Densification, an opacity reset (many Gaussians near 0.01, below the 0.35 where the bound
+  // starts to bite), MV-Prune, the observation trim, the normal and multi-view terms: the
+  // rasterizer's opacity bound only drops pairs that never blend, so the models stay equal bit
+  // for bit (ForwardOutput::visible and radius keep the 3σ box for the statistics).
+  auto o = quick_options(120);
+  o.opacity_reset_every = 60;
+  o.mv_prune = train::MvPrune::kReset;
+  o.mv_prune_from = 40;
+  o.mv_prune_every = 40;
+  o.mv_prune_views = 1;
+  o.observe_prune_views = 1;
+  o.observe_prune_every = 50;
+  std::vector<GaussianSet> models;
+  for (const bool bounds : {false, true}) {
+    auto s = make_setup();
+    o.opacity_bounds = bounds;
+    auto t = train::Trainer::create(std::move(s.views), std::move(s.init), s.extent, o).value();
+    std::size_t low = 0;
+    for (int it = 1; it <= o.iterations; ++it) {
+      REQUIRE(t.step());
+      if (it == 61)
+        for (const float logit : t.model().opacity_logits) low += logit < -1.0f;  // o < 0.27
+    }
+    CHECK(low > t.model().size() / 2);
+    models.push_back(t.model());
+  }
+  CHECK(models[0].size() == models[1].size());
+  CHECK(models[0] == models[1]);
+}
+
 TEST_CASE("train/trainer: SH bands above the active degree keep zero moments and values") {
   // The invariant behind stepping only the active SH columns in Adam (tested bit for bit in
   // train/adam): a band above the active degree has had no gradient, so its moments are zero
@@ -425,6 +456,16 @@ TEST_CASE("tools/bench: mvgsr-bench train times a real scene's model in both ord
   CHECK((*rows)[1].order == "sorted");
   CHECK(tools::format_train_bench(*rows).find("| stored |") != std::string::npos);
   o.orders = {"sorted"};
+  o.bounds = {"3sigma", "opacity"};
+  const auto bounds = tools::run_train_bench(o);
+  REQUIRE(bounds);
+  REQUIRE(bounds->size() == 2);
+  CHECK((*bounds)[0].bounds == "3sigma");
+  CHECK((*bounds)[1].bounds == "opacity");
+  CHECK(tools::format_train_bench(*bounds).find("| sorted | 3sigma |") != std::string::npos);
+  o.bounds = {"tight"};
+  CHECK_FALSE(tools::run_train_bench(o));
+  o.bounds = {"opacity"};
   o.terms = {"base", "normal", "mv"};
   const auto terms = tools::run_train_bench(o);
   REQUIRE(terms);

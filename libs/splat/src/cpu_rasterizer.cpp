@@ -39,6 +39,21 @@ constexpr float kLog2e = 1.4426950408889634f;
 /// The 3σ ellipse cut-off, in the log2 units of the stored exponent: −½·9·log2(e).
 constexpr float kCutoff2 = -4.5f * kLog2e;
 constexpr int kTilePixels = kTileSize * kTileSize;
+/// Slack of the opacity bound, in the log2 units of the kernel's exponent: far above the
+/// rounding of the exponent (~1e-5) and of the degree-5 exp2 (relative 1.6e-7), so a pixel the
+/// kernel would blend is never outside the bound.
+constexpr float kBoundSlack = 0.01f;
+
+/// The Mahalanobis distance² inside which a Gaussian of opacity o can pass the kernel's α test:
+/// o·G ≥ 1/255 with G = exp(−½ t) ⇔ t ≤ 2·ln(255·o), capped by the 3σ ellipse (t ≤ 9); ≤ 0 when
+/// no pixel can pass (o < 1/255). In log2 units, as the kernel computes it:
+/// t = 2·ln 2·(log2 o − log2(1/255) + slack).
+inline simd::F bound_t2(const simd::F& opacity) {
+  using namespace simd;
+  const float ln2 = 0.6931471805599453f;
+  const F l2o = log2(max(opacity, set1(1e-30f)));
+  return min(set1(9.0f), set1(2.0f * ln2) * (l2o - set1(std::log2(kMinAlpha)) + set1(kBoundSlack)));
+}
 constexpr int kBatch = simd::kLanes;  // Gaussians per preprocess/chain-rule vector
 static_assert(kTileSize == simd::kLanes, "a tile row is one SIMD vector");
 
@@ -713,6 +728,7 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
   ws.depth_keys.resize(n);
   ws.pair_offset.resize(n + 1);
   const float near_plane = options.near_plane;
+  const bool opacity_bounds = options.opacity_bounds;
   const std::size_t batches = (n + kBatch - 1) / kBatch;
   constexpr std::size_t kBatchesPerTask = 64;
   parallel_for(
@@ -734,15 +750,34 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
           const F x_hi = floor(min(max(b.u + ex - half, lo_w), hi_w));
           const F y_lo = ceil(min(max(b.v - ey - half, lo_w), hi_h));
           const F y_hi = floor(min(max(b.v + ey - half, lo_w), hi_h));
+          // The binned box: the 3σ one, or with opacity_bounds the tight box of the pixels
+          // whose α can pass the 1/255 test (t = bound_t2 of the Mahalanobis distance²).
+          F bx = ex, by = ey;
+          M reach = all_lanes();
+          if (opacity_bounds) {
+            const F t = bound_t2(b.opacity);
+            reach = cmp_gt(t, zero());
+            const F tt = max(t, zero());
+            bx = sqrt(tt * b.A), by = sqrt(tt * b.C);
+          }
+          const F bx_lo = ceil(min(max(b.u - bx - half, lo_w), hi_w));
+          const F bx_hi = floor(min(max(b.u + bx - half, lo_w), hi_w));
+          const F by_lo = ceil(min(max(b.v - by - half, lo_w), hi_h));
+          const F by_hi = floor(min(max(b.v + by - half, lo_w), hi_h));
           const F det = b.A * b.C - b.B * b.B;
           const F mid = half * (b.A + b.C);
           const F lambda1 = mid + sqrt(max(set1(0.1f), mid * mid - det));
           const F radius = ceil(set1(3.0f) * sqrt(lambda1));
           alignas(64) float a_xlo[16], a_xhi[16], a_ylo[16], a_yhi[16], a_rad[16], a_tz[16];
+          alignas(64) float a_bxlo[16], a_bxhi[16], a_bylo[16], a_byhi[16];
           store(a_xlo, x_lo);
           store(a_xhi, x_hi);
           store(a_ylo, y_lo);
           store(a_yhi, y_hi);
+          store(a_bxlo, bx_lo);
+          store(a_bxhi, bx_hi);
+          store(a_bylo, by_lo);
+          store(a_byhi, by_hi);
           store(a_rad, radius);
           store(a_tz, b.tz);
           // The footprint of each lane first; a batch with no Gaussian on the image (about half
@@ -760,15 +795,22 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
             const int yl = std::max(0, static_cast<int>(a_ylo[l])),
                       yh = std::min(H - 1, static_cast<int>(a_yhi[l]));
             if (xl > xh || yl > yh) continue;
-            const Rect rc{static_cast<std::uint16_t>(xl / kTileSize),
-                          static_cast<std::uint16_t>(yl / kTileSize),
-                          static_cast<std::uint16_t>(xh / kTileSize),
-                          static_cast<std::uint16_t>(yh / kTileSize)};
+            // Visible (and its radius) by the 3σ box whatever the binned box: the trainer's
+            // statistics and regularisers read them.
+            out.radius[i] = a_rad[l];
+            out.visible[i] = 1;
+            const int bxl = std::max(0, static_cast<int>(a_bxlo[l])),
+                      bxh = std::min(W - 1, static_cast<int>(a_bxhi[l]));
+            const int byl = std::max(0, static_cast<int>(a_bylo[l])),
+                      byh = std::min(H - 1, static_cast<int>(a_byhi[l]));
+            if (!lane_set(reach, l) || bxl > bxh || byl > byh) continue;  // no pixel to blend
+            const Rect rc{static_cast<std::uint16_t>(bxl / kTileSize),
+                          static_cast<std::uint16_t>(byl / kTileSize),
+                          static_cast<std::uint16_t>(bxh / kTileSize),
+                          static_cast<std::uint16_t>(byh / kTileSize)};
             ws.rects[i] = rc;
             ws.tile_counts[i] = static_cast<std::uint32_t>(rc.width() * (rc.y1 - rc.y0 + 1));
             std::memcpy(&ws.depth_keys[i], &a_tz[l], sizeof(float));
-            out.radius[i] = a_rad[l];
-            out.visible[i] = 1;
             on_image |= 1u << l;
           }
           if (on_image == 0) continue;
@@ -790,7 +832,7 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
                        b.n[2],
                        b.dist,
                        b.tz,
-                       ey,
+                       by,
                        zero()};
           transpose16(rec);
           for (int l = 0; l < count; ++l) {

@@ -28,7 +28,8 @@ double median(std::vector<double> v) {
 /// One row: `iterations` timed steps after `warmup` untimed ones, Gaussian count fixed.
 Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const GaussianSet& init,
                                     double extent, int threads, const std::string& order,
-                                    const std::string& terms, const TrainBenchOptions& o) {
+                                    const std::string& bounds, const std::string& terms,
+                                    const TrainBenchOptions& o) {
   const int w = views.front().camera.intrinsics.width, h = views.front().camera.intrinsics.height;
   train::TrainOptions to;
   to.iterations = o.warmup + o.iterations;
@@ -40,6 +41,7 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
   to.max_sh_degree = init.sh_degree;
   if (!o.model.empty()) to.sh_increase_every = 1;  // the model's degree from iteration 3 on
   to.spatial_sort = order == "sorted";
+  to.opacity_bounds = bounds == "opacity";
   to.threads = threads;
   auto trainer = MVGSR_TRY(train::Trainer::create(std::move(views), init, extent, to));
   std::vector<double> total, fwd, bwd, upd, mv, mv_render, mv_photo, mv_geo;
@@ -60,6 +62,7 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
   }
   TrainBenchRow r;
   r.width = w, r.height = h, r.threads = threads, r.order = order, r.terms = terms;
+  r.bounds = bounds;
   r.gaussians = trainer.state().size();
   r.ms_per_iteration = median(total), r.forward_ms = median(fwd), r.backward_ms = median(bwd);
   r.update_ms = median(upd), r.mv_ms = median(mv);
@@ -81,6 +84,10 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     if (order != "sorted" && order != "stored")
       return fail(ErrorCode::kInvalidArgument,
                   "--orders: \"" + order + "\" is neither \"sorted\" nor \"stored\"");
+  for (const auto& bounds : o.bounds)
+    if (bounds != "opacity" && bounds != "3sigma")
+      return fail(ErrorCode::kInvalidArgument,
+                  "--bounds: \"" + bounds + "\" is neither \"opacity\" nor \"3sigma\"");
   for (const auto& terms : o.terms) {
     if (terms != "base" && terms != "normal" && terms != "mv")
       return fail(ErrorCode::kInvalidArgument,
@@ -96,12 +103,15 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     const Scene scene = MVGSR_TRY(load_scene(run));
     const auto views = MVGSR_TRY(load_train_views(run, scene, TrainMasks::kNone, 0));
     const GaussianSet model = MVGSR_TRY(read_gaussian_ply(o.model));
-    // Orders alternate inside each thread count, so that drift of the machine hits both.
+    // Orders and bounds alternate inside each thread count, so that drift of the machine hits
+    // every variant.
     for (const auto& terms : o.terms)
       for (const int threads : o.threads)
         for (const auto& order : o.orders)
-          rows.push_back(MVGSR_TRY(time_training(views, model, scene.normalization.camera_radius,
-                                                 threads, order, terms, o)));
+          for (const auto& bounds : o.bounds)
+            rows.push_back(MVGSR_TRY(time_training(views, model,
+                                                   scene.normalization.camera_radius, threads,
+                                                   order, bounds, terms, o)));
     return rows;
   }
   for (const int w : o.widths) {
@@ -117,34 +127,35 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     const GaussianSet init = MVGSR_TRY(splat::sample_surface_gaussians(scene.mesh, go));
     for (const auto& terms : o.terms)
       for (const int threads : o.threads)
-        for (const auto& order : o.orders) {
-          std::vector<train::TrainView> views;
-          for (std::size_t i = 0; i < scene.cameras.size(); ++i)
-            views.push_back({scene.cameras[i], scene.images[i], std::nullopt});
-          rows.push_back(
-              MVGSR_TRY(time_training(std::move(views), init, 1.0, threads, order, terms, o)));
-        }
+        for (const auto& order : o.orders)
+          for (const auto& bounds : o.bounds) {
+            std::vector<train::TrainView> views;
+            for (std::size_t i = 0; i < scene.cameras.size(); ++i)
+              views.push_back({scene.cameras[i], scene.images[i], std::nullopt});
+            rows.push_back(MVGSR_TRY(
+                time_training(std::move(views), init, 1.0, threads, order, bounds, terms, o)));
+          }
   }
   return rows;
 }
 
 std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
   std::string out =
-      "| size | Gaussians | order | terms | threads | ms/iteration | forward ms | "
+      "| size | Gaussians | order | bounds | terms | threads | ms/iteration | forward ms | "
       "loss + backward ms | of which L_mv ms (render + NCC + geometric) | update ms | OpenSplat "
       "--cpu ms | speed-up | "
       "target ms |\n"
-      "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+      "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : rows) {
     char mv[96] = "-";
     if (r.terms == "mv")
       std::snprintf(mv, sizeof mv, "%.2f (%.1f + %.1f + %.1f)", r.mv_ms, r.mv_render_ms,
                     r.mv_photometric_ms, r.mv_geometric_ms);
-    char line[256];
+    char line[320];
     std::snprintf(
         line, sizeof line,
-        "| %dx%d | %zu | %s | %s | %d | %.2f | %.2f | %.2f | %s | %.2f | %s | %s | %s |\n", r.width,
-        r.height, r.gaussians, r.order.c_str(), r.terms.c_str(), r.threads, r.ms_per_iteration,
+        "| %dx%d | %zu | %s | %s | %s | %d | %.2f | %.2f | %.2f | %s | %.2f | %s | %s | %s |\n",
+        r.width, r.height, r.gaussians, r.order.c_str(), r.bounds.c_str(), r.terms.c_str(), r.threads, r.ms_per_iteration,
         r.forward_ms, r.backward_ms, mv, r.update_ms,
         r.opensplat_ms > 0 ? std::to_string(static_cast<int>(r.opensplat_ms)).c_str() : "-",
         r.opensplat_ms > 0
