@@ -92,9 +92,9 @@ int main(int argc, char** argv) {
       ->default_str("sorted");
   train
       ->add_option("--bounds", to.bounds,
-                   "Rasterizer binning timed per row: opacity (the opacity bound, the default), "
-                   "3sigma (the whole 3σ box; the same bits)")
-      ->default_str("opacity");
+                   "Rasterizer binning timed per row: tight (opacity bound and per-row ellipse "
+                   "test, the default), 3sigma (the whole 3σ box; the same bits)")
+      ->default_str("tight");
   CLI::App* densify = app.add_subcommand(
       "densify", "One densification step: the trainer's one-gather form vs the stepwise form");
   DensifyBenchOptions dbo;

@@ -272,10 +272,11 @@ TEST_CASE(
   CHECK(mismatches == 0);
 }
 
-TEST_CASE("splat/rasterizer: the opacity bound changes no bit, and bins fewer pairs") {
+TEST_CASE("splat/rasterizer: the tight bounds change no bit, and bin fewer pairs") {
   // Opacities log-uniform over [1e-3, 1] (a trained model has a third of its Gaussians below
-  // 0.05): most are binned over fewer tiles and rows with opacity_bounds, those below 1/255
-  // over none; the images, per-Gaussian statistics and gradients must keep every bit.
+  // 0.05): most are binned over fewer tiles and rows with tight_bounds, those below 1/255
+  // over none, and every entry only over the tile rows its ellipse reaches; the images,
+  // per-Gaussian statistics and gradients must keep every bit.
   const int W = 160, H = 120;
   const Camera cam = oblique_camera(W, H);
   GaussianSet g = surface_scene(12000);
@@ -310,7 +311,7 @@ TEST_CASE("splat/rasterizer: the opacity bound changes no bit, and bins fewer pa
     GaussianGradients grads[2];
     for (int k = 0; k < 2; ++k) {
       auto rast = make_rasterizer(Backend::kCpu).value();
-      opt.opacity_bounds = k == 1;
+      opt.tight_bounds = k == 1;
       REQUIRE(rast->forward(g, cam, opt, out[k]));
       REQUIRE(rast->backward(mg, grads[k]));
     }

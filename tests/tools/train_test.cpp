@@ -370,10 +370,10 @@ TEST_CASE("train/trainer: the spatial sort changes only the order of the Gaussia
   CHECK(worst < 0.02f);
 }
 
-TEST_CASE("train/trainer: the opacity bound changes no bit of a training") {
+TEST_CASE("train/trainer: the tight bounds change no bit of a training") {
   // Densification, an opacity reset (many Gaussians near 0.01, below the 0.35 where the bound
   // starts to bite), MV-Prune, the observation trim, the normal and multi-view terms: the
-  // rasterizer's opacity bound only drops pairs that never blend, so the models stay equal bit
+  // rasterizer's tight bounds only drop pairs that never blend, so the models stay equal bit
   // for bit (ForwardOutput::visible and radius keep the 3σ box for the statistics).
   auto o = quick_options(120);
   o.opacity_reset_every = 60;
@@ -386,7 +386,7 @@ TEST_CASE("train/trainer: the opacity bound changes no bit of a training") {
   std::vector<GaussianSet> models;
   for (const bool bounds : {false, true}) {
     auto s = make_setup();
-    o.opacity_bounds = bounds;
+    o.tight_bounds = bounds;
     auto t = train::Trainer::create(std::move(s.views), std::move(s.init), s.extent, o).value();
     std::size_t low = 0;
     for (int it = 1; it <= o.iterations; ++it) {
@@ -456,16 +456,16 @@ TEST_CASE("tools/bench: mvgsr-bench train times a real scene's model in both ord
   CHECK((*rows)[1].order == "sorted");
   CHECK(tools::format_train_bench(*rows).find("| stored |") != std::string::npos);
   o.orders = {"sorted"};
-  o.bounds = {"3sigma", "opacity"};
+  o.bounds = {"3sigma", "tight"};
   const auto bounds = tools::run_train_bench(o);
   REQUIRE(bounds);
   REQUIRE(bounds->size() == 2);
   CHECK((*bounds)[0].bounds == "3sigma");
-  CHECK((*bounds)[1].bounds == "opacity");
+  CHECK((*bounds)[1].bounds == "tight");
   CHECK(tools::format_train_bench(*bounds).find("| sorted | 3sigma |") != std::string::npos);
-  o.bounds = {"tight"};
-  CHECK_FALSE(tools::run_train_bench(o));
   o.bounds = {"opacity"};
+  CHECK_FALSE(tools::run_train_bench(o));
+  o.bounds = {"tight"};
   o.terms = {"base", "normal", "mv"};
   const auto terms = tools::run_train_bench(o);
   REQUIRE(terms);

@@ -43,6 +43,8 @@ constexpr int kTilePixels = kTileSize * kTileSize;
 /// rounding of the exponent (~1e-5) and of the degree-5 exp2 (relative 1.6e-7), so a pixel the
 /// kernel would blend is never outside the bound.
 constexpr float kBoundSlack = 0.01f;
+/// Slack of the per-row interval test in pixels (float rounding of the roots).
+constexpr float kRowSlackPx = 0.01f;
 
 /// The Mahalanobis distance² inside which a Gaussian of opacity o can pass the kernel's α test:
 /// o·G ≥ 1/255 with G = exp(−½ t) ⇔ t ≤ 2·ln(255·o), capped by the 3σ ellipse (t ≤ 9); ≤ 0 when
@@ -221,20 +223,42 @@ struct TileScratch {
 /// Copies the records of a tile's Gaussians into the contiguous scratch buffer (they are scattered
 /// over the model; the blend loops then stream through L1/L2) and computes each entry's row mask:
 /// row r is evaluated iff |v − (y0 + r + ½)| ≤ ext_y (outside that, the row misses the 3σ
-/// ellipse). Forward and backward both use these masks, so they visit the same pairs.
+/// ellipse) and, with `tight`, iff the row's stretch of the ellipse the entry can blend in
+/// (q ≥ max(3σ cut-off, log2(1/255) − log2 o), bound_t2) reaches one of the tile's pixel centres
+/// in that row. Forward and backward both use these masks, so they visit the same pairs.
 void gather_tile(const Record* records, const std::uint32_t* list, int n, const TileGeom& tg,
-                 TileScratch& s) {
+                 bool tight, TileScratch& s) {
   using namespace simd;
   constexpr int kAhead = 16;
   for (int i = 0; i < std::min(n, kAhead); ++i) __builtin_prefetch(&records[list[i]]);
   const F row_y = set1(static_cast<float>(tg.y0) + 0.5f) + iota();
   const M rows_in = first_lanes(tg.h);
+  // The tile's first and last pixel centre in x, widened by kRowSlackPx.
+  const F px_first = set1(static_cast<float>(tg.x0) + 0.5f - kRowSlackPx);
+  const F px_last = set1(static_cast<float>(tg.x0 + tg.w) - 0.5f + kRowSlackPx);
+  const float log2_min_alpha = std::log2(kMinAlpha);
   for (int i = 0; i < n; ++i) {
     if (i + kAhead < n) __builtin_prefetch(&records[list[i + kAhead]]);
     const Record& r = records[list[i]];
     s.records[i] = r;
     s.records[i].pad = static_cast<float>(i + 1);  // the entry's 1-based index, for `last`
-    const M m = cmp_le(rows_in, abs(set1(r.v) - row_y), set1(r.ext_y));
+    const F dy = set1(r.v) - row_y;
+    M m = cmp_le(rows_in, abs(dy), set1(r.ext_y));
+    if (tight && r.a2 < 0.0f) {
+      // Per row (dy fixed) the exponent is q(dx) = a2·dx² + (b2·dy)·dx + c2·dy² with a2 < 0,
+      // dx = u − px: q ≥ q_min on the interval of dx between the roots of
+      // a2·dx² + B·dx + (c2·dy² − q_min), empty where the discriminant is negative.
+      const float q_min =
+          std::max(kCutoff2, log2_min_alpha - r.log2_opacity) - kBoundSlack;
+      const F B = set1(r.b2) * dy;
+      const F disc = fmadd(B, B, set1(-4.0f * r.a2) * fmadd(set1(r.c2), dy * dy, set1(-q_min)));
+      const F root = sqrt(max(disc, zero()));
+      const F inv = set1(-0.5f / r.a2);  // 1 / (2·|a2|)
+      // dx ∈ [(B − root)·inv, (B + root)·inv], so px = u − dx ∈ [u − (B + root)·inv, u − (B − root)·inv].
+      const F px_min = set1(r.u) - (B + root) * inv, px_max = set1(r.u) - (B - root) * inv;
+      m = mask_and(m, mask_and(cmp_ge(disc, zero()),
+                               mask_and(cmp_ge(px_max, px_first), cmp_le(px_min, px_last))));
+    }
     s.rows[i] = static_cast<std::uint16_t>(mask_bits(m));
     s.v[i] = r.v;
     s.b2[i] = r.b2;
@@ -583,6 +607,7 @@ void backward_tile(const TileGeom& tg, BackwardTileIo& io, const TileScratch& sc
 struct CpuRasterizer::Workspace {
   // State of the last forward, for backward.
   bool have_forward = false;
+  bool tight_bounds = true;  // the forward's RenderOptions::tight_bounds, for its backward
   const GaussianSet* model = nullptr;
   std::size_t model_size = 0;
   CameraF cam{};
@@ -693,6 +718,7 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
     return fail(ErrorCode::kInvalidArgument, "image too large for the tile rectangles");
   Workspace& ws = *ws_;
   ws.have_forward = false;
+  ws.tight_bounds = options.tight_bounds;
   const int threads = resolve_threads(options.threads);
   const std::size_t n = model.size();
   const int W = camera.intrinsics.width, H = camera.intrinsics.height;
@@ -728,7 +754,7 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
   ws.depth_keys.resize(n);
   ws.pair_offset.resize(n + 1);
   const float near_plane = options.near_plane;
-  const bool opacity_bounds = options.opacity_bounds;
+  const bool opacity_bounds = options.tight_bounds;
   const std::size_t batches = (n + kBatch - 1) / kBatch;
   constexpr std::size_t kBatchesPerTask = 64;
   parallel_for(
@@ -750,7 +776,7 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
           const F x_hi = floor(min(max(b.u + ex - half, lo_w), hi_w));
           const F y_lo = ceil(min(max(b.v - ey - half, lo_w), hi_h));
           const F y_hi = floor(min(max(b.v + ey - half, lo_w), hi_h));
-          // The binned box: the 3σ one, or with opacity_bounds the tight box of the pixels
+          // The binned box: the 3σ one, or with tight_bounds the tight box of the pixels
           // whose α can pass the 1/255 test (t = bound_t2 of the Mahalanobis distance²).
           F bx = ex, by = ey;
           M reach = all_lanes();
@@ -983,7 +1009,8 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
         const int count = static_cast<int>(end - start);
         const std::size_t st = static_cast<std::size_t>(t) * kTilePixels;
         TileScratch& scratch = ws.scratch[static_cast<std::size_t>(omp_get_thread_num())];
-        gather_tile(ws.records.data(), ws.tile_list.data() + start, count, tg, scratch);
+        gather_tile(ws.records.data(), ws.tile_list.data() + start, count, tg, ws.tight_bounds,
+                    scratch);
         ForwardTileIo io{&scratch,
                          count,
                          ws.pair_weight.data(),
@@ -1090,7 +1117,7 @@ Result<void> CpuRasterizer::backward(const MapGradients& grads, GaussianGradient
           nmax = std::max(nmax, static_cast<std::uint32_t>(ws.last[st + p]));
         TileScratch& scratch = ws.scratch[static_cast<std::size_t>(omp_get_thread_num())];
         gather_tile(ws.records.data(), ws.tile_list.data() + start, static_cast<int>(nmax), tg,
-                    scratch);
+                    ws.tight_bounds, scratch);
         BackwardTileIo io{ws.final_T.data() + st,
                           ws.last.data() + st,
                           geom ? ws.inv_den.data() + st : nullptr,

@@ -41,7 +41,7 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
   to.max_sh_degree = init.sh_degree;
   if (!o.model.empty()) to.sh_increase_every = 1;  // the model's degree from iteration 3 on
   to.spatial_sort = order == "sorted";
-  to.opacity_bounds = bounds == "opacity";
+  to.tight_bounds = bounds == "tight";
   to.threads = threads;
   auto trainer = MVGSR_TRY(train::Trainer::create(std::move(views), init, extent, to));
   std::vector<double> total, fwd, bwd, upd, mv, mv_render, mv_photo, mv_geo;
@@ -85,9 +85,9 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
       return fail(ErrorCode::kInvalidArgument,
                   "--orders: \"" + order + "\" is neither \"sorted\" nor \"stored\"");
   for (const auto& bounds : o.bounds)
-    if (bounds != "opacity" && bounds != "3sigma")
+    if (bounds != "tight" && bounds != "3sigma")
       return fail(ErrorCode::kInvalidArgument,
-                  "--bounds: \"" + bounds + "\" is neither \"opacity\" nor \"3sigma\"");
+                  "--bounds: \"" + bounds + "\" is neither \"tight\" nor \"3sigma\"");
   for (const auto& terms : o.terms) {
     if (terms != "base" && terms != "normal" && terms != "mv")
       return fail(ErrorCode::kInvalidArgument,

@@ -234,7 +234,7 @@ Result<void> Trainer::loss_and_gradient(std::size_t vi, IterationStats& st, bool
   ro.sh_degree = active_sh_;
   ro.threads = o.threads;
   ro.geometry = geometry;
-  ro.opacity_bounds = o.opacity_bounds;
+  ro.tight_bounds = o.tight_bounds;
   MVGSR_TRY_VOID(raster_->forward(state_.params, view.camera, ro, fwd_));
   // Depths are cached only once densification has ended: before it, densification, the trims,
   // MV-Prune and the opacity resets change the model between a view's iterations.
@@ -540,7 +540,7 @@ splat::RenderOptions Trainer::count_options(int sh_degree) const {
   ro.background = options_.background;
   ro.sh_degree = sh_degree;
   ro.threads = options_.threads;
-  ro.opacity_bounds = options_.opacity_bounds;
+  ro.tight_bounds = options_.tight_bounds;
   return ro;
 }
 

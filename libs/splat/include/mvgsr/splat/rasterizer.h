@@ -71,12 +71,14 @@ struct RenderOptions {
   /// T·α it reaches at a pixel (MV-Prune). On: the largest transmittance T in front of it at a
   /// pixel it blends into (PGSR's observation test: "seen" where T > 0.5). Nothing else changes.
   bool max_transmittance = false;
-  /// Bin each Gaussian over the tight box of the pixels where it can pass the α ≥ 1/255 test
-  /// (Mahalanobis distance² ≤ 2·ln(255·o), inside the 3σ ellipse) instead of its whole 3σ box:
-  /// a Gaussian of opacity below 0.35 covers fewer tiles and rows, one below 1/255 none. The
-  /// pairs it drops never blend, so every output and gradient bit is the one of the 3σ box
-  /// (false; test "the opacity bound changes no bit"); `visible` and `radius` keep the 3σ box.
-  bool opacity_bounds = true;
+  /// Bin each Gaussian tightly (on) instead of over its whole 3σ box (off): over the tiles of
+  /// the box of the pixels where it can pass the α ≥ 1/255 test (Mahalanobis distance² ≤
+  /// 2·ln(255·o), inside the 3σ ellipse; a Gaussian of opacity below 0.35 covers fewer tiles,
+  /// one below 1/255 none), and in each tile only over the rows where that ellipse reaches one
+  /// of the tile's pixels. The pairs it drops never blend, so every output and gradient bit is
+  /// the one of the 3σ box (test "the tight bounds change no bit"); `visible` and `radius` keep
+  /// the 3σ box.
+  bool tight_bounds = true;
 
   /// Errors: kInvalidArgument naming the field (sh_degree < −1 or > 3, near_plane ≤ 0 or not
   /// finite, background not finite, threads < 0).

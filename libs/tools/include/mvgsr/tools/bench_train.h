@@ -27,9 +27,9 @@ struct TrainBenchOptions {
   /// Gaussian orders timed in each row: "sorted" (Morton order of the means, the trainer's
   /// default) and "stored" (the order the Gaussians were created or stored in).
   std::vector<std::string> orders = {"sorted"};
-  /// Rasterizer binning timed in each row: "opacity" (the opacity bound, the default) and
+  /// Rasterizer binning timed in each row: "tight" (RenderOptions::tight_bounds, the default) and
   /// "3sigma" (every Gaussian over its whole 3σ box); the same bits, the time differs.
-  std::vector<std::string> bounds = {"opacity"};
+  std::vector<std::string> bounds = {"tight"};
   /// Loss terms timed in each row: "base" (photometric + flattening, what a training does up to
   /// iteration 7,000), "normal" (+ the geometry maps and PGSR's normal consistency, a default
   /// training after 7,000) and "mv" (+ the multi-view NCC loss L_mv through a random neighbour's

@@ -69,10 +69,10 @@ struct TrainOptions {
   /// Changes only the order (and so the floating-point sums over Gaussians in the densification
   /// and the sampling of split offsets), not the method.
   bool spatial_sort = true;
-  /// The rasterizer's opacity bound (splat::RenderOptions::opacity_bounds): a Gaussian is binned
+  /// The rasterizer's tight binning (splat::RenderOptions::tight_bounds): a Gaussian is binned
   /// only over the pixels where its α can reach 1/255. The same bits as without (test "train/
-  /// trainer: the opacity bound changes no bit of a training"), fewer pairs to walk.
-  bool opacity_bounds = true;
+  /// trainer: the tight bounds change no bit of a training"), fewer pairs to walk.
+  bool tight_bounds = true;
   int sh_increase_every = 1000;  ///< active SH degree +1 every this many iterations
   int max_sh_degree = 3;
   double lambda_dssim = 0.2;
