@@ -75,6 +75,19 @@ GaussianSet surface_scene(std::size_t count) {
   return sample_surface_gaussians(mesh, o).value();
 }
 
+/// Appends every Gaussian of `extra` (SH degree 3, as `g`) to `g`.
+void append_gaussians(GaussianSet& g, const GaussianSet& extra) {
+  for (std::size_t i = 0; i < extra.size(); ++i) {
+    const std::size_t j = g.size();
+    g.resize(j + 1);
+    std::copy_n(&extra.means[3 * i], 3, &g.means[3 * j]);
+    std::copy_n(&extra.log_scales[3 * i], 3, &g.log_scales[3 * j]);
+    std::copy_n(&extra.quats[4 * i], 4, &g.quats[4 * j]);
+    g.opacity_logits[j] = extra.opacity_logits[i];
+    std::copy_n(&extra.sh[48 * i], 48, &g.sh[48 * j]);
+  }
+}
+
 Camera oblique_camera(int w, int h) {
   Camera cam;
   cam.intrinsics = {w, h, 0.9 * w, 0.9 * w, 0.5 * w, 0.5 * h};
@@ -89,16 +102,7 @@ TEST_CASE("splat/rasterizer: renders and gradients are bit-identical for 1 2 and
   const Camera cam = oblique_camera(W, H);
   GaussianSet g = surface_scene(20000);
   // Add random clutter in front (overlapping depth order across tiles).
-  const GaussianSet extra = random_scene(cam, 400, 8);
-  for (std::size_t i = 0; i < extra.size(); ++i) {
-    const std::size_t j = g.size();
-    g.resize(j + 1);
-    std::copy_n(&extra.means[3 * i], 3, &g.means[3 * j]);
-    std::copy_n(&extra.log_scales[3 * i], 3, &g.log_scales[3 * j]);
-    std::copy_n(&extra.quats[4 * i], 4, &g.quats[4 * j]);
-    g.opacity_logits[j] = extra.opacity_logits[i];
-    std::copy_n(&extra.sh[48 * i], 48, &g.sh[48 * j]);
-  }
+  append_gaussians(g, random_scene(cam, 400, 8));
   const MapGradients mg = all_map_gradients(W, H, 31);
   RenderOptions opt;
   opt.background = Eigen::Vector3f(0.1f, 0.1f, 0.2f);
@@ -280,15 +284,7 @@ TEST_CASE("splat/rasterizer: the tight bounds change no bit, and bin fewer pairs
   const int W = 160, H = 120;
   const Camera cam = oblique_camera(W, H);
   GaussianSet g = surface_scene(12000);
-  const GaussianSet extra = random_scene(cam, 300, 19);
-  for (std::size_t i = 0; i < extra.size(); ++i) {
-    const std::size_t j = g.size();
-    g.resize(j + 1);
-    std::copy_n(&extra.means[3 * i], 3, &g.means[3 * j]);
-    std::copy_n(&extra.log_scales[3 * i], 3, &g.log_scales[3 * j]);
-    std::copy_n(&extra.quats[4 * i], 4, &g.quats[4 * j]);
-    std::copy_n(&extra.sh[48 * i], 48, &g.sh[48 * j]);
-  }
+  append_gaussians(g, random_scene(cam, 300, 19));  // opacities set below
   Rng rng(5);
   for (float& logit : g.opacity_logits) {
     const double o = std::pow(10.0, rng.uniform(-3.0, 0.0));
