@@ -248,13 +248,12 @@ void gather_tile(const Record* records, const std::uint32_t* list, int n, const 
       // Per row (dy fixed) the exponent is q(dx) = a2·dx² + (b2·dy)·dx + c2·dy² with a2 < 0,
       // dx = u − px: q ≥ q_min on the interval of dx between the roots of
       // a2·dx² + B·dx + (c2·dy² − q_min), empty where the discriminant is negative.
-      const float q_min =
-          std::max(kCutoff2, log2_min_alpha - r.log2_opacity) - kBoundSlack;
+      const float q_min = std::max(kCutoff2, log2_min_alpha - r.log2_opacity) - kBoundSlack;
       const F B = set1(r.b2) * dy;
       const F disc = fmadd(B, B, set1(-4.0f * r.a2) * fmadd(set1(r.c2), dy * dy, set1(-q_min)));
       const F root = sqrt(max(disc, zero()));
       const F inv = set1(-0.5f / r.a2);  // 1 / (2·|a2|)
-      // dx ∈ [(B − root)·inv, (B + root)·inv], so px = u − dx ∈ [u − (B + root)·inv, u − (B − root)·inv].
+      // dx ∈ [(B − root)·inv, (B + root)·inv]; the pixel centres px = u − dx it spans:
       const F px_min = set1(r.u) - (B + root) * inv, px_max = set1(r.u) - (B - root) * inv;
       m = mask_and(m, mask_and(cmp_ge(disc, zero()),
                                mask_and(cmp_ge(px_max, px_first), cmp_le(px_min, px_last))));
@@ -754,7 +753,7 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
   ws.depth_keys.resize(n);
   ws.pair_offset.resize(n + 1);
   const float near_plane = options.near_plane;
-  const bool opacity_bounds = options.tight_bounds;
+  const bool tight = options.tight_bounds;
   const std::size_t batches = (n + kBatch - 1) / kBatch;
   constexpr std::size_t kBatchesPerTask = 64;
   parallel_for(
@@ -780,7 +779,7 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
           // whose α can pass the 1/255 test (t = bound_t2 of the Mahalanobis distance²).
           F bx = ex, by = ey;
           M reach = all_lanes();
-          if (opacity_bounds) {
+          if (tight) {
             const F t = bound_t2(b.opacity);
             reach = cmp_gt(t, zero());
             const F tt = max(t, zero());

@@ -109,9 +109,8 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
       for (const int threads : o.threads)
         for (const auto& order : o.orders)
           for (const auto& bounds : o.bounds)
-            rows.push_back(MVGSR_TRY(time_training(views, model,
-                                                   scene.normalization.camera_radius, threads,
-                                                   order, bounds, terms, o)));
+            rows.push_back(MVGSR_TRY(time_training(views, model, scene.normalization.camera_radius,
+                                                   threads, order, bounds, terms, o)));
     return rows;
   }
   for (const int w : o.widths) {
@@ -155,8 +154,8 @@ std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
     std::snprintf(
         line, sizeof line,
         "| %dx%d | %zu | %s | %s | %s | %d | %.2f | %.2f | %.2f | %s | %.2f | %s | %s | %s |\n",
-        r.width, r.height, r.gaussians, r.order.c_str(), r.bounds.c_str(), r.terms.c_str(), r.threads, r.ms_per_iteration,
-        r.forward_ms, r.backward_ms, mv, r.update_ms,
+        r.width, r.height, r.gaussians, r.order.c_str(), r.bounds.c_str(), r.terms.c_str(),
+        r.threads, r.ms_per_iteration, r.forward_ms, r.backward_ms, mv, r.update_ms,
         r.opensplat_ms > 0 ? std::to_string(static_cast<int>(r.opensplat_ms)).c_str() : "-",
         r.opensplat_ms > 0
             ? (std::to_string(r.opensplat_ms / r.ms_per_iteration).substr(0, 5) + "x").c_str()
