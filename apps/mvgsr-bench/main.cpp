@@ -95,6 +95,11 @@ int main(int argc, char** argv) {
                    "Rasterizer binning timed per row: tight (opacity bound and per-row ellipse "
                    "test, the default), 3sigma (the whole 3σ box; the same bits)")
       ->default_str("tight");
+  train
+      ->add_option("--ncc", to.ncc,
+                   "Per-point arithmetic of L_mv's NCC timed per mv row: float (the trainer's), "
+                   "double (the reference path)")
+      ->default_str("float");
   CLI::App* densify = app.add_subcommand(
       "densify", "One densification step: the trainer's one-gather form vs the stepwise form");
   DensifyBenchOptions dbo;

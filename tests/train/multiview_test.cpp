@@ -194,7 +194,10 @@ TEST_CASE("train/multiview: NCC is ~1 at the true plane and the loss is smallest
 
 TEST_CASE("train/multiview: photometric gradient matches central differences in N and D") {
   const Scene s = make_scene(64, 48, 60);
-  const MultiViewOptions o = all_samples();
+  // The double path: central differences of a float loss cannot resolve 1e-5 (the float path is
+  // checked against this one in the next test).
+  MultiViewOptions o = all_samples();
+  o.double_precision = true;
   // Wrong geometry so that the loss and its gradient are not at their minimum.
   splat::ForwardOutput m = s.ref.maps;
   for (std::size_t i = 0; i < m.distance.pixel_count(); ++i) {
@@ -238,6 +241,53 @@ TEST_CASE("train/multiview: photometric gradient matches central differences in 
   for (int i : base.used_centres) is_used[static_cast<std::size_t>(i)] = 1;
   for (std::size_t i = 0; i < is_used.size(); ++i)
     if (!is_used[i]) REQUIRE(base.grad_distance.data()[i] == 0.f);
+}
+
+TEST_CASE("train/multiview: the float path matches the double path") {
+  const Scene s = make_scene(160, 120, 150);
+  // Wrong geometry (the loss away from its minimum, every NCC below 1) and both masks, so that
+  // every status occurs; the default thresholds.
+  splat::ForwardOutput m = s.ref.maps;
+  for (std::size_t i = 0; i < m.distance.pixel_count(); ++i) {
+    m.distance.data()[i] *= 1.03f;
+    m.normal.data()[3 * i + 1] -= 0.02f;
+  }
+  ImageU8 ref_mask(160, 120, 1, 0), nb_mask(160, 120, 1, 0);
+  for (int y = 40; y < 70; ++y)
+    for (int x = 30; x < 60; ++x) ref_mask.at(x, y) = 1, nb_mask.at(x + 60, y + 10) = 1;
+  MultiViewOptions o;
+  o.threads = 2;
+  const auto f = photometric(s, m, o, &ref_mask, &nb_mask).value();
+  o.double_precision = true;
+  const auto d = photometric(s, m, o, &ref_mask, &nb_mask).value();
+  REQUIRE(d.counts.used > 5000);
+  CHECK(d.counts.masked > 100);
+  CHECK(d.counts.outside > 100);
+  // The same decisions (the float warp could in principle move a point across an image edge or a
+  // mask tap; on this scene none does), the same mean within float rounding.
+  CHECK(f.counts.sampled == d.counts.sampled);
+  CHECK(f.counts.outside == d.counts.outside);
+  CHECK(f.counts.masked == d.counts.masked);
+  CHECK(f.counts.low_variance == d.counts.low_variance);
+  CHECK(f.counts.poor_match == d.counts.poor_match);
+  REQUIRE(f.used_centres == d.used_centres);
+  CHECK(std::abs(f.value - d.value) <= 1e-5 * d.value);
+  // Per entry, relative to the largest entry of its map (an entry near 0 has no relative error
+  // to speak of).
+  const auto worst = [](const ImageF& a, const ImageF& b) {
+    double peak = 0, err = 0;
+    for (std::size_t i = 0; i < b.data().size(); ++i) {
+      peak = std::max(peak, std::abs(static_cast<double>(b.data()[i])));
+      err = std::max(err, std::abs(static_cast<double>(a.data()[i]) - b.data()[i]));
+    }
+    return err / peak;
+  };
+  const double en = worst(f.grad_normal, d.grad_normal);
+  const double ed = worst(f.grad_distance, d.grad_distance);
+  CHECK(en < 1e-4);
+  CHECK(ed < 1e-4);
+  MESSAGE("float vs double: " << f.counts.used << " used, loss " << f.value << " vs " << d.value
+                              << ", gradient error / peak " << en << " (N), " << ed << " (D)");
 }
 
 TEST_CASE("train/multiview: masked reference and neighbour pixels are never used") {

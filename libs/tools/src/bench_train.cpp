@@ -25,11 +25,32 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+/// What one row varies (TrainBenchOptions' lists).
+struct Variant {
+  int threads = 0;
+  std::string order, bounds, terms, ncc;
+};
+
+/// Every variant of the options, terms outermost; orders, bounds and NCC precisions alternate
+/// inside each thread count, so that drift of the machine hits every variant.
+std::vector<Variant> variants(const TrainBenchOptions& o) {
+  std::vector<Variant> out;
+  for (const auto& terms : o.terms)
+    for (const int threads : o.threads)
+      for (const auto& order : o.orders)
+        for (const auto& bounds : o.bounds)
+          for (const auto& ncc : o.ncc) {
+            out.push_back({threads, order, bounds, terms, ncc});
+            if (terms != "mv") break;  // the NCC precision only matters with L_mv
+          }
+  return out;
+}
+
 /// One row: `iterations` timed steps after `warmup` untimed ones, Gaussian count fixed.
 Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const GaussianSet& init,
-                                    double extent, int threads, const std::string& order,
-                                    const std::string& bounds, const std::string& terms,
-                                    const TrainBenchOptions& o) {
+                                    double extent, const Variant& v, const TrainBenchOptions& o) {
+  const int threads = v.threads;
+  const std::string &order = v.order, &bounds = v.bounds, &terms = v.terms;
   const int w = views.front().camera.intrinsics.width, h = views.front().camera.intrinsics.height;
   train::TrainOptions to;
   to.iterations = o.warmup + o.iterations;
@@ -42,6 +63,7 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
   if (!o.model.empty()) to.sh_increase_every = 1;  // the model's degree from iteration 3 on
   to.spatial_sort = order == "sorted";
   to.tight_bounds = bounds == "tight";
+  to.mv.double_precision = v.ncc == "double";
   to.threads = threads;
   auto trainer = MVGSR_TRY(train::Trainer::create(std::move(views), init, extent, to));
   std::vector<double> total, fwd, bwd, upd, mv, mv_render, mv_photo, mv_geo;
@@ -63,6 +85,7 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
   TrainBenchRow r;
   r.width = w, r.height = h, r.threads = threads, r.order = order, r.terms = terms;
   r.bounds = bounds;
+  r.ncc = terms == "mv" ? v.ncc : "-";
   r.gaussians = trainer.state().size();
   r.ms_per_iteration = median(total), r.forward_ms = median(fwd), r.backward_ms = median(bwd);
   r.update_ms = median(upd), r.mv_ms = median(mv);
@@ -88,6 +111,10 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     if (bounds != "tight" && bounds != "3sigma")
       return fail(ErrorCode::kInvalidArgument,
                   "--bounds: \"" + bounds + "\" is neither \"tight\" nor \"3sigma\"");
+  for (const auto& ncc : o.ncc)
+    if (ncc != "float" && ncc != "double")
+      return fail(ErrorCode::kInvalidArgument,
+                  "--ncc: \"" + ncc + "\" is neither \"float\" nor \"double\"");
   for (const auto& terms : o.terms) {
     if (terms != "base" && terms != "normal" && terms != "mv")
       return fail(ErrorCode::kInvalidArgument,
@@ -103,14 +130,9 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     const Scene scene = MVGSR_TRY(load_scene(run));
     const auto views = MVGSR_TRY(load_train_views(run, scene, TrainMasks::kNone, 0));
     const GaussianSet model = MVGSR_TRY(read_gaussian_ply(o.model));
-    // Orders and bounds alternate inside each thread count, so that drift of the machine hits
-    // every variant.
-    for (const auto& terms : o.terms)
-      for (const int threads : o.threads)
-        for (const auto& order : o.orders)
-          for (const auto& bounds : o.bounds)
-            rows.push_back(MVGSR_TRY(time_training(views, model, scene.normalization.camera_radius,
-                                                   threads, order, bounds, terms, o)));
+    for (const Variant& v : variants(o))
+      rows.push_back(
+          MVGSR_TRY(time_training(views, model, scene.normalization.camera_radius, v, o)));
     return rows;
   }
   for (const int w : o.widths) {
@@ -124,27 +146,23 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     splat::SurfaceGaussianOptions go;
     go.count = o.gaussians;
     const GaussianSet init = MVGSR_TRY(splat::sample_surface_gaussians(scene.mesh, go));
-    for (const auto& terms : o.terms)
-      for (const int threads : o.threads)
-        for (const auto& order : o.orders)
-          for (const auto& bounds : o.bounds) {
-            std::vector<train::TrainView> views;
-            for (std::size_t i = 0; i < scene.cameras.size(); ++i)
-              views.push_back({scene.cameras[i], scene.images[i], std::nullopt});
-            rows.push_back(MVGSR_TRY(
-                time_training(std::move(views), init, 1.0, threads, order, bounds, terms, o)));
-          }
+    for (const Variant& v : variants(o)) {
+      std::vector<train::TrainView> views;
+      for (std::size_t i = 0; i < scene.cameras.size(); ++i)
+        views.push_back({scene.cameras[i], scene.images[i], std::nullopt});
+      rows.push_back(MVGSR_TRY(time_training(std::move(views), init, 1.0, v, o)));
+    }
   }
   return rows;
 }
 
 std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
   std::string out =
-      "| size | Gaussians | order | bounds | terms | threads | ms/iteration | forward ms | "
+      "| size | Gaussians | order | bounds | terms | NCC | threads | ms/iteration | forward ms | "
       "loss + backward ms | of which L_mv ms (render + NCC + geometric) | update ms | OpenSplat "
       "--cpu ms | speed-up | "
       "target ms |\n"
-      "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+      "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : rows) {
     char mv[96] = "-";
     if (r.terms == "mv")
@@ -153,9 +171,10 @@ std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
     char line[320];
     std::snprintf(
         line, sizeof line,
-        "| %dx%d | %zu | %s | %s | %s | %d | %.2f | %.2f | %.2f | %s | %.2f | %s | %s | %s |\n",
+        "| %dx%d | %zu | %s | %s | %s | %s | %d | %.2f | %.2f | %.2f | %s | %.2f | %s | %s | %s "
+        "|\n",
         r.width, r.height, r.gaussians, r.order.c_str(), r.bounds.c_str(), r.terms.c_str(),
-        r.threads, r.ms_per_iteration, r.forward_ms, r.backward_ms, mv, r.update_ms,
+        r.ncc.c_str(), r.threads, r.ms_per_iteration, r.forward_ms, r.backward_ms, mv, r.update_ms,
         r.opensplat_ms > 0 ? std::to_string(static_cast<int>(r.opensplat_ms)).c_str() : "-",
         r.opensplat_ms > 0
             ? (std::to_string(r.opensplat_ms / r.ms_per_iteration).substr(0, 5) + "x").c_str()

@@ -4,7 +4,13 @@
 #include <array>
 #include <cmath>
 #include <cstring>
+#include <span>
 #include <string>
+#include <type_traits>
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
 
 #include "mvgsr/core/parallel.h"
 
@@ -173,27 +179,28 @@ struct SampleSlot {
   SampleStatus status = SampleStatus::kOutside;
 };
 
-/// Offsets of one patch's points, padded to a multiple of kLanes with weight-0 copies of the
-/// first point, so that every per-point loop runs over whole vectors.
-constexpr std::size_t kLanes = 8;
-struct PatchLayout {
-  std::size_t points = 0, padded = 0;
-  std::vector<double> dx, dy,
-      weight;  ///< offset from the centre; 1 for a real point, 0 for padding
-  std::vector<std::int32_t> ref_offset;  ///< dy·w + dx in the reference grey plane
+/// A point count is padded to a multiple of this (16 floats or 8 doubles: one 64-byte vector).
+constexpr std::size_t kPad = 16;
 
-  PatchLayout(int patch_size, int w) {
+/// Offsets of one patch's points, padded to a multiple of kPad with weight-0 copies of the
+/// first point, so that every per-point loop runs over whole vectors. T: the kernel's scalar.
+template <class T>
+struct PatchLayout {
+  int side = 0;    ///< patch side (odd)
+  int stride = 0;  ///< reference image width
+  std::size_t points = 0, padded = 0;
+  std::vector<T> dx, dy, weight;  ///< offset from the centre; 1 for a real point, 0 for padding
+
+  PatchLayout(int patch_size, int w) : side(patch_size), stride(w) {
     const int half = patch_size / 2;
     points = static_cast<std::size_t>(patch_size) * patch_size;
-    padded = (points + kLanes - 1) / kLanes * kLanes;
-    dx.assign(padded, -half), dy.assign(padded, -half), weight.assign(padded, 0.0);
-    ref_offset.assign(padded, -half * w - half);
+    padded = (points + kPad - 1) / kPad * kPad;
+    dx.assign(padded, static_cast<T>(-half)), dy.assign(padded, static_cast<T>(-half));
+    weight.assign(padded, T(0));
     std::size_t k = 0;
     for (int oy = -half; oy <= half; ++oy)
-      for (int ox = -half; ox <= half; ++ox, ++k) {
-        dx[k] = ox, dy[k] = oy, weight[k] = 1.0;
-        ref_offset[k] = oy * w + ox;
-      }
+      for (int ox = -half; ox <= half; ++ox, ++k)
+        dx[k] = static_cast<T>(ox), dy[k] = static_cast<T>(oy), weight[k] = T(1);
   }
 };
 
@@ -218,78 +225,96 @@ std::vector<std::uint8_t> tap_mask_image(const ImageU8* m) {
 }
 
 /// Per-point arrays of one patch (structure of arrays, reused across samples).
+template <class T>
 struct PatchScratch {
-  std::vector<double> a, b, gu, gv, pu, pv, inv_z, fx, fy;
+  std::vector<T> a, b, gu, gv, pu, pv, inv_z, fx, fy;
   std::vector<std::int32_t> tap, inside;
   explicit PatchScratch(std::size_t n)
       : a(n), b(n), gu(n), gv(n), pu(n), pv(n), inv_z(n), fx(n), fy(n), tap(n), inside(n) {}
 };
 
-/// Eight doubles (GCC vector extension: one AVX-512 register, two AVX2 or four SSE2 ones). The
-/// patch sums below run on these with explicit lanes: a plain running sum over the points would
-/// not be vectorised without reassociation, and a fixed lane order keeps each sum a function of
-/// its inputs alone.
+/// One 64-byte vector of T (GCC vector extension: one AVX-512 register, two AVX2 or four SSE2
+/// ones): 16 floats or 8 doubles. The patch sums below run on these with explicit lanes: a plain
+/// running sum over the points would not be vectorised without reassociation, and a fixed lane
+/// order keeps each sum a function of its inputs alone. Lane totals are summed in double.
 // These helpers and ncc_sample are internal and inlined, so the note that a 64-byte vector
 // changes the calling convention without AVX-512 (-Wpsabi) does not apply (up to the pop below).
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wpsabi"
-using V8 = double __attribute__((vector_size(64)));
-static_assert(sizeof(V8) == kLanes * sizeof(double));
-inline V8 load8(const double* p) {
-  V8 v;
-  std::memcpy(&v, p, sizeof v);
-  return v;
-}
-inline double lane_total(V8 v) {
-  double s = 0;
-  for (std::size_t l = 0; l < kLanes; ++l) s += v[l];
-  return s;
-}
+template <class T>
+struct VectorOf;
+template <>
+struct VectorOf<float> {
+  using V = float __attribute__((vector_size(64)));
+};
+template <>
+struct VectorOf<double> {
+  using V = double __attribute__((vector_size(64)));
+};
+template <class T>
+struct Vec64 {
+  using V = typename VectorOf<T>::V;
+  static constexpr std::size_t kLanes = 64 / sizeof(T);
+  static V load(const T* p) {
+    V v;
+    std::memcpy(&v, p, sizeof v);
+    return v;
+  }
+  static double total(V v) {
+    double s = 0;
+    for (std::size_t l = 0; l < kLanes; ++l) s += static_cast<double>(v[l]);
+    return s;
+  }
+};
+static_assert(kPad % Vec64<float>::kLanes == 0 && kPad % Vec64<double>::kLanes == 0);
 
-/// Warp, NCC and gradient of one patch centred on reference pixel (x, y).
-SampleSlot ncc_sample(const PairGeometry& g, const splat::ForwardOutput& rr, const float* ref_grey,
-                      const NeighbourTaps& nb, const PatchLayout& L, int x, int y, double weight,
-                      const MultiViewOptions& options, PatchScratch& S) {
-  SampleSlot slot;
-  const double D = rr.distance.at(x, y);
-  const Vec3 N(rr.normal.at(x, y, 0), rr.normal.at(x, y, 1), rr.normal.at(x, y, 2));
-  const Vec3 m = g.K_r_inv.transpose() * N;  // N·(K_r⁻¹ q) = m·q
-  const Mat3 H = g.M0 - g.kn_t * m.transpose() / D;
-  const double cx = x + 0.5, cy = y + 0.5;
+/// The homography rows of one patch with the centre folded in: point k maps to
+/// h = (c[0] dx + c[1] dy + c[2], c[3] dx + c[4] dy + c[5], c[6] dx + c[7] dy + c[8]).
+template <class T>
+struct PatchWarp {
+  T c[9];
+};
+
+/// Warp every point of the patch, h = H q, (u, v) = (h0, h1) / h2, and sample the neighbour: b,
+/// ∂b/∂u, ∂b/∂v, and pu, pv, 1/h2 for the gradient. The generic form: the bilinear tap is clamped
+/// into the image (so that every load is in bounds) and each point's state is kept, so that the
+/// first failing point in raster order names the status. Returns kUsed when every point is inside
+/// the neighbour and reads no ignored pixel.
+template <class T>
+SampleStatus warp_and_sample(const PatchWarp<T>& hw, const NeighbourTaps& nb,
+                             const PatchLayout<T>& L, PatchScratch<T>& S) {
   const std::size_t n = L.padded;
-  // Warp every point: h = H q, (u, v) = (h0, h1) / h2; the bilinear tap clamped into the image
-  // (so that every load below is in bounds) and whether the point really is inside.
-  const double h00 = H(0, 0), h01 = H(0, 1), h02 = H(0, 2) + h00 * cx + h01 * cy;
-  const double h10 = H(1, 0), h11 = H(1, 1), h12 = H(1, 2) + h10 * cx + h11 * cy;
-  const double h20 = H(2, 0), h21 = H(2, 1), h22 = H(2, 2) + h20 * cx + h21 * cy;
-  const double umax = nb.w - 1, vmax = nb.h - 1;
+  const T h00 = hw.c[0], h01 = hw.c[1], h02 = hw.c[2], h10 = hw.c[3], h11 = hw.c[4];
+  const T h12 = hw.c[5], h20 = hw.c[6], h21 = hw.c[7], h22 = hw.c[8];
+  const T umax = static_cast<T>(nb.w - 1), vmax = static_cast<T>(nb.h - 1);
+  const T min_z = static_cast<T>(kMinCameraZ);
   const std::int32_t x_last = nb.w - 2, y_last = nb.h - 2, nw = nb.w;
-  const double* __restrict dxs = L.dx.data();
-  const double* __restrict dys = L.dy.data();
-  double* __restrict fxs = S.fx.data();
-  double* __restrict fys = S.fy.data();
-  double* __restrict pus = S.pu.data();
-  double* __restrict pvs = S.pv.data();
-  double* __restrict izs = S.inv_z.data();
+  const T* __restrict dxs = L.dx.data();
+  const T* __restrict dys = L.dy.data();
+  T* __restrict fxs = S.fx.data();
+  T* __restrict fys = S.fy.data();
+  T* __restrict pus = S.pu.data();
+  T* __restrict pvs = S.pv.data();
+  T* __restrict izs = S.inv_z.data();
   std::int32_t* __restrict taps = S.tap.data();
   std::int32_t* __restrict inside = S.inside.data();
   std::int32_t outside = 0;
   for (std::size_t k = 0; k < n; ++k) {
-    const double ox = dxs[k], oy = dys[k];
-    const double hx = h00 * ox + h01 * oy + h02, hy = h10 * ox + h11 * oy + h12;
-    const double hz = h20 * ox + h21 * oy + h22;
-    const double iz = 1.0 / hz;
-    const double pu = hx * iz, pv = hy * iz;
-    const double u = pu - 0.5, v = pv - 0.5;
+    const T ox = dxs[k], oy = dys[k];
+    const T hx = h00 * ox + h01 * oy + h02, hy = h10 * ox + h11 * oy + h12;
+    const T hz = h20 * ox + h21 * oy + h22;
+    const T iz = T(1) / hz;
+    const T pu = hx * iz, pv = hy * iz;
+    const T u = pu - T(0.5), v = pv - T(0.5);
     // Bitwise &, not &&: no branches in the loop. NaN fails every comparison: outside.
-    const std::int32_t in = static_cast<std::int32_t>(hz > kMinCameraZ) & (u >= 0) & (v >= 0) &
-                            (u <= umax) & (v <= vmax);
-    const double uc = u > 0 ? (u < umax ? u : umax) : 0.0;
-    const double vc = v > 0 ? (v < vmax ? v : vmax) : 0.0;
+    const std::int32_t in =
+        static_cast<std::int32_t>(hz > min_z) & (u >= 0) & (v >= 0) & (u <= umax) & (v <= vmax);
+    const T uc = u > 0 ? (u < umax ? u : umax) : T(0);
+    const T vc = v > 0 ? (v < vmax ? v : vmax) : T(0);
     std::int32_t x0 = static_cast<std::int32_t>(uc), y0 = static_cast<std::int32_t>(vc);
     x0 = x0 < x_last ? x0 : x_last;
     y0 = y0 < y_last ? y0 : y_last;
-    fxs[k] = u - x0, fys[k] = v - y0;
+    fxs[k] = u - static_cast<T>(x0), fys[k] = v - static_cast<T>(y0);
     pus[k] = pu, pvs[k] = pv, izs[k] = iz;
     taps[k] = y0 * nw + x0;
     inside[k] = in;
@@ -301,49 +326,125 @@ SampleSlot ncc_sample(const PairGeometry& g, const splat::ForwardOutput& rr, con
   if (outside > 0 || masked > 0) {
     // The status of the first failing point in raster order (padding copies point 0).
     for (std::size_t k = 0; k < L.points; ++k) {
-      if (!S.inside[k]) return slot.status = SampleStatus::kOutside, slot;
+      if (!S.inside[k]) return SampleStatus::kOutside;
       if (!nb.masked.empty() && nb.masked[static_cast<std::size_t>(S.tap[k])])
-        return slot.status = SampleStatus::kMasked, slot;
+        return SampleStatus::kMasked;
     }
   }
-  // Sample: b and its image gradient (∂b/∂u, ∂b/∂v); the reference grey value a.
-  const std::int64_t centre = static_cast<std::int64_t>(y) * rr.alpha.width() + x;
   const float* __restrict grey = nb.grey;
-  const float* __restrict ref = ref_grey + centre;
-  const std::int32_t* __restrict ref_offset = L.ref_offset.data();
-  double* __restrict as = S.a.data();
-  double* __restrict bs = S.b.data();
-  double* __restrict gus = S.gu.data();
-  double* __restrict gvs = S.gv.data();
-  for (std::size_t k = 0; k < n; ++k) {
+  T* __restrict bs = S.b.data();
+  T* __restrict gus = S.gu.data();
+  T* __restrict gvs = S.gv.data();
+  std::size_t k0 = 0;
+#if defined(__AVX512F__)
+  if constexpr (std::is_same_v<T, float>) {
+    // GCC leaves the float form of the loop below scalar: the same formulas on 16 lanes, each
+    // tap pair (x0, x0 + 1) one 64-bit gather element (the even and odd floats of two 8-lane
+    // gathers are the 16 left and the 16 right taps).
+    const __m512 one = _mm512_set1_ps(1.f);
+    const __m512i even =
+        _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    const __m512i odd = _mm512_add_epi32(even, _mm512_set1_epi32(1));
+    const float* down = grey + nw;
+    for (; k0 + 16 <= n; k0 += 16) {
+      const __m256i t_lo = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(taps + k0));
+      const __m256i t_hi = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(taps + k0 + 8));
+      const __m512 p0 = _mm512_castsi512_ps(_mm512_i32gather_epi64(t_lo, grey, 4));
+      const __m512 p1 = _mm512_castsi512_ps(_mm512_i32gather_epi64(t_hi, grey, 4));
+      const __m512 q0 = _mm512_castsi512_ps(_mm512_i32gather_epi64(t_lo, down, 4));
+      const __m512 q1 = _mm512_castsi512_ps(_mm512_i32gather_epi64(t_hi, down, 4));
+      const __m512 g00 = _mm512_permutex2var_ps(p0, even, p1);
+      const __m512 g10 = _mm512_permutex2var_ps(p0, odd, p1);
+      const __m512 g01 = _mm512_permutex2var_ps(q0, even, q1);
+      const __m512 g11 = _mm512_permutex2var_ps(q0, odd, q1);
+      const __m512 fx = _mm512_loadu_ps(fxs + k0), fy = _mm512_loadu_ps(fys + k0);
+      const __m512 ofx = _mm512_sub_ps(one, fx), ofy = _mm512_sub_ps(one, fy);
+      const __m512 top = _mm512_add_ps(_mm512_mul_ps(ofx, g00), _mm512_mul_ps(fx, g10));
+      const __m512 bottom = _mm512_add_ps(_mm512_mul_ps(ofx, g01), _mm512_mul_ps(fx, g11));
+      const __m512 dv = _mm512_sub_ps(bottom, top);
+      _mm512_storeu_ps(bs + k0, _mm512_add_ps(top, _mm512_mul_ps(fy, dv)));
+      _mm512_storeu_ps(gus + k0, _mm512_add_ps(_mm512_mul_ps(ofy, _mm512_sub_ps(g10, g00)),
+                                               _mm512_mul_ps(fy, _mm512_sub_ps(g11, g01))));
+      _mm512_storeu_ps(gvs + k0, dv);
+    }
+  }
+#endif
+  for (std::size_t k = k0; k < n; ++k) {
     const std::int32_t t = taps[k];
-    const double g00 = grey[t], g10 = grey[t + 1], g01 = grey[t + nw], g11 = grey[t + nw + 1];
-    const double fx = fxs[k], fy = fys[k];
-    const double top = (1 - fx) * g00 + fx * g10;
-    const double bottom = (1 - fx) * g01 + fx * g11;
+    const T g00 = grey[t], g10 = grey[t + 1], g01 = grey[t + nw], g11 = grey[t + nw + 1];
+    const T fx = fxs[k], fy = fys[k];
+    const T top = (1 - fx) * g00 + fx * g10;
+    const T bottom = (1 - fx) * g01 + fx * g11;
     bs[k] = top + fy * (bottom - top);
     gus[k] = (1 - fy) * (g10 - g00) + fy * (g11 - g01);
     gvs[k] = bottom - top;
-    as[k] = ref[ref_offset[k]];
   }
+  return SampleStatus::kUsed;
+}
+
+/// Warp, NCC and gradient of one patch centred on reference pixel (x, y). T is the per-point
+/// arithmetic (float in training; double is the reference path, MultiViewOptions::
+/// double_precision); the homography, the patch statistics after the lane totals and the
+/// gradient's last step are double either way.
+template <class T>
+SampleSlot ncc_sample(const PairGeometry& g, const splat::ForwardOutput& rr, const float* ref_grey,
+                      const NeighbourTaps& nb, const PatchLayout<T>& L, int x, int y, double weight,
+                      const MultiViewOptions& options, PatchScratch<T>& S) {
+  using W = Vec64<T>;
+  using V = typename W::V;
+  constexpr std::size_t kLanes = W::kLanes;
+  SampleSlot slot;
+  const double D = rr.distance.at(x, y);
+  const Vec3 N(rr.normal.at(x, y, 0), rr.normal.at(x, y, 1), rr.normal.at(x, y, 2));
+  const Vec3 m = g.K_r_inv.transpose() * N;  // N·(K_r⁻¹ q) = m·q
+  const Mat3 H = g.M0 - g.kn_t * m.transpose() / D;
+  const double cx = x + 0.5, cy = y + 0.5;
+  const std::size_t n = L.padded;
+  PatchWarp<T> hw;
+  for (int r = 0; r < 3; ++r) {
+    hw.c[3 * r] = static_cast<T>(H(r, 0));
+    hw.c[3 * r + 1] = static_cast<T>(H(r, 1));
+    hw.c[3 * r + 2] = static_cast<T>(H(r, 2) + H(r, 0) * cx + H(r, 1) * cy);
+  }
+  slot.status = warp_and_sample(hw, nb, L, S);
+  if (slot.status != SampleStatus::kUsed) return slot;
+  // The reference patch: `side` rows of `side` contiguous pixels (padding copies point 0).
+  const std::int64_t centre = static_cast<std::int64_t>(y) * rr.alpha.width() + x;
+  const float* ref = ref_grey + centre;
+  T* __restrict as = S.a.data();
+  const T* __restrict bs = S.b.data();
+  const T* __restrict gus = S.gu.data();
+  const T* __restrict gvs = S.gv.data();
+  const T* __restrict pus = S.pu.data();
+  const T* __restrict pvs = S.pv.data();
+  const T* __restrict izs = S.inv_z.data();
+  const T* __restrict dxs = L.dx.data();
+  const T* __restrict dys = L.dy.data();
+  for (int r = 0; r < L.side; ++r) {
+    const float* row = ref + static_cast<std::int64_t>(r - L.side / 2) * L.stride - L.side / 2;
+    T* out = as + static_cast<std::size_t>(r) * L.side;
+    for (int c = 0; c < L.side; ++c) out[c] = row[c];
+  }
+  for (std::size_t k = L.points; k < n; ++k) as[k] = as[0];
   const double inv_p = 1.0 / static_cast<double>(L.points);
-  const double* wk = L.weight.data();
-  V8 va{}, vb{};
+  const T* wk = L.weight.data();
+  V va{}, vb{};
   for (std::size_t k = 0; k < n; k += kLanes) {
-    const V8 w8 = load8(wk + k);
-    va += w8 * load8(as + k);
-    vb += w8 * load8(bs + k);
+    const V w8 = W::load(wk + k);
+    va += w8 * W::load(as + k);
+    vb += w8 * W::load(bs + k);
   }
-  const double mean_a = lane_total(va) * inv_p, mean_b = lane_total(vb) * inv_p;
+  const T mean_a = static_cast<T>(W::total(va) * inv_p);
+  const T mean_b = static_cast<T>(W::total(vb) * inv_p);
   // NCC of the mean-free patches.
-  V8 vaa{}, vbb{}, vab{};
+  V vaa{}, vbb{}, vab{};
   for (std::size_t k = 0; k < n; k += kLanes) {
-    const V8 w8 = load8(wk + k), a = load8(as + k) - mean_a, b = load8(bs + k) - mean_b;
+    const V w8 = W::load(wk + k), a = W::load(as + k) - mean_a, b = W::load(bs + k) - mean_b;
     vaa += w8 * a * a;
     vbb += w8 * b * b;
     vab += w8 * a * b;
   }
-  const double saa = lane_total(vaa), sbb = lane_total(vbb), sab = lane_total(vab);
+  const double saa = W::total(vaa), sbb = W::total(vbb), sab = W::total(vab);
   if (saa * inv_p < options.min_patch_variance || sbb * inv_p < options.min_patch_variance)
     return slot.status = SampleStatus::kLowVariance, slot;
   const double sigma = std::sqrt(saa * sbb);
@@ -356,19 +457,20 @@ SampleSlot ncc_sample(const PairGeometry& g, const splat::ForwardOutput& rr, con
   // then to N and D through h = M0 q − kn_t (m·q) / D with kn_t = K_n t_rel, m = K_r⁻ᵀ N:
   //   ∂h/∂N = −kn_t (K_r⁻¹ q)ᵀ / D, ∂h/∂D = kn_t (m·q) / D².
   // With c_j = γ_j·kn_t and Q = Σ c_j q_j: ∂loss/∂N = −K_r⁻¹ Q / D, ∂loss/∂D = m·Q / D².
-  const double ka = -weight / sigma, kb = weight * ncc / sbb;
-  const double tx = g.kn_t.x(), ty = g.kn_t.y(), tz = g.kn_t.z();
-  V8 vc{}, vcx{}, vcy{};
+  const T ka = static_cast<T>(-weight / sigma), kb = static_cast<T>(weight * ncc / sbb);
+  const T tx = static_cast<T>(g.kn_t.x()), ty = static_cast<T>(g.kn_t.y());
+  const T tz = static_cast<T>(g.kn_t.z());
+  V vc{}, vcx{}, vcy{};
   for (std::size_t k = 0; k < n; k += kLanes) {
-    const V8 dl = ka * (load8(as + k) - mean_a) + kb * (load8(bs + k) - mean_b);
-    const V8 du = dl * load8(gus + k), dv = dl * load8(gvs + k);
-    const V8 c = load8(wk + k) * load8(izs + k) *
-                 (du * (tx - load8(pus + k) * tz) + dv * (ty - load8(pvs + k) * tz));
+    const V dl = ka * (W::load(as + k) - mean_a) + kb * (W::load(bs + k) - mean_b);
+    const V du = dl * W::load(gus + k), dv = dl * W::load(gvs + k);
+    const V c = W::load(wk + k) * W::load(izs + k) *
+                (du * (tx - W::load(pus + k) * tz) + dv * (ty - W::load(pvs + k) * tz));
     vc += c;
-    vcx += c * load8(dxs + k);
-    vcy += c * load8(dys + k);
+    vcx += c * W::load(dxs + k);
+    vcy += c * W::load(dys + k);
   }
-  const double sum_c = lane_total(vc), sum_c_dx = lane_total(vcx), sum_c_dy = lane_total(vcy);
+  const double sum_c = W::total(vc), sum_c_dx = W::total(vcx), sum_c_dy = W::total(vcy);
   const Vec3 Q(sum_c * cx + sum_c_dx, sum_c * cy + sum_c_dy, sum_c);
   const Vec3 gN = -(g.K_r_inv * Q) / D;
   slot.g_n[0] = gN.x();
@@ -379,6 +481,32 @@ SampleSlot ncc_sample(const PairGeometry& g, const splat::ForwardOutput& rr, con
   return slot;
 }
 #pragma GCC diagnostic pop
+
+/// Pass 2 of the photometric loss: every drawn centre's sample, in T arithmetic. Every slot is
+/// owned by its sample.
+template <class T>
+std::vector<SampleSlot> ncc_samples(const PairGeometry& g, const splat::ForwardOutput& rr,
+                                    const float* ref_grey, const NeighbourTaps& taps,
+                                    std::span<const std::int32_t> centres,
+                                    std::span<const double> error, int w,
+                                    const MultiViewOptions& options) {
+  const PatchLayout<T> layout(options.patch_size, w);
+  std::vector<SampleSlot> slots(centres.size());
+  const auto n_samples = static_cast<std::int64_t>(centres.size());
+  const std::int64_t n_blocks = (n_samples + kSamplesPerBlock - 1) / kSamplesPerBlock;
+  parallel_for(n_blocks, options.threads, [&](std::int64_t block) {
+    PatchScratch<T> scratch(layout.padded);
+    const std::int64_t end = std::min(n_samples, (block + 1) * kSamplesPerBlock);
+    for (std::int64_t s = block * kSamplesPerBlock; s < end; ++s) {
+      const int idx = centres[static_cast<std::size_t>(s)];
+      const int x = idx % w, y = idx / w;
+      const double weight = 1.0 / (1.0 + error[static_cast<std::size_t>(idx)]);
+      slots[static_cast<std::size_t>(s)] =
+          ncc_sample<T>(g, rr, ref_grey, taps, layout, x, y, weight, options, scratch);
+    }
+  });
+  return slots;
+}
 
 }  // namespace
 
@@ -526,23 +654,12 @@ Result<MultiViewLoss> multiview_photometric_loss(const MultiViewFrame& reference
   }
   cnt.sampled = centres.size();
 
-  // Pass 2, per sample: warp, NCC, gradient. Every slot is owned by its sample.
-  const PatchLayout layout(options.patch_size, w);
+  // Pass 2, per sample: warp, NCC, gradient.
   const NeighbourTaps taps{nb_grey.data(), tap_mask_image(nb_mask), nw, nh};
-  std::vector<SampleSlot> slots(centres.size());
-  const auto n_samples = static_cast<std::int64_t>(centres.size());
-  const std::int64_t n_blocks = (n_samples + kSamplesPerBlock - 1) / kSamplesPerBlock;
-  parallel_for(n_blocks, options.threads, [&](std::int64_t block) {
-    PatchScratch scratch(layout.padded);
-    const std::int64_t end = std::min(n_samples, (block + 1) * kSamplesPerBlock);
-    for (std::int64_t s = block * kSamplesPerBlock; s < end; ++s) {
-      const int idx = centres[static_cast<std::size_t>(s)];
-      const int x = idx % w, y = idx / w;
-      const double weight = 1.0 / (1.0 + error[static_cast<std::size_t>(idx)]);
-      slots[static_cast<std::size_t>(s)] =
-          ncc_sample(g, rr, ref_grey.data(), taps, layout, x, y, weight, options, scratch);
-    }
-  });
+  const std::vector<SampleSlot> slots =
+      options.double_precision
+          ? ncc_samples<double>(g, rr, ref_grey.data(), taps, centres, error, w, options)
+          : ncc_samples<float>(g, rr, ref_grey.data(), taps, centres, error, w, options);
 
   // Serial reduction in sample order (bit-identical for any thread count).
   double sum = 0;

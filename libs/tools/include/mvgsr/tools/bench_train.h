@@ -35,11 +35,14 @@ struct TrainBenchOptions {
   /// training after 7,000) and "mv" (+ the multi-view NCC loss L_mv through a random neighbour's
   /// render, `mvgsr run`'s final training after 7,000). "mv" needs a run dir (its neighbours).
   std::vector<std::string> terms = {"base"};
+  /// Per-point arithmetic of L_mv's NCC timed in each "mv" row: "float" (the trainer's) and
+  /// "double" (MultiViewOptions::double_precision, the reference path).
+  std::vector<std::string> ncc = {"float"};
 };
 
 struct TrainBenchRow {
   int width = 0, height = 0, threads = 0;
-  std::string order, terms, bounds;
+  std::string order, terms, bounds, ncc;
   std::size_t gaussians = 0;
   double ms_per_iteration = 0;  ///< median
   double forward_ms = 0, backward_ms = 0;

@@ -94,6 +94,12 @@ struct MultiViewOptions {
   double min_patch_variance = 1e-4;
   /// Worker threads, 0 = all hardware threads. Never changes a bit of the result.
   int threads = 0;
+  /// The photometric loss's per-point work (warp, bilinear sampling, patch sums, gradient) in
+  /// double instead of float. Float is the trainer's path (twice the lanes per vector; the
+  /// homography, the patch statistics after the lane totals and the last step of the gradient
+  /// are double either way); double is the reference the float path is tested against, and the
+  /// one checked against central differences. The geometric loss is double always.
+  bool double_precision = false;
 
   /// Errors: kInvalidArgument naming the field.
   [[nodiscard]] Result<void> validate() const;
