@@ -379,6 +379,13 @@ TEST_CASE("train/multiview: sampling is seeded and results do not depend on the 
   CHECK(a.used_centres != c.used_centres);  // another seed draws other pixels
   // Without replacement: all drawn centres distinct.
   CHECK(std::set<int>(a.used_centres.begin(), a.used_centres.end()).size() == a.counts.used);
+  // The pixel share caps the draw where it is below max_samples: ⌈0.1 · 160 · 120⌉ = 1,920.
+  o.sample_share = 0.1;
+  const auto shared = photometric(s, m, o).value();
+  CHECK(shared.counts.candidates == a.counts.candidates);
+  CHECK(shared.counts.sampled == 1920);
+  o.sample_share = 0.5;  // 9,600 > max_samples: the count cap decides
+  CHECK(photometric(s, m, o).value().counts.sampled == 5000);
 
   const auto ga = multiview_geometric_loss(s.ref.camera, m, nullptr, s.nb.camera, s.nb.maps.depth,
                                            {.threads = 1})
@@ -467,6 +474,11 @@ TEST_CASE("train/multiview: inputs are validated") {
                                    {s.nb.camera, s.nb.image}, s.nb.maps.depth, rng, o)
             .error()
             .code() == ErrorCode::kInvalidArgument);
+  for (const double share : {0.0, -0.1, 1.5, std::nan("")}) {
+    MultiViewOptions bad;
+    bad.sample_share = share;
+    CHECK(bad.validate().error().code() == ErrorCode::kInvalidArgument);
+  }
   const ImageF small(10, 10, 1);
   CHECK(multiview_photometric_loss({s.ref.camera, s.ref.image}, s.ref.maps,
                                    {s.nb.camera, s.nb.image}, small, rng)

@@ -95,6 +95,14 @@ Result<void> PipelineOptions::validate() const {
 
 namespace {
 
+/// L_mv's part of a training's stage key.
+Json mv_key(const train::TrainOptions& t) {
+  Json key = Json::array({t.mv.patch_size, static_cast<int>(t.mv.max_samples)});
+  if (t.mv_cached_neighbour_depth) key.push_back(1);
+  if (t.mv.sample_share < 1) key.push_back(t.mv.sample_share);
+  return key;
+}
+
 /// Options that decide a training stage's result (not its logging cadence).
 Json train_key(const TrainToolOptions& o) {
   const auto& t = o.train;
@@ -114,11 +122,9 @@ Json train_key(const TrainToolOptions& o) {
        {t.lambda_dssim, t.flatten_weight, t.normal_weight,
         static_cast<double>(t.normal_from_iteration), t.mv_weight, t.mv_geometric_weight,
         static_cast<double>(t.mv_from_iteration)}},
-      // The cached neighbour depth joins the key only when on, so that keys of runs made
-      // before the option existed still match.
-      {"mv", t.mv_cached_neighbour_depth
-                 ? Json::array({t.mv.patch_size, static_cast<int>(t.mv.max_samples), 1})
-                 : Json::array({t.mv.patch_size, static_cast<int>(t.mv.max_samples)})},
+      // The cached neighbour depth joins the key only when on, and the sample share only when
+      // below 1, so that keys of runs made before the options existed still match.
+      {"mv", mv_key(t)},
       {"mv_prune",
        {static_cast<int>(t.mv_prune), t.mv_prune_views, t.mv_prune_opacity,
         static_cast<double>(t.mv_prune_from), static_cast<double>(t.mv_prune_every)}},

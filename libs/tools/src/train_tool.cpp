@@ -444,6 +444,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                {"mv_from", t.mv_from_iteration},
                {"mv_patch", t.mv.patch_size},
                {"mv_samples", t.mv.max_samples},
+               {"mv_sample_share", t.mv.sample_share},
                {"mv_cached_depth", t.mv_cached_neighbour_depth},
                {"densify_from", t.densify_from},
                {"densify_until", t.densify_until},

@@ -545,6 +545,8 @@ Result<void> MultiViewOptions::validate() const {
   if (patch_size < 3 || patch_size > 63 || patch_size % 2 == 0)
     return fail(ErrorCode::kInvalidArgument, "patch_size must be odd, 3..63");
   if (max_samples < 1) return fail(ErrorCode::kInvalidArgument, "max_samples must be >= 1");
+  if (!(sample_share > 0 && sample_share <= 1))
+    return fail(ErrorCode::kInvalidArgument, "sample_share must be in (0, 1]");
   if (!(max_reprojection_error_px > 0) || !std::isfinite(max_reprojection_error_px))
     return fail(ErrorCode::kInvalidArgument, "max_reprojection_error_px must be > 0 and finite");
   if (!(min_alpha >= 0 && min_alpha <= 1))
@@ -640,15 +642,17 @@ Result<MultiViewLoss> multiview_photometric_loss(const MultiViewFrame& reference
     if (state[i] == kCandidate) centres.push_back(static_cast<std::int32_t>(i));
   }
   cnt.candidates = centres.size();
-  if (centres.size() > options.max_samples) {
+  const auto share_cap = static_cast<std::size_t>(
+      std::ceil(options.sample_share * static_cast<double>(w) * static_cast<double>(h)));
+  const std::size_t cap = std::min(options.max_samples, std::max<std::size_t>(1, share_cap));
+  if (centres.size() > cap) {
     // Selection sampling (Knuth's Algorithm S): each candidate in turn is kept with probability
-    // (still needed) / (still to see), which draws a uniform subset of exactly max_samples, in
+    // (still needed) / (still to see), which draws a uniform subset of exactly `cap`, in
     // memory order for the sampling pass, in one pass and without a sort.
     const std::size_t total = centres.size();
     std::size_t kept = 0;
-    for (std::size_t i = 0; i < total && kept < options.max_samples; ++i)
-      if (rng.uniform() * static_cast<double>(total - i) <
-          static_cast<double>(options.max_samples - kept))
+    for (std::size_t i = 0; i < total && kept < cap; ++i)
+      if (rng.uniform() * static_cast<double>(total - i) < static_cast<double>(cap - kept))
         centres[kept++] = centres[i];
     centres.resize(kept);
   }

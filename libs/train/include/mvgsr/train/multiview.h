@@ -75,6 +75,11 @@ struct MultiViewOptions {
   /// Most reference pixels used as patch centres per call (PGSR: 102,400). When more pixels are
   /// candidates, this many are drawn uniformly without replacement with the caller's Rng; ≥ 1.
   std::size_t max_samples = 102400;
+  /// The cap as a share of the reference image's pixels too: a call draws at most
+  /// min(max_samples, ceil(sample_share · width · height)) centres. 1 leaves max_samples alone.
+  /// 102,400 / (800 · 600) = 0.2133 is PGSR's density at its DTU training size (800×600); the
+  /// same share gives 25,600 centres at 400×300 and 102,400 (the cap) from 800×600 up. (0, 1].
+  double sample_share = 1.0;
   /// Pixels whose forward–backward reprojection error exceeds this (pixels) count as occluded and
   /// are excluded (PGSR: 1). > 0.
   double max_reprojection_error_px = 1.0;
@@ -127,7 +132,8 @@ struct MultiViewCounts {
   std::size_t occluded = 0;
   /// The rest: reference_valid − unprojectable − occluded.
   std::size_t candidates = 0;
-  /// min(candidates, max_samples) centres drawn; they split into the five counts below.
+  /// min(candidates, cap) centres drawn, cap = min(max_samples, ⌈sample_share · pixels⌉); they
+  /// split into the five counts below.
   std::size_t sampled = 0;
   std::size_t outside = 0;       ///< a warped patch point behind the neighbour or off its image
   std::size_t masked = 0;        ///< a warped patch point reads an ignored neighbour pixel
