@@ -65,7 +65,7 @@ int main(int argc, char** argv) {
   app.add_option("--mv.samples", t.mv.max_samples, "Reference pixels sampled per iteration")
       ->default_val(t.mv.max_samples);
   app.add_option("--mv.sample-share", t.mv.sample_share,
-                 "...and at most this share of the image's pixels (0.2133: PGSR's density at "
+                 "...and at most this share of the image's pixels (default: PGSR's density at "
                  "800x600, 25,600 at 400x300; 1: --mv.samples alone)")
       ->default_val(t.mv.sample_share);
   app.add_flag("--mv.cached-depth,!--no-mv.cached-depth", t.mv_cached_neighbour_depth,

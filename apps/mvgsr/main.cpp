@@ -61,6 +61,10 @@ int main(int argc, char** argv) {
   run->add_option("--mv.samples", o.train.train.mv.max_samples,
                   "Final training: L_mv reference pixels sampled per iteration")
       ->default_val(o.train.train.mv.max_samples);
+  run->add_option("--mv.sample-share", o.train.train.mv.sample_share,
+                  "Final training: ...and at most this share of the image's pixels (default: "
+                  "PGSR's density at 800x600, 25,600 at 400x300; 1: --mv.samples alone)")
+      ->default_val(o.train.train.mv.sample_share);
   run->add_flag("--mv.cached-depth,!--no-mv.cached-depth", o.train.train.mv_cached_neighbour_depth,
                 "Final training: L_mv's neighbour depth from its latest training render "
                 "(default; --no-mv.cached-depth renders the neighbour each iteration, as PGSR)");

@@ -122,6 +122,7 @@ bool patch_touches(const Scene& s, const splat::ForwardOutput& m, const ImageU8&
 MultiViewOptions all_samples() {
   MultiViewOptions o;
   o.max_ncc_loss = 2;  // keep every sample: no threshold crossings in the checks below
+  o.sample_share = 1;   // and every candidate: no subset drawn
   o.threads = 2;
   return o;
 }
@@ -256,6 +257,7 @@ TEST_CASE("train/multiview: the float path matches the double path") {
   for (int y = 40; y < 70; ++y)
     for (int x = 30; x < 60; ++x) ref_mask.at(x, y) = 1, nb_mask.at(x + 60, y + 10) = 1;
   MultiViewOptions o;
+  o.sample_share = 1;  // every candidate
   o.threads = 2;
   const auto f = photometric(s, m, o, &ref_mask, &nb_mask).value();
   o.double_precision = true;
@@ -362,6 +364,7 @@ TEST_CASE("train/multiview: sampling is seeded and results do not depend on the 
   const Scene s = make_scene(160, 120, 150);
   MultiViewOptions o;
   o.max_samples = 5000;
+  o.sample_share = 1;
   splat::ForwardOutput m = s.ref.maps;
   for (std::size_t i = 0; i < m.distance.pixel_count(); ++i) m.distance.data()[i] *= 1.03f;
   o.threads = 1;
@@ -494,6 +497,7 @@ TEST_CASE("train/multiview: inputs are validated") {
 TEST_CASE("train/multiview: timing of 102400 11x11 samples at 400x300") {
   const Scene s = make_scene(400, 300, 380);
   MultiViewOptions o;
+  o.sample_share = 1;  // PGSR's 102,400 (the default share draws 25,600 at this size)
   o.threads = 2;
   double best_ms = 1e30;
   MultiViewCounts counts;

@@ -276,10 +276,10 @@ struct PatchWarp {
 };
 
 /// Warp every point of the patch, h = H q, (u, v) = (h0, h1) / h2, and sample the neighbour: b,
-/// ∂b/∂u, ∂b/∂v, and pu, pv, 1/h2 for the gradient. The generic form: the bilinear tap is clamped
-/// into the image (so that every load is in bounds) and each point's state is kept, so that the
-/// first failing point in raster order names the status. Returns kUsed when every point is inside
-/// the neighbour and reads no ignored pixel.
+/// ∂b/∂u, ∂b/∂v, and pu, pv, 1/h2 for the gradient. The bilinear tap is clamped into the image
+/// (so that every load is in bounds) and each point's state is kept, so that the first failing
+/// point in raster order names the status. Returns kUsed when every point is inside the
+/// neighbour and reads no ignored pixel; only then does it sample.
 template <class T>
 SampleStatus warp_and_sample(const PatchWarp<T>& hw, const NeighbourTaps& nb,
                              const PatchLayout<T>& L, PatchScratch<T>& S) {

@@ -72,14 +72,17 @@ struct MultiViewOptions {
   /// patch_size² pixel centres at integer offsets around the sample pixel, warped as a whole with
   /// the centre pixel's homography (PGSR).
   int patch_size = 11;
-  /// Most reference pixels used as patch centres per call (PGSR: 102,400). When more pixels are
-  /// candidates, this many are drawn uniformly without replacement with the caller's Rng; ≥ 1.
+  /// Most reference pixels used as patch centres per call (PGSR: 102,400; see sample_share).
+  /// When more pixels are candidates, this many are drawn uniformly without replacement with the
+  /// caller's Rng; ≥ 1.
   std::size_t max_samples = 102400;
   /// The cap as a share of the reference image's pixels too: a call draws at most
-  /// min(max_samples, ceil(sample_share · width · height)) centres. 1 leaves max_samples alone.
-  /// 102,400 / (800 · 600) = 0.2133 is PGSR's density at its DTU training size (800×600); the
-  /// same share gives 25,600 centres at 400×300 and 102,400 (the cap) from 800×600 up. (0, 1].
-  double sample_share = 1.0;
+  /// min(max_samples, ceil(sample_share · width · height)) centres; 1 leaves max_samples alone.
+  /// The default, 102,400 / (800 · 600) = 0.2133, is PGSR's density at its DTU training size
+  /// (800×600): 25,600 centres at 400×300, 102,400 (the cap) from 800×600 up. On DTU scan24 at
+  /// 400×300 (clean, 30k) it held out 27.46 dB against 27.43 with the 102,400 cap, and L_mv's
+  /// NCC fell from 25–29 to 9–12 ms per iteration (README, thirtieth session). (0, 1].
+  double sample_share = 102400.0 / (800.0 * 600.0);
   /// Pixels whose forward–backward reprojection error exceeds this (pixels) count as occluded and
   /// are excluded (PGSR: 1). > 0.
   double max_reprojection_error_px = 1.0;
