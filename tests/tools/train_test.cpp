@@ -473,6 +473,20 @@ TEST_CASE("tools/bench: mvgsr-bench train times a real scene's model in both ord
   CHECK((*terms)[0].mv_ms == 0);
   CHECK((*terms)[2].terms == "mv");
   CHECK((*terms)[2].mv_ms > 0);  // L_mv ran on the neighbours of the run dir
+  // The NCC precision varies the mv rows only.
+  o.terms = {"base", "mv"};
+  o.ncc = {"double", "float"};
+  const auto ncc = tools::run_train_bench(o);
+  REQUIRE(ncc);
+  REQUIRE(ncc->size() == 3);
+  CHECK((*ncc)[0].ncc == "-");
+  CHECK((*ncc)[1].ncc == "double");
+  CHECK((*ncc)[2].ncc == "float");
+  CHECK((*ncc)[2].mv_photometric_ms > 0);
+  CHECK(tools::format_train_bench(*ncc).find("| mv | double |") != std::string::npos);
+  o.ncc = {"half"};
+  CHECK(!tools::run_train_bench(o));
+  o.ncc = {"float"};
   o.terms = {"ncc"};
   CHECK(!tools::run_train_bench(o));
   o.terms = {"base"};
