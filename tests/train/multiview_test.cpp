@@ -122,7 +122,7 @@ bool patch_touches(const Scene& s, const splat::ForwardOutput& m, const ImageU8&
 MultiViewOptions all_samples() {
   MultiViewOptions o;
   o.max_ncc_loss = 2;  // keep every sample: no threshold crossings in the checks below
-  o.sample_share = 1;   // and every candidate: no subset drawn
+  o.sample_share = 1;  // and every candidate: no subset drawn
   o.threads = 2;
   return o;
 }
