@@ -332,7 +332,10 @@ TEST_CASE("train/trainer: the spatial sort changes only the order of the Gaussia
   // the unsorted one permuted: each Gaussian's gradient is a fixed-order sum over its pixels,
   // pixels blend in depth order, Adam is element-wise. The one exception: two overlapping
   // Gaussians at exactly the same float depth blend in model order (here first in iteration 21),
-  // after which the two runs differ by rounding.
+  // after which the two runs differ by rounding, and the difference grows (from 1.5e-4 at
+  // iteration 21 to a few parameters at 1e-2 by iteration 40; how fast depends on the trajectory,
+  // which every change to the loss's arithmetic moves). A wrong permutation would differ by O(1)
+  // almost everywhere.
   auto o = quick_options(40);
   o.densify_from = o.iterations + 1;
   auto s1 = make_setup(), s2 = make_setup();
@@ -359,15 +362,22 @@ TEST_CASE("train/trainer: the spatial sort changes only the order of the Gaussia
   }
   const GaussianSet& m = sorted->model();
   float worst = 0;
+  std::size_t above = 0, total = 0;
   for (const auto& [a, b] : {std::pair{&m.means, &expected.means},
                              {&m.log_scales, &expected.log_scales},
                              {&m.quats, &expected.quats},
                              {&m.opacity_logits, &expected.opacity_logits},
                              {&m.sh, &expected.sh}})
-    for (std::size_t k = 0; k < a->size(); ++k)
-      worst = std::max(worst, std::abs((*a)[k] - (*b)[k]));
-  MESSAGE("largest parameter difference after 40 iterations: " << worst);
-  CHECK(worst < 0.02f);
+    for (std::size_t k = 0; k < a->size(); ++k) {
+      const float d = std::abs((*a)[k] - (*b)[k]);
+      worst = std::max(worst, d);
+      above += d > 1e-3f;
+      ++total;
+    }
+  MESSAGE("after 40 iterations: largest parameter difference " << worst << ", " << above << " of "
+                                                                << total << " above 1e-3");
+  CHECK(worst < 0.1f);
+  CHECK(above < total / 200);
 }
 
 TEST_CASE("train/trainer: the tight bounds change no bit of a training") {

@@ -119,6 +119,16 @@ bool patch_touches(const Scene& s, const splat::ForwardOutput& m, const ImageU8&
   return false;
 }
 
+/// The sparse gradients as full maps (normal: 3 channels, distance: 1).
+struct GradientMaps {
+  ImageF normal, distance;
+};
+GradientMaps gradient_maps(const MultiViewLoss& r, int w, int h) {
+  GradientMaps g{ImageF(w, h, 3), ImageF(w, h, 1)};
+  REQUIRE(r.add_gradients(g.normal, g.distance).has_value());
+  return g;
+}
+
 MultiViewOptions all_samples() {
   MultiViewOptions o;
   o.max_ncc_loss = 2;  // keep every sample: no threshold crossings in the checks below
@@ -187,8 +197,8 @@ TEST_CASE("train/multiview: NCC is ~1 at the true plane and the loss is smallest
     for (float& d : m.distance.data()) d *= k;
     const auto r = photometric(s, m, o).value();
     std::size_t agree = 0;
-    for (int i : r.used_centres)
-      agree += (r.grad_distance.data()[static_cast<std::size_t>(i)] > 0) == (k > 1);
+    REQUIRE(r.grad_distance.size() == r.used_centres.size());
+    for (const float gd : r.grad_distance) agree += (gd > 0) == (k > 1);
     CHECK(agree > 0.95 * static_cast<double>(r.counts.used));
   }
 }
@@ -208,6 +218,7 @@ TEST_CASE("train/multiview: photometric gradient matches central differences in 
   const auto base = photometric(s, m, o).value();
   REQUIRE(base.counts.used > 500);
   const std::size_t used = base.counts.used;
+  const GradientMaps grads = gradient_maps(base, 64, 48);
   double worst = 0;
   int checked = 0;
   for (std::size_t k = 0; k < 10; ++k) {
@@ -227,7 +238,7 @@ TEST_CASE("train/multiview: photometric gradient matches central differences in 
       REQUIRE(lm.counts.used == used);
       // The step the float map really took, in double.
       const double fd = (lp.value - lm.value) / (static_cast<double>(vp) - vm);
-      const double an = c < 3 ? base.grad_normal.at(x, y, c) : base.grad_distance.at(x, y);
+      const double an = c < 3 ? grads.normal.at(x, y, c) : grads.distance.at(x, y);
       const double rel = std::abs(fd - an) / std::max({std::abs(fd), std::abs(an), 1e-9});
       worst = std::max(worst, rel);
       ++checked;
@@ -241,7 +252,7 @@ TEST_CASE("train/multiview: photometric gradient matches central differences in 
   std::vector<std::uint8_t> is_used(64 * 48, 0);
   for (int i : base.used_centres) is_used[static_cast<std::size_t>(i)] = 1;
   for (std::size_t i = 0; i < is_used.size(); ++i)
-    if (!is_used[i]) REQUIRE(base.grad_distance.data()[i] == 0.f);
+    if (!is_used[i]) REQUIRE(grads.distance.data()[i] == 0.f);
 }
 
 TEST_CASE("train/multiview: the float path matches the double path") {
@@ -284,8 +295,9 @@ TEST_CASE("train/multiview: the float path matches the double path") {
     }
     return err / peak;
   };
-  const double en = worst(f.grad_normal, d.grad_normal);
-  const double ed = worst(f.grad_distance, d.grad_distance);
+  const GradientMaps fg = gradient_maps(f, 160, 120), dg = gradient_maps(d, 160, 120);
+  const double en = worst(fg.normal, dg.normal);
+  const double ed = worst(fg.distance, dg.distance);
   CHECK(en < 1e-4);
   CHECK(ed < 1e-4);
   MESSAGE("float vs double: " << f.counts.used << " used, loss " << f.value << " vs " << d.value
@@ -314,8 +326,9 @@ TEST_CASE("train/multiview: masked reference and neighbour pixels are never used
     const int x = i % 64, y = i / 64;
     CHECK_FALSE((x + half >= 20 && x - half < 34 && y + half >= 15 && y - half < 30));
   }
+  const GradientMaps rg = gradient_maps(rm, 64, 48);
   for (int y = 15; y < 30; ++y)
-    for (int x = 20; x < 34; ++x) REQUIRE(rm.grad_distance.at(x, y) == 0.f);
+    for (int x = 20; x < 34; ++x) REQUIRE(rg.distance.at(x, y) == 0.f);
 
   // Neighbour mask: samples whose warped patch reads a masked pixel drop out, the others stay.
   ImageU8 nb_mask(64, 48, 1, 0);
@@ -372,8 +385,12 @@ TEST_CASE("train/multiview: sampling is seeded and results do not depend on the 
   o.threads = 2;
   const auto b = photometric(s, m, o).value();
   const auto c = photometric(s, m, o, nullptr, nullptr, nullptr, 8).value();
-  REQUIRE(a.counts.candidates > 5000);
+  REQUIRE(a.counts.reference_valid > 5000);
   CHECK(a.counts.sampled == 5000);
+  // The draw reprojects only as many valid pixels as it needs for 5,000 candidates.
+  CHECK(a.counts.candidates >= 5000);
+  CHECK(a.counts.examined < a.counts.reference_valid);
+  CHECK(a.counts.examined == a.counts.unprojectable + a.counts.occluded + a.counts.candidates);
   CHECK(a.counts.used > 4000);
   CHECK(a.value == b.value);  // bit-exact
   CHECK(a.used_centres == b.used_centres);
@@ -385,7 +402,7 @@ TEST_CASE("train/multiview: sampling is seeded and results do not depend on the 
   // The pixel share caps the draw where it is below max_samples: ⌈0.1 · 160 · 120⌉ = 1,920.
   o.sample_share = 0.1;
   const auto shared = photometric(s, m, o).value();
-  CHECK(shared.counts.candidates == a.counts.candidates);
+  CHECK(shared.counts.reference_valid == a.counts.reference_valid);
   CHECK(shared.counts.sampled == 1920);
   o.sample_share = 0.5;  // 9,600 > max_samples: the count cap decides
   CHECK(photometric(s, m, o).value().counts.sampled == 5000);
@@ -399,6 +416,63 @@ TEST_CASE("train/multiview: sampling is seeded and results do not depend on the 
   CHECK(ga.value == gb.value);
   CHECK(ga.grad_reference_depth == gb.grad_reference_depth);
   CHECK(ga.grad_neighbour_depth == gb.grad_neighbour_depth);
+}
+
+TEST_CASE("train/multiview: the draw is a uniform subset of the candidates") {
+  // An occluder in the neighbour makes a block of valid pixels non-candidates, so a draw that
+  // took valid pixels, or the first candidates in memory order, would show here.
+  const Scene s = make_scene(64, 48, 60);
+  MultiViewOptions o = all_samples();
+  ImageF depth = s.nb.maps.depth;
+  for (int y = 12; y < 36; ++y)
+    for (int x = 18; x < 40; ++x) depth.at(x, y) *= 0.7f;
+  const auto all = photometric(s, s.ref.maps, o, nullptr, nullptr, &depth).value();
+  REQUIRE(all.counts.examined == all.counts.reference_valid);  // at most cap: every one tested
+  REQUIRE(all.counts.occluded > 200);
+  // A drawn candidate is used or not by its own pixel alone, so a draw's used centres are a
+  // subset of `all`'s, each drawn with probability cap / candidates.
+  const std::size_t n = all.counts.candidates;
+  std::vector<int> hits(64 * 48, 0);
+  std::vector<std::uint8_t> candidate(64 * 48, 0);
+  for (int i : all.used_centres) candidate[static_cast<std::size_t>(i)] = 1;
+  o.max_samples = n / 4;
+  const int draws = 400;
+  for (int seed = 1; seed <= draws; ++seed) {
+    const auto r = photometric(s, s.ref.maps, o, nullptr, nullptr, &depth,
+                               static_cast<std::uint64_t>(seed))
+                       .value();
+    REQUIRE(r.counts.sampled == n / 4);
+    REQUIRE(r.counts.examined < r.counts.reference_valid);
+    for (int i : r.used_centres) {
+      REQUIRE(candidate[static_cast<std::size_t>(i)]);
+      ++hits[static_cast<std::size_t>(i)];
+    }
+  }
+  // Every candidate is drawn with probability p = (n / 4) / n ≈ 1/4: the hit rate of each
+  // quadrant of the image (hundreds of candidates each, 100 expected hits per candidate) within
+  // 4 % of p, and no candidate far from it (binomial(400, 1/4): mean 100, sd 8.7).
+  const double p = static_cast<double>(n / 4) / static_cast<double>(n);
+  double worst_quadrant = 0;
+  int lo = draws, hi = 0;
+  for (int q = 0; q < 4; ++q) {
+    double sum = 0, count = 0;
+    for (int y = (q / 2) * 24; y < (q / 2 + 1) * 24; ++y)
+      for (int x = (q % 2) * 32; x < (q % 2 + 1) * 32; ++x) {
+        const std::size_t i = static_cast<std::size_t>(y) * 64 + x;
+        if (!candidate[i]) continue;
+        sum += hits[i], ++count;
+        lo = std::min(lo, hits[i]), hi = std::max(hi, hits[i]);
+      }
+    REQUIRE(count > 100);
+    const double rate = sum / count / draws;
+    worst_quadrant = std::max(worst_quadrant, std::abs(rate - p) / p);
+  }
+  CHECK(worst_quadrant < 0.04);
+  CHECK(lo > 50);
+  CHECK(hi < 150);
+  MESSAGE("uniform draw: " << n << " candidates, quadrant rates within "
+                           << 100 * worst_quadrant << " % of p, hits per candidate " << lo
+                           << ".." << hi << " (expected 100)");
 }
 
 TEST_CASE("train/multiview: geometric loss gradient matches central differences") {

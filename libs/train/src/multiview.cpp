@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <span>
 #include <string>
 #include <type_traits>
@@ -124,16 +125,43 @@ bool reproject(const PairGeometry& g, double px, double py, double zr, const Ima
   return true;
 }
 
-/// Grey plane of a 1- or 3-channel image (0.299 R + 0.587 G + 0.114 B).
-std::vector<float> grey_plane(const ImageF& img) {
+/// reproject() without the derivatives (the photometric loss needs e only): the same
+/// arithmetic in the same order up to e, so the same e and the same outcome.
+bool reprojection_error(const PairGeometry& g, double px, double py, double zr,
+                        const ImageF& nb_depth, double& error) {
+  const Vec3 s = g.K_r_inv * Vec3(px, py, 1.0);
+  const Vec3 a = g.kn_rrel * s;
+  const Vec3 U = zr * a + g.kn_t;
+  if (!(U.z() > kMinCameraZ)) return false;
+  const double pnx = U.x() / U.z(), pny = U.y() / U.z();
+  Bilinear t;
+  if (!bilinear_taps(pnx, pny, nb_depth.width(), nb_depth.height(), t)) return false;
+  const double z00 = nb_depth.at(t.x0, t.y0), z10 = nb_depth.at(t.x0 + 1, t.y0);
+  const double z01 = nb_depth.at(t.x0, t.y0 + 1), z11 = nb_depth.at(t.x0 + 1, t.y0 + 1);
+  if (!(z00 > 0 && z10 > 0 && z01 > 0 && z11 > 0) || !std::isfinite(z00 + z10 + z01 + z11))
+    return false;
+  const double zn =
+      (1 - t.fy) * ((1 - t.fx) * z00 + t.fx * z10) + t.fy * ((1 - t.fx) * z01 + t.fx * z11);
+  const Vec3 Bq = g.B * Vec3(pnx, pny, 1.0);
+  const Vec3 V = zn * Bq - g.c;
+  if (!(V.z() > kMinCameraZ)) return false;
+  const double rx = V.x() / V.z() - px, ry = V.y() / V.z() - py;
+  error = std::sqrt(rx * rx + ry * ry);
+  return !std::isnan(error);  // as reproject(): an infinite e reprojects (and counts as occluded)
+}
+
+/// Grey plane of a 1- or 3-channel image (0.299 R + 0.587 G + 0.114 B), rows in parallel.
+std::vector<float> grey_plane(const ImageF& img, int threads) {
   std::vector<float> g(img.pixel_count());
   const auto d = img.data();
-  if (img.channels() == 1) {
-    std::copy(d.begin(), d.end(), g.begin());
-  } else {
-    for (std::size_t i = 0; i < g.size(); ++i)
-      g[i] = static_cast<float>(0.299 * d[3 * i] + 0.587 * d[3 * i + 1] + 0.114 * d[3 * i + 2]);
-  }
+  const auto w = static_cast<std::size_t>(img.width());
+  const bool rgb = img.channels() == 3;
+  parallel_for(img.height(), threads, [&](std::int64_t y) {
+    const std::size_t i0 = static_cast<std::size_t>(y) * w;
+    for (std::size_t i = i0; i < i0 + w; ++i)
+      g[i] = rgb ? static_cast<float>(0.299 * d[3 * i] + 0.587 * d[3 * i + 1] + 0.114 * d[3 * i + 2])
+                 : d[i];
+  }, 16);
   return g;
 }
 
@@ -500,7 +528,7 @@ std::vector<SampleSlot> ncc_samples(const PairGeometry& g, const splat::ForwardO
     for (std::int64_t s = block * kSamplesPerBlock; s < end; ++s) {
       const int idx = centres[static_cast<std::size_t>(s)];
       const int x = idx % w, y = idx / w;
-      const double weight = 1.0 / (1.0 + error[static_cast<std::size_t>(idx)]);
+      const double weight = 1.0 / (1.0 + error[static_cast<std::size_t>(s)]);
       slots[static_cast<std::size_t>(s)] =
           ncc_sample<T>(g, rr, ref_grey, taps, layout, x, y, weight, options, scratch);
     }
@@ -581,8 +609,8 @@ Result<MultiViewLoss> multiview_photometric_loss(const MultiViewFrame& reference
   if (nw < 2 || nh < 2) return fail(ErrorCode::kInconsistent, "neighbour image is below 2x2");
 
   const PairGeometry g = make_pair_geometry(reference.camera, neighbour.camera);
-  const std::vector<float> ref_grey = grey_plane(reference.image);
-  const std::vector<float> nb_grey = grey_plane(neighbour.image);
+  const std::vector<float> ref_grey = grey_plane(reference.image, options.threads);
+  const std::vector<float> nb_grey = grey_plane(neighbour.image, options.threads);
   const ImageU8* ref_mask = reference.ignore_mask;
   const ImageU8* nb_mask = neighbour.ignore_mask;
 
@@ -607,44 +635,107 @@ Result<MultiViewLoss> multiview_photometric_loss(const MultiViewFrame& reference
            0;
   };
 
-  // Pass 1, per pixel: centre tests and the reprojection error.
-  enum : std::uint8_t { kInvalid, kUnprojectable, kOccluded, kCandidate };
-  std::vector<std::uint8_t> state(static_cast<std::size_t>(w) * h, kInvalid);
-  std::vector<double> error(static_cast<std::size_t>(w) * h, 0.0);
+  // Pass 1, per pixel: the reference tests, cheap, on every pixel.
+  enum : std::uint8_t { kNone, kValid, kUnprojectable, kOccluded, kCandidate };
+  std::vector<std::uint8_t> state(static_cast<std::size_t>(w) * h, kNone);
+  std::vector<std::array<std::size_t, 4>> row_counts(static_cast<std::size_t>(h), {0, 0, 0, 0});
   parallel_for(h, options.threads, [&](std::int64_t yi) {
     const int y = static_cast<int>(yi);
     if (y < half || y + half >= h) return;
+    std::size_t n = 0;
     for (int x = half; x + half < w; ++x) {
       if (!reference_pixel_ok(rr, ref_mask, x, y, options.min_alpha)) continue;
       const double D = rr.distance.at(x, y);
       const Vec3 N(rr.normal.at(x, y, 0), rr.normal.at(x, y, 1), rr.normal.at(x, y, 2));
       if (!(D > 0) || !std::isfinite(D) || !N.allFinite() || N.squaredNorm() == 0) continue;
       if (patch_masked(x, y)) continue;
-      const std::size_t i = static_cast<std::size_t>(y) * w + x;
-      Reprojection rp;
-      if (!reproject(g, x + 0.5, y + 0.5, rr.depth.at(x, y), neighbour_depth, rp)) {
-        state[i] = kUnprojectable;
-        continue;
-      }
-      error[i] = rp.error;
-      state[i] = rp.error > options.max_reprojection_error_px ? kOccluded : kCandidate;
+      state[static_cast<std::size_t>(y) * w + x] = kValid;
+      ++n;
     }
+    row_counts[static_cast<std::size_t>(y)][0] = n;
   });
+  std::size_t n_valid = 0;
+  for (const auto& rc : row_counts) n_valid += rc[0];
 
   MultiViewLoss out;
   MultiViewCounts& cnt = out.counts;
-  std::vector<std::int32_t> centres;
-  for (std::size_t i = 0; i < state.size(); ++i) {
-    if (state[i] == kInvalid) continue;
-    ++cnt.reference_valid;
-    if (state[i] == kUnprojectable) ++cnt.unprojectable;
-    if (state[i] == kOccluded) ++cnt.occluded;
-    if (state[i] == kCandidate) centres.push_back(static_cast<std::int32_t>(i));
-  }
-  cnt.candidates = centres.size();
+  cnt.reference_valid = n_valid;
   const auto share_cap = static_cast<std::size_t>(
       std::ceil(options.sample_share * static_cast<double>(w) * static_cast<double>(h)));
   const std::size_t cap = std::min(options.max_samples, std::max<std::size_t>(1, share_cap));
+
+  // Pass 2, per examined pixel: the reprojection test, which makes a valid pixel a candidate.
+  // The centres are a uniform subset of min(candidates, cap) candidates, as if every valid pixel
+  // were tested and the subset drawn from all candidates, but only as many valid pixels are
+  // reprojected as the draw needs. Rounds examine more valid pixels until at least cap
+  // candidates are known or every valid pixel is: in a round each valid pixel not yet examined
+  // joins with the same probability q (sized by the candidate rate so far), decided by a hash of
+  // its index and the round's key from `rng` (so rows run in parallel, in memory order, and the
+  // result does not depend on the thread count). Since every candidate is treated alike, a
+  // uniform cap-subset of the examined candidates (below) is a uniform cap-subset of all of
+  // them. When there are at most cap valid pixels, all are examined and `rng` is not used.
+  // Read only at candidates, so not initialised (a full-size fill cost more than the draw).
+  const std::unique_ptr<double[]> error = std::make_unique_for_overwrite<double[]>(state.size());
+  std::size_t examined = 0;
+  std::vector<std::size_t> row_candidates(static_cast<std::size_t>(h) + 1, 0);  // [y + 1]
+  while (examined < n_valid && (examined == 0 || cnt.candidates < cap)) {
+    const std::size_t need = cap - cnt.candidates, left = n_valid - examined;
+    // Candidates per examined pixel so far (2/3 before the first round), with margin.
+    const double rate =
+        examined == 0 ? 2.0 / 3
+                      : std::max(0.02, static_cast<double>(cnt.candidates) /
+                                           static_cast<double>(examined));
+    const double q = n_valid <= cap ? 1.0
+                                    : (1.1 * static_cast<double>(need) / rate + 256) /
+                                          static_cast<double>(left);
+    // q ≥ 0.75 examines the rest (the next round would, near enough).
+    const bool all = q >= 0.75;
+    const std::uint64_t key = all ? 0 : rng.next_u64();
+    const std::uint64_t threshold = all ? 0 : static_cast<std::uint64_t>(std::ldexp(q, 64));
+    parallel_for(h, options.threads, [&](std::int64_t yi) {
+      const int y = static_cast<int>(yi);
+      // Counted in locals, stored once: neighbouring rows' counts share a cache line, and the
+      // threads take neighbouring rows.
+      std::array<std::size_t, 4> rc = {0, 0, 0, 0};
+      const std::size_t row = static_cast<std::size_t>(y) * w;
+      for (int x = 0; x < w; ++x) {
+        std::uint8_t& st = state[row + x];
+        if (st != kValid) continue;
+        if (!all && Rng::mix(key + (row + x) * 0x9E3779B97F4A7C15ull) >= threshold) continue;
+        ++rc[0];
+        double e = 0;
+        if (!reprojection_error(g, x + 0.5, y + 0.5, rr.depth.at(x, y), neighbour_depth, e)) {
+          st = kUnprojectable;
+          ++rc[1];
+          continue;
+        }
+        error[row + x] = e;
+        const bool occluded = e > options.max_reprojection_error_px;
+        st = occluded ? kOccluded : kCandidate;
+        ++rc[occluded ? 2 : 3];
+      }
+      row_counts[static_cast<std::size_t>(y)] = rc;
+    });
+    for (std::size_t y = 0; y < row_counts.size(); ++y) {
+      const auto& rc = row_counts[y];
+      examined += rc[0];
+      cnt.unprojectable += rc[1];
+      cnt.occluded += rc[2];
+      cnt.candidates += rc[3];
+      row_candidates[y + 1] += rc[3];
+    }
+  }
+  // The examined candidates in memory order, row by row in parallel.
+  std::vector<std::size_t> row_offset(row_candidates.size(), 0);
+  for (std::size_t y = 0; y + 1 < row_offset.size(); ++y)
+    row_offset[y + 1] = row_offset[y] + row_candidates[y + 1];
+  std::vector<std::int32_t> centres(cnt.candidates);
+  parallel_for(h, options.threads, [&](std::int64_t y) {
+    std::size_t k = row_offset[static_cast<std::size_t>(y)];
+    const std::size_t row = static_cast<std::size_t>(y) * w;
+    for (int x = 0; x < w; ++x)
+      if (state[row + x] == kCandidate) centres[k++] = static_cast<std::int32_t>(row + x);
+  });
   if (centres.size() > cap) {
     // Selection sampling (Knuth's Algorithm S): each candidate in turn is kept with probability
     // (still needed) / (still to see), which draws a uniform subset of exactly `cap`, in
@@ -657,13 +748,17 @@ Result<MultiViewLoss> multiview_photometric_loss(const MultiViewFrame& reference
     centres.resize(kept);
   }
   cnt.sampled = centres.size();
+  std::vector<double> centre_error(centres.size());
+  for (std::size_t k = 0; k < centres.size(); ++k)
+    centre_error[k] = error[static_cast<std::size_t>(centres[k])];
+  cnt.examined = examined;
 
-  // Pass 2, per sample: warp, NCC, gradient.
+  // Pass 3, per sample: warp, NCC, gradient.
   const NeighbourTaps taps{nb_grey.data(), tap_mask_image(nb_mask), nw, nh};
   const std::vector<SampleSlot> slots =
       options.double_precision
-          ? ncc_samples<double>(g, rr, ref_grey.data(), taps, centres, error, w, options)
-          : ncc_samples<float>(g, rr, ref_grey.data(), taps, centres, error, w, options);
+          ? ncc_samples<double>(g, rr, ref_grey.data(), taps, centres, centre_error, w, options)
+          : ncc_samples<float>(g, rr, ref_grey.data(), taps, centres, centre_error, w, options);
 
   // Serial reduction in sample order (bit-identical for any thread count).
   double sum = 0;
@@ -672,7 +767,6 @@ Result<MultiViewLoss> multiview_photometric_loss(const MultiViewFrame& reference
       case SampleStatus::kUsed:
         ++cnt.used;
         sum += slots[s].loss;
-        out.used_centres.push_back(centres[s]);
         break;
       case SampleStatus::kOutside:
         ++cnt.outside;
@@ -688,20 +782,45 @@ Result<MultiViewLoss> multiview_photometric_loss(const MultiViewFrame& reference
         break;
     }
   }
-  out.grad_normal = ImageF(w, h, 3);
-  out.grad_distance = ImageF(w, h, 1);
   if (cnt.used == 0) return out;
   const double inv_n = 1.0 / static_cast<double>(cnt.used);
   out.value = sum * inv_n;
+  out.used_centres.reserve(cnt.used);
+  out.grad_normal.reserve(cnt.used);
+  out.grad_distance.reserve(cnt.used);
   for (std::size_t s = 0; s < slots.size(); ++s) {
     const SampleSlot& slot = slots[s];
     if (slot.status != SampleStatus::kUsed) continue;
-    const int x = centres[s] % w, y = centres[s] / w;
-    for (int c = 0; c < 3; ++c)
-      out.grad_normal.at(x, y, c) = static_cast<float>(slot.g_n[c] * inv_n);
-    out.grad_distance.at(x, y) = static_cast<float>(slot.g_d * inv_n);
+    out.used_centres.push_back(centres[s]);
+    out.grad_normal.push_back({static_cast<float>(slot.g_n[0] * inv_n),
+                               static_cast<float>(slot.g_n[1] * inv_n),
+                               static_cast<float>(slot.g_n[2] * inv_n)});
+    out.grad_distance.push_back(static_cast<float>(slot.g_d * inv_n));
   }
   return out;
+}
+
+Result<void> MultiViewLoss::add_gradients(ImageF& grad_normal_map, ImageF& grad_distance_map,
+                                          float weight) const {
+  const int w = grad_normal_map.width(), h = grad_normal_map.height();
+  if (grad_normal_map.channels() != 3 || grad_distance_map.width() != w ||
+      grad_distance_map.height() != h || grad_distance_map.channels() != 1)
+    return fail(ErrorCode::kInconsistent,
+                "multi-view gradients: the maps must be w x h x 3 (normal) and w x h x 1");
+  const auto pixels = static_cast<std::int64_t>(w) * h;
+  for (const std::int32_t i : used_centres)
+    if (i < 0 || i >= pixels)
+      return fail(ErrorCode::kInconsistent,
+                  "multi-view gradients: a centre lies outside the " + std::to_string(w) + "x" +
+                      std::to_string(h) + " maps");
+  auto gn = grad_normal_map.data();
+  auto gd = grad_distance_map.data();
+  for (std::size_t k = 0; k < used_centres.size(); ++k) {
+    const auto i = static_cast<std::size_t>(used_centres[k]);
+    for (int c = 0; c < 3; ++c) gn[3 * i + static_cast<std::size_t>(c)] += weight * grad_normal[k][c];
+    gd[i] += weight * grad_distance[k];
+  }
+  return ok();
 }
 
 Result<GeometricLoss> multiview_geometric_loss(const Camera& reference_camera,

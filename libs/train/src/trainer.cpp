@@ -606,13 +606,8 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
     st.loss += st.mv;
     ensure(map_grads_.normal, 3);
     ensure(map_grads_.distance, 1);
-    const float w = static_cast<float>(o.mv_weight);
-    auto gn = map_grads_.normal.data();
-    const auto mn = mv.grad_normal.data();
-    for (std::size_t i = 0; i < gn.size(); ++i) gn[i] += w * mn[i];
-    auto gd = map_grads_.distance.data();
-    const auto md = mv.grad_distance.data();
-    for (std::size_t i = 0; i < gd.size(); ++i) gd[i] += w * md[i];
+    MVGSR_TRY_VOID(mv.add_gradients(map_grads_.normal, map_grads_.distance,
+                                    static_cast<float>(o.mv_weight)));
     st.mv_photometric_ms = ms_since(tm);
   }
   if (o.mv_geometric_weight > 0) {

@@ -30,6 +30,21 @@ class Rng {
     while (x >= limit);
     return lo + static_cast<std::int64_t>(x % range);
   }
+  /// Uniform integer in [0, n) for n ≥ 1; unbiased (Lemire's multiply-and-reject: one 128-bit
+  /// product per draw, no division unless the low word falls below n).
+  std::uint64_t below(std::uint64_t n) {
+    __extension__ using U128 = unsigned __int128;  // GCC and Clang; __extension__: -Wpedantic
+    U128 m = static_cast<U128>(engine_()) * n;
+    auto low = static_cast<std::uint64_t>(m);
+    if (low < n) {
+      const std::uint64_t threshold = (0 - n) % n;
+      while (low < threshold) {
+        m = static_cast<U128>(engine_()) * n;
+        low = static_cast<std::uint64_t>(m);
+      }
+    }
+    return static_cast<std::uint64_t>(m >> 64);
+  }
   /// Standard normal (Box–Muller on our uniforms).
   double normal();
 

@@ -28,11 +28,13 @@
 ///   Rng rng = Rng::for_item(seed ^ kSomeSalt, iteration);  // a pure function of the iteration
 ///   const MultiViewLoss mv = MVGSR_TRY(multiview_photometric_loss(
 ///       {view.camera, view.image, mask}, fwd, {nb.camera, nb.image, nb_mask}, nb_fwd.depth, rng));
-///   loss += 0.2 * mv.value;  // and map_grads.normal/distance += 0.2 · mv.grad_normal/distance
+///   loss += 0.2 * mv.value;
+///   MVGSR_TRY_VOID(mv.add_gradients(map_grads.normal, map_grads.distance, 0.2f));
 ///
 /// Determinism: per-sample work writes per-sample slots and all sums run serially in a fixed
 /// order, so every result is bit-identical for every thread count.
 
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <vector>
@@ -128,15 +130,20 @@ struct MultiViewCounts {
   /// finite with D > 0 and N ≠ 0, the whole patch inside the reference image and on no ignored
   /// reference pixel.
   std::size_t reference_valid = 0;
-  /// Of those, the reprojection failed: behind a camera, outside the neighbour's bilinear domain,
-  /// or a neighbour depth tap ≤ 0 (nothing rendered there).
+  /// Of those, the pixels the draw reprojected (a uniformly drawn set, grown until it holds at
+  /// least cap candidates): reference_valid when there are at most cap candidates, usually fewer
+  /// otherwise. The next three lines partition the examined pixels.
+  std::size_t examined = 0;
+  /// The reprojection failed: behind a camera, outside the neighbour's bilinear domain, or a
+  /// neighbour depth tap ≤ 0 (nothing rendered there).
   std::size_t unprojectable = 0;
   /// Reprojection error e > max_reprojection_error_px (occluded or wrong geometry).
   std::size_t occluded = 0;
-  /// The rest: reference_valid − unprojectable − occluded.
+  /// The rest: examined − unprojectable − occluded.
   std::size_t candidates = 0;
-  /// min(candidates, cap) centres drawn, cap = min(max_samples, ⌈sample_share · pixels⌉); they
-  /// split into the five counts below.
+  /// min(candidates over all valid pixels, cap) centres, cap = min(max_samples,
+  /// ⌈sample_share · pixels⌉): a uniform subset of the examined candidates. They split into the
+  /// five counts below.
   std::size_t sampled = 0;
   std::size_t outside = 0;       ///< a warped patch point behind the neighbour or off its image
   std::size_t masked = 0;        ///< a warped patch point reads an ignored neighbour pixel
@@ -153,11 +160,18 @@ struct MultiViewLoss {
   MultiViewCounts counts;
   /// Pixel indices y·width + x of the used centres, ascending.
   std::vector<std::int32_t> used_centres;
-  /// d value / d N (3 channels) and d value / d D (1 channel), reference map size; non-zero only
-  /// at used centres. The weight w_i and the count `used` are held constant (no gradient), as are
-  /// the reference planar depth (it only enters through w_i and the tests) and both photos.
-  ImageF grad_normal;
-  ImageF grad_distance;
+  /// d value / d N (the rendered normal) and d value / d D (the rendered distance) at each used
+  /// centre, in used_centres' order; zero at every other pixel. Sparse: a full-size map per call
+  /// cost more than the draw at 800×600. The weight w_i and the count `used` are held constant
+  /// (no gradient), as are the reference planar depth (it only enters through w_i and the tests)
+  /// and both photos.
+  std::vector<std::array<float, 3>> grad_normal;
+  std::vector<float> grad_distance;
+
+  /// Adds weight × the gradients into full maps (normal: 3 channels, distance: 1, the reference
+  /// size). Errors: kInconsistent (map shapes, or a centre outside them).
+  [[nodiscard]] Result<void> add_gradients(ImageF& grad_normal_map, ImageF& grad_distance_map,
+                                           float weight = 1) const;
 };
 
 /// MVGSR's multi-view photometric loss L_mv for one (reference, neighbour) pair.
@@ -169,8 +183,9 @@ struct MultiViewLoss {
 /// weighting; the paper's mean-of-errors reading would weight all samples equally). MVGSR's
 /// 1 − NCC is used rather than PGSR's clamp(1 − NCC², 0, 2), which also rewards anti-correlation.
 /// Candidates are the reference pixels that pass the reprojection test (as PGSR draws its NCC
-/// samples from its geometrically valid pixels); `rng` draws the subset when there are more than
-/// max_samples, and is not used otherwise.
+/// samples from its geometrically valid pixels); the centres are a uniform subset of cap of them
+/// when there are more (cap: MultiViewCounts::sampled), drawn with `rng` without reprojecting
+/// every valid pixel; `rng` is not used when there are at most cap valid pixels.
 ///
 /// `reference_render` supplies normal, distance, depth (planar) and alpha at the reference image
 /// size; `neighbour_depth` is the neighbour render's planar depth at the neighbour image size.
