@@ -293,6 +293,22 @@ std::size_t counted_pixels(const ImageF& img, const ImageU8* mask, MaskRole role
   return role == MaskRole::kValid ? set : img.pixel_count() - set;
 }
 
+/// Σ term(i) for i in [0, n) in eight interleaved partial sums, added in a fixed order: one
+/// running double sum is bound by the add's latency and stays scalar; eight vectorise. The order
+/// depends on n alone, so a row's sum is still a function of its values.
+template <class Term>
+double lane_sum(std::size_t n, Term&& term) {
+  constexpr std::size_t kLanes = 8;
+  double acc[kLanes] = {};
+  std::size_t i = 0;
+  for (; i + kLanes <= n; i += kLanes)
+    for (std::size_t k = 0; k < kLanes; ++k) acc[k] += term(i + k);
+  double s = 0;
+  for (; i < n; ++i) s += term(i);
+  for (std::size_t k = 0; k < kLanes; ++k) s += acc[k];
+  return s;
+}
+
 }  // namespace
 
 double mse(const ImageF& a, const ImageF& b, const ImageU8* valid_mask, int threads) {
@@ -306,11 +322,21 @@ double mse(const ImageF& a, const ImageF& b, const ImageU8* valid_mask, int thre
     const auto ra = a.row(y);
     const auto rb = b.row(y);
     double s = 0.0;
-    for (int x = 0; x < width; ++x) {
-      if (valid_mask != nullptr && valid_mask->at(x, y) == 0) continue;
-      for (int c = 0; c < ch; ++c) {
-        const double d = static_cast<double>(ra[x * ch + c]) - static_cast<double>(rb[x * ch + c]);
-        s += d * d;
+    if (valid_mask == nullptr) {
+      const float* pa = ra.data();
+      const float* pb = rb.data();
+      s = lane_sum(ra.size(), [&](std::size_t i) {
+        const double d = static_cast<double>(pa[i]) - static_cast<double>(pb[i]);
+        return d * d;
+      });
+    } else {
+      for (int x = 0; x < width; ++x) {
+        if (valid_mask->at(x, y) == 0) continue;
+        for (int c = 0; c < ch; ++c) {
+          const double d =
+              static_cast<double>(ra[x * ch + c]) - static_cast<double>(rb[x * ch + c]);
+          s += d * d;
+        }
       }
     }
     row_sums[static_cast<std::size_t>(y)] = s;
@@ -513,6 +539,17 @@ double l1_with_grad(const ImageF& rendered, const ImageF& target, const ImageU8*
     const auto rt = target.row(y);
     float* g = grad != nullptr ? grad->row(y).data() : nullptr;
     double s = 0.0;
+    if (ignore_mask == nullptr && g != nullptr) {
+      const float* pr = rr.data();
+      const float* pt = rt.data();
+      s = lane_sum(rr.size(), [&](std::size_t i) {
+        const float d = pr[i] - pt[i];
+        g[i] = d > 0.0f ? inv_n : (d < 0.0f ? -inv_n : 0.0f);
+        return std::abs(static_cast<double>(pr[i]) - static_cast<double>(pt[i]));
+      });
+      row_sums[static_cast<std::size_t>(y)] = s;
+      return;
+    }
     for (int x = 0; x < width; ++x) {
       if (ignore_mask != nullptr && ignore_mask->at(x, y) != 0) {
         if (g != nullptr) std::fill_n(g + static_cast<std::size_t>(x) * ch, ch, 0.0f);

@@ -150,6 +150,74 @@ bool reprojection_error(const PairGeometry& g, double px, double py, double zr,
   return !std::isnan(error);  // as reproject(): an infinite e reprojects (and counts as occluded)
 }
 
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
+/// reprojection_error() on 8 pixels (xs[0..8)) of reference row y at once, in double: the same
+/// formulas and tests, lane by lane (all tests evaluated, their failures combined). Returns the
+/// lanes that reproject; e in `error` (meaningless in the others). zr_row: the row's planar
+/// depth.
+__mmask8 reprojection_error8(const PairGeometry& g, const std::int32_t* xs, int y,
+                             const float* zr_row, const ImageF& nb_depth, double* error) {
+  const auto c = [](double v) { return _mm512_set1_pd(v); };
+  const auto mul = [](__m512d a, __m512d b) { return _mm512_mul_pd(a, b); };
+  const auto add = [](__m512d a, __m512d b) { return _mm512_add_pd(a, b); };
+  const auto sub = [](__m512d a, __m512d b) { return _mm512_sub_pd(a, b); };
+  // r = M (a, b, 1): one row of a 3×3 matrix times (a, b, 1).
+  const auto row3 = [&](const Mat3& M, int r, __m512d a, __m512d b) {
+    return add(add(mul(c(M(r, 0)), a), mul(c(M(r, 1)), b)), c(M(r, 2)));
+  };
+  const __m256i xi = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(xs));
+  const __m512d px = add(_mm512_cvtepi32_pd(xi), c(0.5));
+  const __m512d py = c(y + 0.5);
+  const __m512d zr = _mm512_cvtps_pd(_mm256_i32gather_ps(zr_row, xi, 4));
+  // s = K_r⁻¹ (px, py, 1); U = Z_r K_n R_rel s + K_n t_rel.
+  const __m512d sx = row3(g.K_r_inv, 0, px, py), sy = row3(g.K_r_inv, 1, px, py);
+  const __m512d sz = row3(g.K_r_inv, 2, px, py);
+  const auto arow = [&](int r) {
+    return add(add(mul(c(g.kn_rrel(r, 0)), sx), mul(c(g.kn_rrel(r, 1)), sy)),
+               mul(c(g.kn_rrel(r, 2)), sz));
+  };
+  const __m512d Ux = add(mul(zr, arow(0)), c(g.kn_t.x()));
+  const __m512d Uy = add(mul(zr, arow(1)), c(g.kn_t.y()));
+  const __m512d Uz = add(mul(zr, arow(2)), c(g.kn_t.z()));
+  __mmask8 ok = _mm512_cmp_pd_mask(Uz, c(kMinCameraZ), _CMP_GT_OQ);
+  const __m512d pnx = _mm512_div_pd(Ux, Uz), pny = _mm512_div_pd(Uy, Uz);
+  // bilinear_taps: inside [0, w − 1] × [0, h − 1] after −0.5 (NaN fails), x0 = min(⌊x⌋, w − 2).
+  const int nw = nb_depth.width(), nh = nb_depth.height();
+  const __m512d tx = sub(pnx, c(0.5)), ty = sub(pny, c(0.5));
+  ok &= _mm512_cmp_pd_mask(tx, c(0), _CMP_GE_OQ) & _mm512_cmp_pd_mask(ty, c(0), _CMP_GE_OQ) &
+        _mm512_cmp_pd_mask(tx, c(nw - 1), _CMP_LE_OQ) &
+        _mm512_cmp_pd_mask(ty, c(nh - 1), _CMP_LE_OQ);
+  // Lanes that failed read tap (0, 0): every load stays in bounds.
+  const __m512d txs = _mm512_maskz_mov_pd(ok, tx), tys = _mm512_maskz_mov_pd(ok, ty);
+  const __m256i x0 = _mm256_min_epi32(_mm512_cvttpd_epi32(txs), _mm256_set1_epi32(nw - 2));
+  const __m256i y0 = _mm256_min_epi32(_mm512_cvttpd_epi32(tys), _mm256_set1_epi32(nh - 2));
+  const __m512d fx = sub(txs, _mm512_cvtepi32_pd(x0)), fy = sub(tys, _mm512_cvtepi32_pd(y0));
+  const __m256i tap = _mm256_add_epi32(_mm256_mullo_epi32(y0, _mm256_set1_epi32(nw)), x0);
+  const float* d = nb_depth.data().data();
+  const __m512d z00 = _mm512_cvtps_pd(_mm256_i32gather_ps(d, tap, 4));
+  const __m512d z10 = _mm512_cvtps_pd(_mm256_i32gather_ps(d + 1, tap, 4));
+  const __m512d z01 = _mm512_cvtps_pd(_mm256_i32gather_ps(d + nw, tap, 4));
+  const __m512d z11 = _mm512_cvtps_pd(_mm256_i32gather_ps(d + nw + 1, tap, 4));
+  const __m512d zsum = add(add(z00, z10), add(z01, z11));
+  ok &= _mm512_cmp_pd_mask(z00, c(0), _CMP_GT_OQ) & _mm512_cmp_pd_mask(z10, c(0), _CMP_GT_OQ) &
+        _mm512_cmp_pd_mask(z01, c(0), _CMP_GT_OQ) & _mm512_cmp_pd_mask(z11, c(0), _CMP_GT_OQ) &
+        _mm512_cmp_pd_mask(sub(zsum, zsum), c(0), _CMP_EQ_OQ);  // finite
+  const __m512d ofx = sub(c(1), fx), ofy = sub(c(1), fy);
+  const __m512d zn = add(mul(ofy, add(mul(ofx, z00), mul(fx, z10))),
+                         mul(fy, add(mul(ofx, z01), mul(fx, z11))));
+  // V = Z_n B (p_n, 1) − c, back in the reference.
+  const __m512d Vx = sub(mul(zn, row3(g.B, 0, pnx, pny)), c(g.c.x()));
+  const __m512d Vy = sub(mul(zn, row3(g.B, 1, pnx, pny)), c(g.c.y()));
+  const __m512d Vz = sub(mul(zn, row3(g.B, 2, pnx, pny)), c(g.c.z()));
+  ok &= _mm512_cmp_pd_mask(Vz, c(kMinCameraZ), _CMP_GT_OQ);
+  const __m512d rx = sub(_mm512_div_pd(Vx, Vz), px), ry = sub(_mm512_div_pd(Vy, Vz), py);
+  const __m512d e = _mm512_sqrt_pd(add(mul(rx, rx), mul(ry, ry)));
+  ok &= _mm512_cmp_pd_mask(e, e, _CMP_ORD_Q);  // as reproject(): not NaN
+  _mm512_storeu_pd(error, e);
+  return ok;
+}
+#endif
+
 /// Grey plane of a 1- or 3-channel image (0.299 R + 0.587 G + 0.114 B), rows in parallel.
 std::vector<float> grey_plane(const ImageF& img, int threads) {
   std::vector<float> g(img.pixel_count());
@@ -698,21 +766,46 @@ Result<MultiViewLoss> multiview_photometric_loss(const MultiViewFrame& reference
       // threads take neighbouring rows.
       std::array<std::size_t, 4> rc = {0, 0, 0, 0};
       const std::size_t row = static_cast<std::size_t>(y) * w;
+      // The row's pixels of this round, compacted without branches (the hash test is a coin
+      // flip); 8 spare slots pad the last vector.
+      std::vector<std::int32_t> xs(static_cast<std::size_t>(w) + 8);
+      std::size_t n = 0;
       for (int x = 0; x < w; ++x) {
-        std::uint8_t& st = state[row + x];
-        if (st != kValid) continue;
-        if (!all && Rng::mix(key + (row + x) * 0x9E3779B97F4A7C15ull) >= threshold) continue;
-        ++rc[0];
-        double e = 0;
-        if (!reprojection_error(g, x + 0.5, y + 0.5, rr.depth.at(x, y), neighbour_depth, e)) {
+        const bool drawn = all | (Rng::mix(key + (row + x) * 0x9E3779B97F4A7C15ull) < threshold);
+        xs[n] = x;
+        n += static_cast<std::size_t>((state[row + x] == kValid) & drawn);
+      }
+      rc[0] = n;
+      const auto classify = [&](int x, bool reprojected, double e) {
+        std::uint8_t& st = state[row + static_cast<std::size_t>(x)];
+        if (!reprojected) {
           st = kUnprojectable;
           ++rc[1];
-          continue;
+          return;
         }
-        error[row + x] = e;
+        error[row + static_cast<std::size_t>(x)] = e;
         const bool occluded = e > options.max_reprojection_error_px;
         st = occluded ? kOccluded : kCandidate;
         ++rc[occluded ? 2 : 3];
+      };
+      std::size_t k = 0;
+#if defined(__AVX512F__) && defined(__AVX512DQ__)
+      if (!options.double_precision) {  // the reference path stays scalar
+        for (std::size_t j = n; j < n + 8; ++j) xs[j] = n > 0 ? xs[0] : 0;
+        alignas(64) double e8[8];
+        const float* zr_row = rr.depth.row(y).data();
+        for (; k < n; k += 8) {
+          const __mmask8 ok = reprojection_error8(g, xs.data() + k, y, zr_row, neighbour_depth, e8);
+          for (std::size_t l = 0; l < 8 && k + l < n; ++l)
+            classify(xs[k + l], (ok >> l) & 1, e8[l]);
+        }
+      }
+#endif
+      for (; k < n; ++k) {
+        double e = 0;
+        const bool reprojected =
+            reprojection_error(g, xs[k] + 0.5, y + 0.5, rr.depth.at(xs[k], y), neighbour_depth, e);
+        classify(xs[k], reprojected, e);
       }
       row_counts[static_cast<std::size_t>(y)] = rc;
     });

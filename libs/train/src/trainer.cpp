@@ -137,8 +137,9 @@ double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, dou
   const auto grey = [&](int x, int y) {
     return 0.299 * v.image.at(x, y, 0) + 0.587 * v.image.at(x, y, 1) + 0.114 * v.image.at(x, y, 2);
   };
-  std::vector<Eigen::Vector3d> dir(static_cast<std::size_t>(w) * h);
-  std::vector<std::uint8_t> used(static_cast<std::size_t>(w) * h, 0);
+  // Pass 1 writes each used pixel's unscaled direction into the map (a pixel's entries belong to
+  // its row); pass 2 scales the whole map by weight / count once the count is known. A separate
+  // double direction map plus a used flag per pixel cost more than this at 800×600.
   std::vector<double> row_sum(static_cast<std::size_t>(h), 0.0);
   std::vector<std::size_t> row_count(static_cast<std::size_t>(h), 0);
   parallel_for(std::max(0, h - 2), threads, [&](std::int64_t yi) {
@@ -166,9 +167,8 @@ double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, dou
       sum += edge * (1 - c);
       ++count;
       // d(1 - n̂·nd)/dN = -(nd - c n̂) / |N|
-      const std::size_t p = static_cast<std::size_t>(y) * w + x;
-      dir[p] = -(nd - c * n_hat) / len * edge;
-      used[p] = 1;
+      const Vec3 dir = -(nd - c * n_hat) / len * edge;
+      for (int k = 0; k < 3; ++k) grad_normal.at(x, y, k) = static_cast<float>(dir[k]);
     }
     row_sum[static_cast<std::size_t>(y)] = sum;
     row_count[static_cast<std::size_t>(y)] = count;
@@ -176,15 +176,10 @@ double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, dou
   const std::size_t count = std::accumulate(row_count.begin(), row_count.end(), std::size_t{0});
   if (count == 0) return 0;
   const double sum = std::accumulate(row_sum.begin(), row_sum.end(), 0.0);
-  const double scale = weight / static_cast<double>(count);
-  parallel_for(h, threads, [&](std::int64_t yi) {
-    const int y = static_cast<int>(yi);
-    for (int x = 0; x < w; ++x) {
-      const std::size_t p = static_cast<std::size_t>(y) * w + x;
-      if (!used[p]) continue;
-      for (int c = 0; c < 3; ++c) grad_normal.at(x, y, c) = static_cast<float>(scale * dir[p][c]);
-    }
-  });
+  const auto scale = static_cast<float>(weight / static_cast<double>(count));
+  parallel_for(h, threads, [&](std::int64_t y) {
+    for (float& g : grad_normal.row(static_cast<int>(y))) g *= scale;
+  }, 8);
   return weight * sum / static_cast<double>(count);
 }
 
@@ -276,7 +271,13 @@ Result<void> Trainer::loss_and_gradient(std::size_t vi, IterationStats& st, bool
     const auto b = ss.grad.data();
     const float wl1 = static_cast<float>(1 - o.lambda_dssim),
                 wss = static_cast<float>(o.lambda_dssim);
-    for (std::size_t i = 0; i < g.size(); ++i) g[i] = wl1 * a[i] - wss * b[i];
+    constexpr std::int64_t kBlock = 16384;  // elements per work item
+    parallel_for(static_cast<std::int64_t>((g.size() + kBlock - 1) / kBlock), o.threads,
+                 [&](std::int64_t c) {
+                   const std::size_t begin = static_cast<std::size_t>(c * kBlock),
+                                     end = std::min(g.size(), begin + kBlock);
+                   for (std::size_t i = begin; i < end; ++i) g[i] = wl1 * a[i] - wss * b[i];
+                 });
     if (o.exposure) {
       // ∂L/∂a = Σ g·e^a·I, ∂L/∂b = Σ g; the render receives g·e^a.
       const auto rgb = fwd_.rgb.data();

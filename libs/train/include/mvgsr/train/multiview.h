@@ -108,7 +108,9 @@ struct MultiViewOptions {
   /// double instead of float. Float is the trainer's path (twice the lanes per vector; the
   /// homography, the patch statistics after the lane totals and the last step of the gradient
   /// are double either way); double is the reference the float path is tested against, and the
-  /// one checked against central differences. The geometric loss is double always.
+  /// one checked against central differences. The reference path also runs the per-pixel
+  /// reprojection test one pixel at a time (the trainer's path: 8 pixels per vector under
+  /// AVX-512, in double as well). The geometric loss is double always.
   bool double_precision = false;
 
   /// Errors: kInvalidArgument naming the field.
