@@ -375,7 +375,7 @@ TEST_CASE("train/trainer: the spatial sort changes only the order of the Gaussia
       ++total;
     }
   MESSAGE("after 40 iterations: largest parameter difference " << worst << ", " << above << " of "
-                                                                << total << " above 1e-3");
+                                                               << total << " above 1e-3");
   CHECK(worst < 0.1f);
   CHECK(above < total / 200);
 }

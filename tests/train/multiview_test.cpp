@@ -119,6 +119,15 @@ bool patch_touches(const Scene& s, const splat::ForwardOutput& m, const ImageU8&
   return false;
 }
 
+/// The 64×48 scene's neighbour depth with something in front of the plane: 30 % shorter over
+/// x 18..39, y 12..35.
+ImageF occluded_neighbour_depth(const Scene& s) {
+  ImageF depth = s.nb.maps.depth;
+  for (int y = 12; y < 36; ++y)
+    for (int x = 18; x < 40; ++x) depth.at(x, y) *= 0.7f;
+  return depth;
+}
+
 /// The sparse gradients as full maps (normal: 3 channels, distance: 1).
 struct GradientMaps {
   ImageF normal, distance;
@@ -348,10 +357,7 @@ TEST_CASE("train/multiview: masked reference and neighbour pixels are never used
 TEST_CASE("train/multiview: an occluder in the neighbour depth excludes samples via e") {
   const Scene s = make_scene(64, 48, 60);
   MultiViewOptions o = all_samples();
-  // Something in front of the plane in the neighbour: its rendered depth is 30 % shorter there.
-  ImageF depth = s.nb.maps.depth;
-  for (int y = 12; y < 36; ++y)
-    for (int x = 18; x < 40; ++x) depth.at(x, y) *= 0.7f;
+  const ImageF depth = occluded_neighbour_depth(s);
   const auto plain = photometric(s, s.ref.maps, o).value();
   const auto occ = photometric(s, s.ref.maps, o, nullptr, nullptr, &depth).value();
   CHECK(plain.counts.occluded == 0);
@@ -423,9 +429,7 @@ TEST_CASE("train/multiview: the draw is a uniform subset of the candidates") {
   // took valid pixels, or the first candidates in memory order, would show here.
   const Scene s = make_scene(64, 48, 60);
   MultiViewOptions o = all_samples();
-  ImageF depth = s.nb.maps.depth;
-  for (int y = 12; y < 36; ++y)
-    for (int x = 18; x < 40; ++x) depth.at(x, y) *= 0.7f;
+  const ImageF depth = occluded_neighbour_depth(s);
   const auto all = photometric(s, s.ref.maps, o, nullptr, nullptr, &depth).value();
   REQUIRE(all.counts.examined == all.counts.reference_valid);  // at most cap: every one tested
   REQUIRE(all.counts.occluded > 200);
@@ -438,9 +442,9 @@ TEST_CASE("train/multiview: the draw is a uniform subset of the candidates") {
   o.max_samples = n / 4;
   const int draws = 400;
   for (int seed = 1; seed <= draws; ++seed) {
-    const auto r = photometric(s, s.ref.maps, o, nullptr, nullptr, &depth,
-                               static_cast<std::uint64_t>(seed))
-                       .value();
+    const auto r =
+        photometric(s, s.ref.maps, o, nullptr, nullptr, &depth, static_cast<std::uint64_t>(seed))
+            .value();
     REQUIRE(r.counts.sampled == n / 4);
     REQUIRE(r.counts.examined < r.counts.reference_valid);
     for (int i : r.used_centres) {
@@ -470,9 +474,9 @@ TEST_CASE("train/multiview: the draw is a uniform subset of the candidates") {
   CHECK(worst_quadrant < 0.04);
   CHECK(lo > 50);
   CHECK(hi < 150);
-  MESSAGE("uniform draw: " << n << " candidates, quadrant rates within "
-                           << 100 * worst_quadrant << " % of p, hits per candidate " << lo
-                           << ".." << hi << " (expected 100)");
+  MESSAGE("uniform draw: " << n << " candidates, quadrant rates within " << 100 * worst_quadrant
+                           << " % of p, hits per candidate " << lo << ".." << hi
+                           << " (expected 100)");
 }
 
 TEST_CASE("train/multiview: geometric loss gradient matches central differences") {

@@ -203,8 +203,8 @@ __mmask8 reprojection_error8(const PairGeometry& g, const std::int32_t* xs, int 
         _mm512_cmp_pd_mask(z01, c(0), _CMP_GT_OQ) & _mm512_cmp_pd_mask(z11, c(0), _CMP_GT_OQ) &
         _mm512_cmp_pd_mask(sub(zsum, zsum), c(0), _CMP_EQ_OQ);  // finite
   const __m512d ofx = sub(c(1), fx), ofy = sub(c(1), fy);
-  const __m512d zn = add(mul(ofy, add(mul(ofx, z00), mul(fx, z10))),
-                         mul(fy, add(mul(ofx, z01), mul(fx, z11))));
+  const __m512d zn =
+      add(mul(ofy, add(mul(ofx, z00), mul(fx, z10))), mul(fy, add(mul(ofx, z01), mul(fx, z11))));
   // V = Z_n B (p_n, 1) − c, back in the reference.
   const __m512d Vx = sub(mul(zn, row3(g.B, 0, pnx, pny)), c(g.c.x()));
   const __m512d Vy = sub(mul(zn, row3(g.B, 1, pnx, pny)), c(g.c.y()));
@@ -224,12 +224,16 @@ std::vector<float> grey_plane(const ImageF& img, int threads) {
   const auto d = img.data();
   const auto w = static_cast<std::size_t>(img.width());
   const bool rgb = img.channels() == 3;
-  parallel_for(img.height(), threads, [&](std::int64_t y) {
-    const std::size_t i0 = static_cast<std::size_t>(y) * w;
-    for (std::size_t i = i0; i < i0 + w; ++i)
-      g[i] = rgb ? static_cast<float>(0.299 * d[3 * i] + 0.587 * d[3 * i + 1] + 0.114 * d[3 * i + 2])
-                 : d[i];
-  }, 16);
+  parallel_for(
+      img.height(), threads,
+      [&](std::int64_t y) {
+        const std::size_t i0 = static_cast<std::size_t>(y) * w;
+        for (std::size_t i = i0; i < i0 + w; ++i)
+          g[i] = rgb ? static_cast<float>(0.299 * d[3 * i] + 0.587 * d[3 * i + 1] +
+                                          0.114 * d[3 * i + 2])
+                     : d[i];
+      },
+      16);
   return g;
 }
 
@@ -750,12 +754,12 @@ Result<MultiViewLoss> multiview_photometric_loss(const MultiViewFrame& reference
     const std::size_t need = cap - cnt.candidates, left = n_valid - examined;
     // Candidates per examined pixel so far (2/3 before the first round), with margin.
     const double rate =
-        examined == 0 ? 2.0 / 3
-                      : std::max(0.02, static_cast<double>(cnt.candidates) /
-                                           static_cast<double>(examined));
-    const double q = n_valid <= cap ? 1.0
-                                    : (1.1 * static_cast<double>(need) / rate + 256) /
-                                          static_cast<double>(left);
+        examined == 0
+            ? 2.0 / 3
+            : std::max(0.02, static_cast<double>(cnt.candidates) / static_cast<double>(examined));
+    const double q =
+        n_valid <= cap ? 1.0
+                       : (1.1 * static_cast<double>(need) / rate + 256) / static_cast<double>(left);
     // q ≥ 0.75 examines the rest (the next round would, near enough).
     const bool all = q >= 0.75;
     const std::uint64_t key = all ? 0 : rng.next_u64();
@@ -903,14 +907,15 @@ Result<void> MultiViewLoss::add_gradients(ImageF& grad_normal_map, ImageF& grad_
   const auto pixels = static_cast<std::int64_t>(w) * h;
   for (const std::int32_t i : used_centres)
     if (i < 0 || i >= pixels)
-      return fail(ErrorCode::kInconsistent,
-                  "multi-view gradients: a centre lies outside the " + std::to_string(w) + "x" +
-                      std::to_string(h) + " maps");
+      return fail(ErrorCode::kInconsistent, "multi-view gradients: a centre lies outside the " +
+                                                std::to_string(w) + "x" + std::to_string(h) +
+                                                " maps");
   auto gn = grad_normal_map.data();
   auto gd = grad_distance_map.data();
   for (std::size_t k = 0; k < used_centres.size(); ++k) {
     const auto i = static_cast<std::size_t>(used_centres[k]);
-    for (int c = 0; c < 3; ++c) gn[3 * i + static_cast<std::size_t>(c)] += weight * grad_normal[k][c];
+    for (int c = 0; c < 3; ++c)
+      gn[3 * i + static_cast<std::size_t>(c)] += weight * grad_normal[k][c];
     gd[i] += weight * grad_distance[k];
   }
   return ok();

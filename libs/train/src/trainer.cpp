@@ -177,9 +177,12 @@ double normal_consistency(const splat::ForwardOutput& f, const TrainView& v, dou
   if (count == 0) return 0;
   const double sum = std::accumulate(row_sum.begin(), row_sum.end(), 0.0);
   const auto scale = static_cast<float>(weight / static_cast<double>(count));
-  parallel_for(h, threads, [&](std::int64_t y) {
-    for (float& g : grad_normal.row(static_cast<int>(y))) g *= scale;
-  }, 8);
+  parallel_for(
+      h, threads,
+      [&](std::int64_t y) {
+        for (float& g : grad_normal.row(static_cast<int>(y))) g *= scale;
+      },
+      8);
   return weight * sum / static_cast<double>(count);
 }
 
@@ -607,8 +610,8 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
     st.loss += st.mv;
     ensure(map_grads_.normal, 3);
     ensure(map_grads_.distance, 1);
-    MVGSR_TRY_VOID(mv.add_gradients(map_grads_.normal, map_grads_.distance,
-                                    static_cast<float>(o.mv_weight)));
+    MVGSR_TRY_VOID(
+        mv.add_gradients(map_grads_.normal, map_grads_.distance, static_cast<float>(o.mv_weight)));
     st.mv_photometric_ms = ms_since(tm);
   }
   if (o.mv_geometric_weight > 0) {
