@@ -274,13 +274,9 @@ Result<void> Trainer::loss_and_gradient(std::size_t vi, IterationStats& st, bool
     const auto b = ss.grad.data();
     const float wl1 = static_cast<float>(1 - o.lambda_dssim),
                 wss = static_cast<float>(o.lambda_dssim);
-    constexpr std::int64_t kBlock = 16384;  // elements per work item
-    parallel_for(static_cast<std::int64_t>((g.size() + kBlock - 1) / kBlock), o.threads,
-                 [&](std::int64_t c) {
-                   const std::size_t begin = static_cast<std::size_t>(c * kBlock),
-                                     end = std::min(g.size(), begin + kBlock);
-                   for (std::size_t i = begin; i < end; ++i) g[i] = wl1 * a[i] - wss * b[i];
-                 });
+    for_chunks(g.size(), o.threads, [&](std::size_t, std::size_t begin, std::size_t end) {
+      for (std::size_t i = begin; i < end; ++i) g[i] = wl1 * a[i] - wss * b[i];
+    });
     if (o.exposure) {
       // ∂L/∂a = Σ g·e^a·I, ∂L/∂b = Σ g; the render receives g·e^a.
       const auto rgb = fwd_.rgb.data();
@@ -316,11 +312,7 @@ Result<void> Trainer::loss_and_gradient(std::size_t vi, IterationStats& st, bool
     // statistics stay those of the view being trained, as in PGSR).
     MVGSR_TRY_VOID(raster_nb_->backward(map_grads_nb_, grads_nb_));
     const auto add = [&](std::vector<float>& a, const std::vector<float>& b) {
-      constexpr std::int64_t kBlock = 16384;
-      const auto blocks = static_cast<std::int64_t>((a.size() + kBlock - 1) / kBlock);
-      parallel_for(blocks, o.threads, [&](std::int64_t c) {
-        const std::size_t begin = static_cast<std::size_t>(c * kBlock),
-                          end = std::min(a.size(), begin + kBlock);
+      for_chunks(a.size(), o.threads, [&](std::size_t, std::size_t begin, std::size_t end) {
         for (std::size_t i = begin; i < end; ++i) a[i] += b[i];
       });
     };
