@@ -131,6 +131,14 @@ int main(int argc, char** argv) {
                  "Observation trim: a view sees a Gaussian where the transmittance in front of "
                  "it exceeds this")
       ->default_val(t.observe_transmittance);
+  app.add_option("--prune.weight-at", t.weight_prune_at,
+                 "One-time prune by contribution at this iteration (0: off): remove the Gaussians "
+                 "whose largest blend weight in every training view is below --prune.min-weight")
+      ->default_val(t.weight_prune_at);
+  app.add_option("--prune.min-weight", t.weight_prune_min,
+                 "Weight prune: the largest blend weight T*alpha a Gaussian must reach in some "
+                 "training view to stay")
+      ->default_val(t.weight_prune_min);
   app.add_flag("--sparse-adam,!--dense-adam", t.sparse_adam,
                "Adam updates only the Gaussians visible in the step's view (3DGS sparse Adam; "
                "0.5 dB lower on the sample) or all of them every step (--dense-adam, the default, "

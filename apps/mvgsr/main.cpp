@@ -56,6 +56,13 @@ int main(int argc, char** argv) {
                   "Final training: PGSR's observation trim, remove Gaussians seen in fewer "
                   "training views (mvgsr-train --trim.views; 0: off)")
       ->default_val(o.train.train.observe_prune_views);
+  run->add_option("--prune.weight-at", o.train.train.weight_prune_at,
+                  "Final training: one-time prune by contribution at this iteration "
+                  "(mvgsr-train --prune.weight-at; 0: off)")
+      ->default_val(o.train.train.weight_prune_at);
+  run->add_option("--prune.min-weight", o.train.train.weight_prune_min,
+                  "Final training: the weight prune's threshold (mvgsr-train --prune.min-weight)")
+      ->default_val(o.train.train.weight_prune_min);
   run->add_option("--loss.mv", o.train.train.mv_weight, "L_mv weight (0: off)")
       ->default_val(o.train.train.mv_weight);
   run->add_option("--mv.samples", o.train.train.mv.max_samples,

@@ -314,6 +314,24 @@ TEST_CASE("splat/rasterizer: max_transmittance records the transmittance in fron
   // The blend-weight count sees the hidden one (T·α ≈ 0.009 > 0.001).
   CHECK(count_contributing_views(*rast, pair, cams, RenderOptions{}, 0.001f, scratch).value() ==
         std::vector<std::uint32_t>{2, 2});
+  // The largest blend weight over the views: the forward pass's per-view T·α maximum, taken
+  // over the views. A camera turned away sees neither Gaussian and leaves the others' maximum;
+  // no camera at all gives zeros.
+  const ForwardOutput w = rast->forward(pair, cam, RenderOptions{}).value();
+  CHECK(w.max_weight[0] > 0.9f);
+  CHECK(w.max_weight[1] > 0.001f);
+  CHECK(w.max_weight[1] < 0.05f);
+  Camera away = cam;
+  away.cam_from_world = look_at(cam.center_in_world(),
+                                cam.center_in_world() - cam.view_dir_in_world(), Vec3(0, 1, 0));
+  const std::vector<Camera> turned{away, cam};
+  const auto largest = largest_blend_weights(*rast, pair, turned, RenderOptions{}, scratch).value();
+  CHECK(largest == w.max_weight);
+  CHECK(largest_blend_weights(*rast, pair, std::vector<Camera>{away}, RenderOptions{}, scratch)
+            .value() == std::vector<float>{0.0f, 0.0f});
+  CHECK(
+      largest_blend_weights(*rast, pair, std::vector<Camera>{}, RenderOptions{}, scratch).value() ==
+      std::vector<float>{0.0f, 0.0f});
 }
 
 TEST_CASE("splat/rasterizer: active SH degree and invalid inputs") {

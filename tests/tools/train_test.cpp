@@ -726,6 +726,52 @@ TEST_CASE("train/trainer: the observation trim removes the Gaussians too few vie
   CHECK_FALSE(train::Trainer::create(setup.views, model, setup.extent, o));
 }
 
+TEST_CASE("train/trainer: the weight prune removes the Gaussians no training pixel needs") {
+  auto setup = make_setup();
+  const GaussianSet model = surface_with_floater(setup);
+  std::vector<Camera> cams;
+  for (const auto& v : setup.views) cams.push_back(v.camera);
+  auto raster = splat::make_rasterizer(splat::Backend::kCpu).value();
+  splat::ForwardOutput scratch;
+  splat::RenderOptions ro;
+  ro.sh_degree = 0;
+  const auto largest = splat::largest_blend_weights(*raster, model, cams, ro, scratch).value();
+  // A threshold between two of the scores, about a fifth of the model below it.
+  std::vector<float> sorted = largest;
+  std::sort(sorted.begin(), sorted.end());
+  const std::size_t k = sorted.size() / 5;
+  REQUIRE(sorted[k - 1] < sorted[k]);
+  auto o = quick_options(2);
+  o.weight_prune_at = 2;
+  o.weight_prune_min = 0.5 * (sorted[k - 1] + sorted[k]);
+  o.densify_from = 1000;   // no other structural change
+  o.spatial_sort = false;  // the model's order, to compare with
+  o.lr_position_init = o.lr_position_final = o.lr_sh_dc = o.lr_sh_rest = o.lr_opacity =
+      o.lr_scaling = o.lr_rotation = 0;
+  auto t = train::Trainer::create(setup.views, model, setup.extent, o).value();
+  CHECK_FALSE(t.step().value().weight_pruned);  // not yet
+  CHECK(t.model().size() == model.size());
+  const auto st = t.step().value();
+  REQUIRE(st.weight_pruned);
+  CHECK(*st.weight_pruned == k);
+  REQUIRE(t.model().size() == model.size() - k);
+  // Exactly the Gaussians at or above the threshold stay, in their order.
+  std::size_t j = 0;
+  for (std::size_t i = 0; i < model.size(); ++i) {
+    if (largest[i] < static_cast<float>(o.weight_prune_min)) continue;
+    CHECK(t.model().means[3 * j] == model.means[3 * i]);
+    ++j;
+  }
+  CHECK(j == t.model().size());
+  // Off (0) or out of range: nothing pruned, or refused.
+  o.weight_prune_at = 0;
+  auto t0 = train::Trainer::create(setup.views, model, setup.extent, o).value();
+  CHECK_FALSE(t0.step().value().weight_pruned);
+  o.weight_prune_at = 2;
+  o.weight_prune_min = 1;
+  CHECK_FALSE(train::Trainer::create(setup.views, model, setup.extent, o));
+}
+
 TEST_CASE("train/trainer: per-image exposure absorbs a brightness change of some photos") {
   // Every other training photo is brightened: exp(0.3)·I + 0.02. With exposure on, those views'
   // (a, b) must move towards it relative to the others, and the renders of the shared model fit

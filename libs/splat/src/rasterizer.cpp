@@ -1,5 +1,6 @@
 #include "mvgsr/splat/rasterizer.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -60,6 +61,20 @@ Result<std::vector<std::uint32_t>> count_views_above(Rasterizer& rasterizer,
 }
 
 }  // namespace
+
+Result<std::vector<float>> largest_blend_weights(Rasterizer& rasterizer, const GaussianSet& model,
+                                                 std::span<const Camera> cameras,
+                                                 RenderOptions options, ForwardOutput& scratch) {
+  std::vector<float> largest(model.size(), 0.0f);
+  options.geometry = false;
+  options.max_transmittance = false;
+  for (const Camera& c : cameras) {
+    MVGSR_TRY_VOID(rasterizer.forward(model, c, options, scratch));
+    for (std::size_t i = 0; i < largest.size(); ++i)
+      largest[i] = std::max(largest[i], scratch.max_weight[i]);
+  }
+  return largest;
+}
 
 Result<std::vector<std::uint32_t>> count_contributing_views(Rasterizer& rasterizer,
                                                             const GaussianSet& model,

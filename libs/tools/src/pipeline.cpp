@@ -106,38 +106,40 @@ Json mv_key(const train::TrainOptions& t) {
 /// Options that decide a training stage's result (not its logging cadence).
 Json train_key(const TrainToolOptions& o) {
   const auto& t = o.train;
-  return Json{
-      {"iterations", t.iterations},
-      {"seed", t.seed},
-      {"masks", static_cast<int>(o.masks)},
-      {"mask_dilate_px", o.mask_dilate_px},
-      {"ssim_fill_masked", t.ssim_fill_masked},
-      {"densify_masked_centres", t.densify_masked_centres},
-      {"lr",
-       {t.lr_position_init, t.lr_position_final, t.lr_sh_dc, t.lr_sh_rest, t.lr_opacity,
-        t.lr_scaling, t.lr_rotation, t.lr_exposure}},
-      {"exposure", t.exposure},
-      {"spatial_sort", t.spatial_sort},
-      {"loss",
-       {t.lambda_dssim, t.flatten_weight, t.normal_weight,
-        static_cast<double>(t.normal_from_iteration), t.mv_weight, t.mv_geometric_weight,
-        static_cast<double>(t.mv_from_iteration)}},
-      // The cached neighbour depth joins the key only when on, and the sample share only when
-      // below 1, so that keys of runs made before the options existed still match.
-      {"mv", mv_key(t)},
-      {"mv_prune",
-       {static_cast<int>(t.mv_prune), t.mv_prune_views, t.mv_prune_opacity,
-        static_cast<double>(t.mv_prune_from), static_cast<double>(t.mv_prune_every)}},
-      {"trim", {t.observe_prune_views, t.observe_prune_every, t.observe_transmittance}},
-      {"densify", {t.densify_from, t.densify_until, t.densify_every, t.opacity_reset_every}},
-      {"densify_thresholds",
-       {t.densify.grad_threshold, t.densify.abs_grad_threshold, t.densify.percent_dense,
-        t.densify.min_opacity, static_cast<double>(t.densify.max_gaussians)}},
-      {"init",
-       {static_cast<double>(o.init.random_points), o.init.random_radius,
-        static_cast<double>(o.init.background_points), o.init.background_far}},
-      {"sh", {t.max_sh_degree, t.sh_increase_every}},
-      {"threads", t.threads}};  // results are deterministic per thread count
+  Json key{{"iterations", t.iterations},
+           {"seed", t.seed},
+           {"masks", static_cast<int>(o.masks)},
+           {"mask_dilate_px", o.mask_dilate_px},
+           {"ssim_fill_masked", t.ssim_fill_masked},
+           {"densify_masked_centres", t.densify_masked_centres},
+           {"lr",
+            {t.lr_position_init, t.lr_position_final, t.lr_sh_dc, t.lr_sh_rest, t.lr_opacity,
+             t.lr_scaling, t.lr_rotation, t.lr_exposure}},
+           {"exposure", t.exposure},
+           {"spatial_sort", t.spatial_sort},
+           {"loss",
+            {t.lambda_dssim, t.flatten_weight, t.normal_weight,
+             static_cast<double>(t.normal_from_iteration), t.mv_weight, t.mv_geometric_weight,
+             static_cast<double>(t.mv_from_iteration)}},
+           // The cached neighbour depth joins the key only when on, and the sample share only when
+           // below 1, so that keys of runs made before the options existed still match.
+           {"mv", mv_key(t)},
+           {"mv_prune",
+            {static_cast<int>(t.mv_prune), t.mv_prune_views, t.mv_prune_opacity,
+             static_cast<double>(t.mv_prune_from), static_cast<double>(t.mv_prune_every)}},
+           {"trim", {t.observe_prune_views, t.observe_prune_every, t.observe_transmittance}},
+           {"densify", {t.densify_from, t.densify_until, t.densify_every, t.opacity_reset_every}},
+           {"densify_thresholds",
+            {t.densify.grad_threshold, t.densify.abs_grad_threshold, t.densify.percent_dense,
+             t.densify.min_opacity, static_cast<double>(t.densify.max_gaussians)}},
+           {"init",
+            {static_cast<double>(o.init.random_points), o.init.random_radius,
+             static_cast<double>(o.init.background_points), o.init.background_far}},
+           {"sh", {t.max_sh_degree, t.sh_increase_every}},
+           {"threads", t.threads}};  // results are deterministic per thread count
+  // Only when on, so that keys of runs made before the option existed still match.
+  if (t.weight_prune_at > 0) key["weight_prune"] = {t.weight_prune_at, t.weight_prune_min};
+  return key;
 }
 
 /// The GrabCut options of the masks stage's key; the region limit joins only when set, so that

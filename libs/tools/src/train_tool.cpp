@@ -383,6 +383,9 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
     if (st.observe_pruned)
       log::info("{}: observation trim at {}: {} Gaussians seen in < {} views removed", ctx.tool, it,
                 *st.observe_pruned, o.train.observe_prune_views);
+    if (st.weight_pruned)
+      log::info("{}: weight prune at {}: {} Gaussians below a blend weight of {} removed", ctx.tool,
+                it, *st.weight_pruned, o.train.weight_prune_min);
     if (o.eval_every > 0 && (it % o.eval_every == 0 || it == o.train.iterations) &&
         !resets_opacity_at(o.train, it))
       MVGSR_TRY_VOID(score_and_log(it, false));
@@ -467,7 +470,8 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                             : t.mv_prune == train::MvPrune::kReset ? "reset"
                                                                    : "retain"},
                {"mv_prune_views", t.mv_prune_views},
-               {"trim_views", t.observe_prune_views}};
+               {"trim_views", t.observe_prune_views},
+               {"weight_prune", {t.weight_prune_at, t.weight_prune_min}}};
   m.summary = {{"iterations", sum.iterations},
                {"gaussians", sum.gaussians},
                {"seconds", sum.total_seconds},

@@ -23,6 +23,10 @@ Result<void> TrainOptions::validate() const {
     return fail(ErrorCode::kInvalidArgument, "intervals must be >= 1");
   if (observe_prune_views < 0)
     return fail(ErrorCode::kInvalidArgument, "observation trim views must be >= 0 (0: off)");
+  if (weight_prune_at < 0)
+    return fail(ErrorCode::kInvalidArgument, "weight prune iteration must be >= 0 (0: off)");
+  if (!(weight_prune_min >= 0 && weight_prune_min < 1))
+    return fail(ErrorCode::kInvalidArgument, "weight prune threshold must be in [0, 1)");
   if (!(observe_transmittance > 0 && observe_transmittance < 1))
     return fail(ErrorCode::kInvalidArgument, "observation trim transmittance must be in (0, 1)");
   for (double lr : {lr_position_init, lr_position_final, lr_sh_dc, lr_sh_rest, lr_opacity,
@@ -477,6 +481,20 @@ Result<IterationStats> Trainer::step() {
     }
     st.mv_pruned = rep;
   }
+  if (o.weight_prune_at > 0 && it == o.weight_prune_at) {
+    const auto largest = MVGSR_TRY(largest_weights(active_sh_));
+    std::vector<std::uint8_t> keep(largest.size());
+    std::size_t kept = 0;
+    for (std::size_t i = 0; i < largest.size(); ++i) {
+      keep[i] = largest[i] >= static_cast<float>(o.weight_prune_min);
+      kept += keep[i];
+    }
+    if (kept > 0 && kept < largest.size()) {  // never empty the model
+      keep_only(state_, keep);
+      for (ImageF& d : depth_cache_) d = ImageF();  // L_mv's cached depths show the old model
+    }
+    st.weight_pruned = kept > 0 ? largest.size() - kept : 0;
+  }
   const auto t3 = Clock::now();
   iteration_ = it;
   st.gaussians = state_.size();
@@ -529,6 +547,11 @@ Result<std::vector<std::uint32_t>> Trainer::observation_counts(int sh_degree) {
   return splat::count_observing_views(*raster_nb_, state_.params, view_cameras(),
                                       count_options(sh_degree),
                                       static_cast<float>(options_.observe_transmittance), fwd_nb_);
+}
+
+Result<std::vector<float>> Trainer::largest_weights(int sh_degree) {
+  return splat::largest_blend_weights(*raster_nb_, state_.params, view_cameras(),
+                                      count_options(sh_degree), fwd_nb_);
 }
 
 splat::RenderOptions Trainer::count_options(int sh_degree) const {

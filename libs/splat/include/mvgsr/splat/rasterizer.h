@@ -203,6 +203,15 @@ class Rasterizer {
     Rasterizer& rasterizer, const GaussianSet& model, std::span<const Camera> cameras,
     RenderOptions options, float min_transmittance, ForwardOutput& scratch);
 
+/// Per Gaussian, the largest blend weight T·α it reaches at any pixel of any of `cameras` (0 for
+/// one no camera sees): the contribution test of the trainer's weight prune. Renders each camera
+/// once with `options` (geometry off) into `scratch`.
+[[nodiscard]] Result<std::vector<float>> largest_blend_weights(Rasterizer& rasterizer,
+                                                               const GaussianSet& model,
+                                                               std::span<const Camera> cameras,
+                                                               RenderOptions options,
+                                                               ForwardOutput& scratch);
+
 /// Creates a rasterizer for `backend`. Errors: kUnsupported for a backend not built in.
 [[nodiscard]] Result<std::unique_ptr<Rasterizer>> make_rasterizer(Backend backend);
 

@@ -129,6 +129,13 @@ struct TrainOptions {
   int observe_prune_views = 0;
   int observe_prune_every = 1000;
   double observe_transmittance = 0.5;
+  /// A one-time prune by contribution after densifying (LightGaussian's idea, with the largest
+  /// blend weight as the score): at iteration `weight_prune_at` (0: off, the default), every
+  /// Gaussian whose largest blend weight T·α at any pixel of any training view stays below
+  /// `weight_prune_min` is removed. Such a Gaussian changes no training pixel by more than that
+  /// fraction; the iterations after it train the rest at a lower cost per iteration.
+  int weight_prune_at = 0;
+  double weight_prune_min = 0.05;
   // Densification (iterations inclusive ranges as 3DGS).
   int densify_from = 500;
   /// 3,500, not PGSR's 15,000 (the 7k schedule's figure; REFERENCE.md): on DTU scan24 at 400×300,
@@ -190,6 +197,8 @@ struct IterationStats {
   std::optional<MvPruneReport> mv_pruned;
   /// The observation trim ran: Gaussians removed (seen in fewer than observe_prune_views views).
   std::optional<std::size_t> observe_pruned;
+  /// The weight prune ran: Gaussians removed (largest blend weight below weight_prune_min).
+  std::optional<std::size_t> weight_pruned;
 };
 
 class Trainer {
@@ -241,6 +250,7 @@ class Trainer {
   [[nodiscard]] Result<std::vector<std::uint32_t>> multiview_contribution(int sh_degree);
   /// Per Gaussian: the training views that see it (splat::count_observing_views).
   [[nodiscard]] Result<std::vector<std::uint32_t>> observation_counts(int sh_degree);
+  [[nodiscard]] Result<std::vector<float>> largest_weights(int sh_degree);
   [[nodiscard]] splat::RenderOptions count_options(int sh_degree) const;
   [[nodiscard]] std::vector<Camera> view_cameras() const;
   /// Renders a neighbour of `view` and adds the multi-view terms to the loss and map gradients.
