@@ -76,6 +76,25 @@ Setup make_setup() {
   return s;
 }
 
+/// The setup's cameras with a CPU rasterizer and options (SH degree 0) for the per-Gaussian
+/// statistics over the training views (observation counts, blend weights).
+struct ViewPasses {
+  std::vector<Camera> cameras;
+  std::unique_ptr<splat::Rasterizer> raster = splat::make_rasterizer(splat::Backend::kCpu).value();
+  splat::ForwardOutput scratch;
+  splat::RenderOptions options;
+  explicit ViewPasses(const Setup& s) {
+    for (const auto& v : s.views) cameras.push_back(v.camera);
+    options.sh_degree = 0;
+  }
+};
+
+/// Every learning rate zero: a step leaves the parameters as they are.
+void freeze_learning_rates(train::TrainOptions& o) {
+  o.lr_position_init = o.lr_position_final = o.lr_sh_dc = o.lr_sh_rest = o.lr_opacity =
+      o.lr_scaling = o.lr_rotation = 0;
+}
+
 train::TrainOptions quick_options(int iterations) {
   train::TrainOptions o;
   o.iterations = iterations;
@@ -642,8 +661,7 @@ TEST_CASE(
   o.mv_prune_from = 1;
   o.mv_prune_every = 1;
   o.densify_from = 1000;  // no other structural change in this step
-  o.lr_position_init = o.lr_position_final = o.lr_sh_dc = o.lr_sh_rest = o.lr_opacity =
-      o.lr_scaling = o.lr_rotation = 0;  // the step leaves the parameters as they are
+  freeze_learning_rates(o);
   auto t0 = train::Trainer::create(setup.views, model, setup.extent, o).value();
   const auto counts = t0.multiview_contribution().value();
   REQUIRE(counts.size() == model.size());
@@ -684,16 +702,13 @@ TEST_CASE("train/trainer: the observation trim removes the Gaussians too few vie
   auto setup = make_setup();
   const GaussianSet model = surface_with_floater(setup);
   const std::size_t f = model.size() - 1;
-  std::vector<Camera> cams;
-  for (const auto& v : setup.views) cams.push_back(v.camera);
-  auto raster = splat::make_rasterizer(splat::Backend::kCpu).value();
-  splat::ForwardOutput scratch;
-  splat::RenderOptions ro;
-  ro.sh_degree = 0;
-  const auto counts = splat::count_observing_views(*raster, model, cams, ro, 0.5f, scratch).value();
+  ViewPasses passes(setup);
+  const auto counts = splat::count_observing_views(*passes.raster, model, passes.cameras,
+                                                   passes.options, 0.5f, passes.scratch)
+                          .value();
   std::vector<std::uint32_t> surface(counts.begin(), counts.begin() + static_cast<long>(f));
   std::sort(surface.begin(), surface.end());
-  MESSAGE("floater seen in " << counts[f] << " of " << cams.size()
+  MESSAGE("floater seen in " << counts[f] << " of " << passes.cameras.size()
                              << " views; surface Gaussians: median " << surface[f / 2]);
   CHECK(counts[f] >= 1);
   CHECK(counts[f] < surface[f / 2]);
@@ -702,8 +717,7 @@ TEST_CASE("train/trainer: the observation trim removes the Gaussians too few vie
   o.observe_prune_views = static_cast<int>(counts[f]) + 1;
   o.densify_until = 10;   // the trim runs while densifying
   o.densify_from = 1000;  // no other structural change in this step
-  o.lr_position_init = o.lr_position_final = o.lr_sh_dc = o.lr_sh_rest = o.lr_opacity =
-      o.lr_scaling = o.lr_rotation = 0;
+  freeze_learning_rates(o);
   std::size_t below = 0;
   for (const auto c : counts) below += c < static_cast<std::uint32_t>(o.observe_prune_views);
   auto t = train::Trainer::create(setup.views, model, setup.extent, o).value();
@@ -729,13 +743,10 @@ TEST_CASE("train/trainer: the observation trim removes the Gaussians too few vie
 TEST_CASE("train/trainer: the weight prune removes the Gaussians no training pixel needs") {
   auto setup = make_setup();
   const GaussianSet model = surface_with_floater(setup);
-  std::vector<Camera> cams;
-  for (const auto& v : setup.views) cams.push_back(v.camera);
-  auto raster = splat::make_rasterizer(splat::Backend::kCpu).value();
-  splat::ForwardOutput scratch;
-  splat::RenderOptions ro;
-  ro.sh_degree = 0;
-  const auto largest = splat::largest_blend_weights(*raster, model, cams, ro, scratch).value();
+  ViewPasses passes(setup);
+  const auto largest = splat::largest_blend_weights(*passes.raster, model, passes.cameras,
+                                                    passes.options, passes.scratch)
+                           .value();
   // A threshold between two of the scores, about a fifth of the model below it.
   std::vector<float> sorted = largest;
   std::sort(sorted.begin(), sorted.end());
@@ -746,8 +757,7 @@ TEST_CASE("train/trainer: the weight prune removes the Gaussians no training pix
   o.weight_prune_min = 0.5 * (sorted[k - 1] + sorted[k]);
   o.densify_from = 1000;   // no other structural change
   o.spatial_sort = false;  // the model's order, to compare with
-  o.lr_position_init = o.lr_position_final = o.lr_sh_dc = o.lr_sh_rest = o.lr_opacity =
-      o.lr_scaling = o.lr_rotation = 0;
+  freeze_learning_rates(o);
   auto t = train::Trainer::create(setup.views, model, setup.extent, o).value();
   CHECK_FALSE(t.step().value().weight_pruned);  // not yet
   CHECK(t.model().size() == model.size());
@@ -767,6 +777,13 @@ TEST_CASE("train/trainer: the weight prune removes the Gaussians no training pix
   o.weight_prune_at = 0;
   auto t0 = train::Trainer::create(setup.views, model, setup.extent, o).value();
   CHECK_FALSE(t0.step().value().weight_pruned);
+  // In the run's final stretch (here its last fifth) it is skipped.
+  auto late = o;
+  late.iterations = 10;
+  late.weight_prune_at = 10;
+  auto tl = train::Trainer::create(setup.views, model, setup.extent, late).value();
+  for (int i = 0; i < late.iterations; ++i) CHECK_FALSE(tl.step().value().weight_pruned);
+  CHECK(tl.model().size() == model.size());
   o.weight_prune_at = 2;
   o.weight_prune_min = 1;
   CHECK_FALSE(train::Trainer::create(setup.views, model, setup.extent, o));

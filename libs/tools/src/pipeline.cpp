@@ -28,6 +28,7 @@ PipelineOptions PipelineOptions::mvgsr_defaults() {
   // The masks read the distractors the coarse model baked in; the observation trim would remove
   // them (Gaussians that one view sees), and the masks were measured without it.
   o.coarse.train.observe_prune_views = 0;
+  o.coarse.train.weight_prune_at = 0;  // (7,000 is its last iteration: skipped anyway)
   o.coarse.checkpoint_every = 1000;
   // A kill loses at most 15 minutes of a stage however slow its iterations (800×600 on two
   // cores: 2,000 final-training iterations take hours).

@@ -481,7 +481,7 @@ Result<IterationStats> Trainer::step() {
     }
     st.mv_pruned = rep;
   }
-  if (o.weight_prune_at > 0 && it == o.weight_prune_at) {
+  if (o.weight_prune_at > 0 && it == o.weight_prune_at && !in_final_stretch(o, it)) {
     const auto largest = MVGSR_TRY(largest_weights(active_sh_));
     std::vector<std::uint8_t> keep(largest.size());
     std::size_t kept = 0;

@@ -130,11 +130,15 @@ struct TrainOptions {
   int observe_prune_every = 1000;
   double observe_transmittance = 0.5;
   /// A one-time prune by contribution after densifying (LightGaussian's idea, with the largest
-  /// blend weight as the score): at iteration `weight_prune_at` (0: off, the default), every
-  /// Gaussian whose largest blend weight T·α at any pixel of any training view stays below
-  /// `weight_prune_min` is removed. Such a Gaussian changes no training pixel by more than that
-  /// fraction; the iterations after it train the rest at a lower cost per iteration.
-  int weight_prune_at = 0;
+  /// blend weight as the score): at iteration `weight_prune_at` (0: off; skipped when it falls in
+  /// the final stretch of the run), every Gaussian whose largest blend weight T·α at any pixel of
+  /// any training view stays below `weight_prune_min` is removed. Such a Gaussian changes no
+  /// training pixel by more than that fraction; the iterations after it train the rest at a lower
+  /// cost. On by default since the thirty-second session: on DTU scan24 at 400×300, 30k, it
+  /// removed 43 % (clean) and 46 % (r = 1.0, GT masks) of the Gaussians at 7,000, held out
+  /// 27.37 dB against 27.42 clean and 25.38 against 25.42 masked, and made the later
+  /// iterations 0.67–0.73× as long (README, DTU scan24).
+  int weight_prune_at = 7000;
   double weight_prune_min = 0.05;
   // Densification (iterations inclusive ranges as 3DGS).
   int densify_from = 500;
