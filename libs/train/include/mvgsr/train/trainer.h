@@ -136,7 +136,7 @@ struct TrainOptions {
   /// training pixel by more than that fraction; the iterations after it train the rest at a lower
   /// cost. On by default since the thirty-second session: on DTU scan24 at 400×300, 30k, it
   /// removed 43 % (clean) and 46 % (r = 1.0, GT masks) of the Gaussians at 7,000, held out
-  /// 27.37 dB against 27.42 clean and 25.38 against 25.42 masked, and made the later
+  /// 27.37 dB against 27.42 clean and 25.38 against 25.37 masked, and made the later
   /// iterations 0.67–0.73× as long (README, DTU scan24).
   int weight_prune_at = 7000;
   double weight_prune_min = 0.05;
