@@ -100,6 +100,11 @@ int main(int argc, char** argv) {
                    "Per-point arithmetic of L_mv's NCC timed per mv row: float (the trainer's), "
                    "double (the reference path)")
       ->default_str("float");
+  train
+      ->add_option("--patch-steps", to.patch_steps,
+                   "L_mv patch point spacings timed per mv row: 1 dense (the paper), 2 every "
+                   "other pixel over the same footprint")
+      ->default_str("1");
   CLI::App* densify = app.add_subcommand(
       "densify", "One densification step: the trainer's one-gather form vs the stepwise form");
   DensifyBenchOptions dbo;

@@ -62,6 +62,10 @@ int main(int argc, char** argv) {
       ->default_val(t.mv_from_iteration);
   app.add_option("--mv.patch", t.mv.patch_size, "NCC patch size (odd)")
       ->default_val(t.mv.patch_size);
+  app.add_option("--mv.patch-step", t.mv.patch_step,
+                 "NCC patch point spacing: 1 dense (the paper), 2 every other pixel over the same "
+                 "footprint (11x11: 36 points, as ACMM's window)")
+      ->default_val(t.mv.patch_step);
   app.add_option("--mv.samples", t.mv.max_samples, "Reference pixels sampled per iteration")
       ->default_val(t.mv.max_samples);
   app.add_option("--mv.sample-share", t.mv.sample_share,

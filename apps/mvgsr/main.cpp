@@ -72,6 +72,9 @@ int main(int argc, char** argv) {
                   "Final training: ...and at most this share of the image's pixels (default: "
                   "PGSR's density at 800x600, 25,600 at 400x300; 1: --mv.samples alone)")
       ->default_val(o.train.train.mv.sample_share);
+  run->add_option("--mv.patch-step", o.train.train.mv.patch_step,
+                  "Final training: L_mv patch point spacing (mvgsr-train --mv.patch-step)")
+      ->default_val(o.train.train.mv.patch_step);
   run->add_flag("--mv.cached-depth,!--no-mv.cached-depth", o.train.train.mv_cached_neighbour_depth,
                 "Final training: L_mv's neighbour depth from its latest training render "
                 "(default; --no-mv.cached-depth renders the neighbour each iteration, as PGSR)");

@@ -784,6 +784,17 @@ TEST_CASE("train/trainer: the weight prune removes the Gaussians no training pix
   auto tl = train::Trainer::create(setup.views, model, setup.extent, late).value();
   for (int i = 0; i < late.iterations; ++i) CHECK_FALSE(tl.step().value().weight_pruned);
   CHECK(tl.model().size() == model.size());
+  // weight_prune_applies() says the same (the pipeline's stage key and the log read it): the
+  // final stretch is the last min(1000, iterations / 5) iterations.
+  CHECK_FALSE(late.weight_prune_applies());
+  CHECK(o.weight_prune_at == 0);
+  CHECK_FALSE(o.weight_prune_applies());
+  train::TrainOptions dflt;  // 7,000 of 30,000
+  CHECK(dflt.weight_prune_applies());
+  dflt.iterations = 8000;  // 7,000 + 1,000 > 8,000 is false: the last iteration before the stretch
+  CHECK(dflt.weight_prune_applies());
+  dflt.iterations = 7999;
+  CHECK_FALSE(dflt.weight_prune_applies());
   o.weight_prune_at = 2;
   o.weight_prune_min = 1;
   CHECK_FALSE(train::Trainer::create(setup.views, model, setup.extent, o));

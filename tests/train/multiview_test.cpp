@@ -215,9 +215,17 @@ TEST_CASE("train/multiview: NCC is ~1 at the true plane and the loss is smallest
 TEST_CASE("train/multiview: photometric gradient matches central differences in N and D") {
   const Scene s = make_scene(64, 48, 60);
   // The double path: central differences of a float loss cannot resolve 1e-5 (the float path is
-  // checked against this one in the next test).
+  // checked against this one in the next test). The dense patch and the sparse one (step 2).
+  int patch_step = 1;
+  SUBCASE("dense patch") {
+    patch_step = 1;
+  }
+  SUBCASE("sparse patch, step 2") {
+    patch_step = 2;
+  }
   MultiViewOptions o = all_samples();
   o.double_precision = true;
+  o.patch_step = patch_step;
   // Wrong geometry so that the loss and its gradient are not at their minimum.
   splat::ForwardOutput m = s.ref.maps;
   for (std::size_t i = 0; i < m.distance.pixel_count(); ++i) {
@@ -279,6 +287,12 @@ TEST_CASE("train/multiview: the float path matches the double path") {
   MultiViewOptions o;
   o.sample_share = 1;  // every candidate
   o.threads = 2;
+  SUBCASE("dense patch") {
+    o.patch_step = 1;
+  }
+  SUBCASE("sparse patch, step 2") {
+    o.patch_step = 2;
+  }
   const auto f = photometric(s, m, o, &ref_mask, &nb_mask).value();
   o.double_precision = true;
   const auto d = photometric(s, m, o, &ref_mask, &nb_mask).value();
@@ -311,6 +325,71 @@ TEST_CASE("train/multiview: the float path matches the double path") {
   CHECK(ed < 1e-4);
   MESSAGE("float vs double: " << f.counts.used << " used, loss " << f.value << " vs " << d.value
                               << ", gradient error / peak " << en << " (N), " << ed << " (D)");
+}
+
+TEST_CASE("train/multiview: the loss equals a brute-force NCC over the patch's points") {
+  // Independent of the kernel: each used centre's patch points (dense, or every other pixel over
+  // the same 11×11 footprint: offsets ±1, ±3, ±5), warped with the centre's plane homography,
+  // the neighbour's grey value bilinearly at each, NCC of the two point sets, weighted by
+  // 1 / (1 + e) with e from reprojection_error_map; mean over the used centres.
+  const Scene s = make_scene(64, 48, 60);
+  MultiViewOptions o = all_samples();
+  o.double_precision = true;
+  std::vector<int> offsets;
+  SUBCASE("dense patch") {
+    o.patch_step = 1;
+    for (int k = -5; k <= 5; ++k) offsets.push_back(k);
+  }
+  SUBCASE("sparse patch, step 2") {
+    o.patch_step = 2;
+    offsets = {-5, -3, -1, 1, 3, 5};
+  }
+  SUBCASE("sparse patch, step 3") {
+    o.patch_step = 3;
+    offsets = {-5, -2, 1, 4};
+  }
+  splat::ForwardOutput m = s.ref.maps;
+  for (std::size_t i = 0; i < m.distance.pixel_count(); ++i) m.distance.data()[i] *= 1.03f;
+  const auto r = photometric(s, m, o).value();
+  REQUIRE(r.counts.used > 300);
+  const ImageF e =
+      reprojection_error_map(s.ref.camera, m.depth, s.nb.camera, s.nb.maps.depth).value();
+  const auto grey = [](const ImageF& img, int x, int y) {
+    return 0.299 * img.at(x, y, 0) + 0.587 * img.at(x, y, 1) + 0.114 * img.at(x, y, 2);
+  };
+  double sum = 0;
+  for (const int idx : r.used_centres) {
+    const int x = idx % 64, y = idx / 64;
+    const Vec3 N(m.normal.at(x, y, 0), m.normal.at(x, y, 1), m.normal.at(x, y, 2));
+    const Mat3 H = plane_homography(s.ref.camera, s.nb.camera, N, m.distance.at(x, y));
+    std::vector<double> a, b;
+    for (const int dy : offsets)
+      for (const int dx : offsets) {
+        a.push_back(grey(s.ref.image, x + dx, y + dy));
+        const Vec2 p = warp(H, x + 0.5 + dx, y + 0.5 + dy);
+        const double u = p.x() - 0.5, v = p.y() - 0.5;
+        const int x0 = std::min(static_cast<int>(std::floor(u)), 62);
+        const int y0 = std::min(static_cast<int>(std::floor(v)), 46);
+        const double fx = u - x0, fy = v - y0;
+        b.push_back(
+            (1 - fy) * ((1 - fx) * grey(s.nb.image, x0, y0) + fx * grey(s.nb.image, x0 + 1, y0)) +
+            fy * ((1 - fx) * grey(s.nb.image, x0, y0 + 1) + fx * grey(s.nb.image, x0 + 1, y0 + 1)));
+      }
+    const double n = static_cast<double>(a.size());
+    double ma = 0, mb = 0;
+    for (std::size_t k = 0; k < a.size(); ++k) ma += a[k] / n, mb += b[k] / n;
+    double saa = 0, sbb = 0, sab = 0;
+    for (std::size_t k = 0; k < a.size(); ++k) {
+      saa += (a[k] - ma) * (a[k] - ma);
+      sbb += (b[k] - mb) * (b[k] - mb);
+      sab += (a[k] - ma) * (b[k] - mb);
+    }
+    sum += (1 - sab / std::sqrt(saa * sbb)) / (1 + e.at(x, y));
+  }
+  const double expected = sum / static_cast<double>(r.used_centres.size());
+  MESSAGE("step " << o.patch_step << ": " << r.counts.used << " used, loss " << r.value
+                  << ", brute force " << expected);
+  CHECK(std::abs(r.value - expected) <= 1e-7 * expected);
 }
 
 TEST_CASE("train/multiview: masked reference and neighbour pixels are never used") {
@@ -555,6 +634,11 @@ TEST_CASE("train/multiview: inputs are validated") {
                                    {s.nb.camera, s.nb.image}, s.nb.maps.depth, rng, o)
             .error()
             .code() == ErrorCode::kInvalidArgument);
+  for (const int step : {0, -1, 11, 12}) {
+    MultiViewOptions bad;
+    bad.patch_step = step;  // 1..patch_size − 1
+    CHECK(bad.validate().error().code() == ErrorCode::kInvalidArgument);
+  }
   for (const double share : {0.0, -0.1, 1.5, std::nan("")}) {
     MultiViewOptions bad;
     bad.sample_share = share;
@@ -577,6 +661,12 @@ TEST_CASE("train/multiview: timing of 102400 11x11 samples at 400x300") {
   MultiViewOptions o;
   o.sample_share = 1;  // PGSR's 102,400 (the default share draws 25,600 at this size)
   o.threads = 2;
+  SUBCASE("dense patch") {
+    o.patch_step = 1;
+  }
+  SUBCASE("sparse patch, step 2") {
+    o.patch_step = 2;
+  }
   double best_ms = 1e30;
   MultiViewCounts counts;
   double value = 0;
@@ -593,7 +683,8 @@ TEST_CASE("train/multiview: timing of 102400 11x11 samples at 400x300") {
     value = r.value;
   }
   CHECK(counts.sampled == 102400);
-  MESSAGE("photometric loss: " << best_ms << " ms (best of 3) for " << counts.sampled
-                               << " samples (" << counts.used << " used, loss "
-                               << std::setprecision(17) << value << "), 2 threads");
+  MESSAGE("photometric loss, patch step "
+          << o.patch_step << ": " << best_ms << " ms (best of 3) for " << counts.sampled
+          << " samples (" << counts.used << " used, loss " << std::setprecision(17) << value
+          << "), 2 threads");
 }

@@ -29,6 +29,7 @@ double median(std::vector<double> v) {
 struct Variant {
   int threads = 0;
   std::string order, bounds, terms, ncc;
+  int patch_step = 1;
 };
 
 /// Every variant of the options, terms outermost; orders, bounds and NCC precisions alternate
@@ -40,8 +41,12 @@ std::vector<Variant> variants(const TrainBenchOptions& o) {
       for (const auto& order : o.orders)
         for (const auto& bounds : o.bounds)
           for (const auto& ncc : o.ncc) {
-            out.push_back({threads, order, bounds, terms, ncc});
-            if (terms != "mv") break;  // the NCC precision only matters with L_mv
+            if (terms != "mv") {  // the NCC's precision and patch only matter with L_mv
+              out.push_back({threads, order, bounds, terms, ncc});
+              break;
+            }
+            for (const int step : o.patch_steps)
+              out.push_back({threads, order, bounds, terms, ncc, step});
           }
   return out;
 }
@@ -64,6 +69,7 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
   to.spatial_sort = order == "sorted";
   to.tight_bounds = bounds == "tight";
   to.mv.double_precision = v.ncc == "double";
+  to.mv.patch_step = v.patch_step;
   to.threads = threads;
   auto trainer = MVGSR_TRY(train::Trainer::create(std::move(views), init, extent, to));
   std::vector<double> total, fwd, bwd, upd, mv, mv_render, mv_photo, mv_geo;
@@ -85,7 +91,9 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
   TrainBenchRow r;
   r.width = w, r.height = h, r.threads = threads, r.order = order, r.terms = terms;
   r.bounds = bounds;
-  r.ncc = terms == "mv" ? v.ncc : "-";
+  r.ncc = terms != "mv"       ? "-"
+          : v.patch_step == 1 ? v.ncc
+                              : v.ncc + ", step " + std::to_string(v.patch_step);
   r.gaussians = trainer.state().size();
   r.ms_per_iteration = median(total), r.forward_ms = median(fwd), r.backward_ms = median(bwd);
   r.update_ms = median(upd), r.mv_ms = median(mv);
@@ -115,6 +123,8 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     if (ncc != "float" && ncc != "double")
       return fail(ErrorCode::kInvalidArgument,
                   "--ncc: \"" + ncc + "\" is neither \"float\" nor \"double\"");
+  for (const int step : o.patch_steps)
+    if (step < 1) return fail(ErrorCode::kInvalidArgument, "--patch-steps must be >= 1");
   for (const auto& terms : o.terms) {
     if (terms != "base" && terms != "normal" && terms != "mv")
       return fail(ErrorCode::kInvalidArgument,

@@ -101,6 +101,8 @@ Json mv_key(const train::TrainOptions& t) {
   Json key = Json::array({t.mv.patch_size, static_cast<int>(t.mv.max_samples)});
   if (t.mv_cached_neighbour_depth) key.push_back(1);
   if (t.mv.sample_share < 1) key.push_back(t.mv.sample_share);
+  // The sparse patch joins only when on (object form, so it cannot read as another entry).
+  if (t.mv.patch_step != 1) key.push_back(Json{{"patch_step", t.mv.patch_step}});
   return key;
 }
 
@@ -138,8 +140,9 @@ Json train_key(const TrainToolOptions& o) {
              static_cast<double>(o.init.background_points), o.init.background_far}},
            {"sh", {t.max_sh_degree, t.sh_increase_every}},
            {"threads", t.threads}};  // results are deterministic per thread count
-  // Only when on, so that keys of runs made before the option existed still match.
-  if (t.weight_prune_at > 0) key["weight_prune"] = {t.weight_prune_at, t.weight_prune_min};
+  // Only when it runs (on, and not in the training's final stretch), so that keys of runs made
+  // before the option existed, and of runs too short for it, still match.
+  if (t.weight_prune_applies()) key["weight_prune"] = {t.weight_prune_at, t.weight_prune_min};
   return key;
 }
 

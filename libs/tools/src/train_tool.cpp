@@ -275,6 +275,12 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
   log::info("{}: {} training views, {} Gaussians, {} iterations, extent {:.3f}", ctx.tool,
             scene.indices(Split::kTrain).size(), trainer.state().size(), o.train.iterations,
             extent);
+  if (o.train.weight_prune_at > 0 && !o.train.weight_prune_applies())
+    log::info(
+        "{}: the weight prune at {} is skipped: it falls in the last {} iterations of this "
+        "{}-iteration run",
+        ctx.tool, o.train.weight_prune_at, std::min(1000, o.train.iterations / 5),
+        o.train.iterations);
 
   std::vector<HeldOutView> heldout;
   std::unique_ptr<splat::Rasterizer> heldout_raster;
@@ -446,6 +452,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                {"mv_geometric_weight", t.mv_geometric_weight},
                {"mv_from", t.mv_from_iteration},
                {"mv_patch", t.mv.patch_size},
+               {"mv_patch_step", t.mv.patch_step},
                {"mv_samples", t.mv.max_samples},
                {"mv_sample_share", t.mv.sample_share},
                {"mv_cached_depth", t.mv_cached_neighbour_depth},

@@ -286,21 +286,25 @@ constexpr std::size_t kPad = 16;
 /// first point, so that every per-point loop runs over whole vectors. T: the kernel's scalar.
 template <class T>
 struct PatchLayout {
-  int side = 0;    ///< patch side (odd)
-  int stride = 0;  ///< reference image width
+  int side = 0;  ///< points per row and column: ⌈patch_size / step⌉
   std::size_t points = 0, padded = 0;
   std::vector<T> dx, dy, weight;  ///< offset from the centre; 1 for a real point, 0 for padding
+  std::vector<std::int64_t> ref_offset;  ///< dy · w + dx of each real point (reference grey)
 
-  PatchLayout(int patch_size, int w) : side(patch_size), stride(w) {
+  PatchLayout(int patch_size, int step, int w) {
     const int half = patch_size / 2;
-    points = static_cast<std::size_t>(patch_size) * patch_size;
+    side = (2 * half) / step + 1;
+    points = static_cast<std::size_t>(side) * side;
     padded = (points + kPad - 1) / kPad * kPad;
     dx.assign(padded, static_cast<T>(-half)), dy.assign(padded, static_cast<T>(-half));
     weight.assign(padded, T(0));
+    ref_offset.assign(points, 0);
     std::size_t k = 0;
-    for (int oy = -half; oy <= half; ++oy)
-      for (int ox = -half; ox <= half; ++ox, ++k)
+    for (int oy = -half; oy <= half; oy += step)
+      for (int ox = -half; ox <= half; ox += step, ++k) {
         dx[k] = static_cast<T>(ox), dy[k] = static_cast<T>(oy), weight[k] = T(1);
+        ref_offset[k] = static_cast<std::int64_t>(oy) * w + ox;
+      }
   }
 };
 
@@ -508,7 +512,7 @@ SampleSlot ncc_sample(const PairGeometry& g, const splat::ForwardOutput& rr, con
   }
   slot.status = warp_and_sample(hw, nb, L, S);
   if (slot.status != SampleStatus::kUsed) return slot;
-  // The reference patch: `side` rows of `side` contiguous pixels (padding copies point 0).
+  // The reference patch at the layout's offsets (padding copies point 0).
   const std::int64_t centre = static_cast<std::int64_t>(y) * rr.alpha.width() + x;
   const float* ref = ref_grey + centre;
   T* __restrict as = S.a.data();
@@ -520,11 +524,8 @@ SampleSlot ncc_sample(const PairGeometry& g, const splat::ForwardOutput& rr, con
   const T* __restrict izs = S.inv_z.data();
   const T* __restrict dxs = L.dx.data();
   const T* __restrict dys = L.dy.data();
-  for (int r = 0; r < L.side; ++r) {
-    const float* row = ref + static_cast<std::int64_t>(r - L.side / 2) * L.stride - L.side / 2;
-    T* out = as + static_cast<std::size_t>(r) * L.side;
-    for (int c = 0; c < L.side; ++c) out[c] = row[c];
-  }
+  const std::int64_t* __restrict offs = L.ref_offset.data();
+  for (std::size_t k = 0; k < L.points; ++k) as[k] = ref[offs[k]];
   for (std::size_t k = L.points; k < n; ++k) as[k] = as[0];
   const double inv_p = 1.0 / static_cast<double>(L.points);
   const T* wk = L.weight.data();
@@ -590,7 +591,7 @@ std::vector<SampleSlot> ncc_samples(const PairGeometry& g, const splat::ForwardO
                                     std::span<const std::int32_t> centres,
                                     std::span<const double> error, int w,
                                     const MultiViewOptions& options) {
-  const PatchLayout<T> layout(options.patch_size, w);
+  const PatchLayout<T> layout(options.patch_size, options.patch_step, w);
   std::vector<SampleSlot> slots(centres.size());
   const auto n_samples = static_cast<std::int64_t>(centres.size());
   const std::int64_t n_blocks = (n_samples + kSamplesPerBlock - 1) / kSamplesPerBlock;
@@ -644,6 +645,8 @@ Result<ImageF> reprojection_error_map(const Camera& reference_camera, const Imag
 Result<void> MultiViewOptions::validate() const {
   if (patch_size < 3 || patch_size > 63 || patch_size % 2 == 0)
     return fail(ErrorCode::kInvalidArgument, "patch_size must be odd, 3..63");
+  if (patch_step < 1 || patch_step >= patch_size)
+    return fail(ErrorCode::kInvalidArgument, "patch_step must be in 1..patch_size - 1");
   if (max_samples < 1) return fail(ErrorCode::kInvalidArgument, "max_samples must be >= 1");
   if (!(sample_share > 0 && sample_share <= 1))
     return fail(ErrorCode::kInvalidArgument, "sample_share must be in (0, 1]");

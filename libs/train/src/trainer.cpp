@@ -113,6 +113,14 @@ bool in_final_stretch(const TrainOptions& o, int it) {
   return it + std::min(1000, o.iterations / 5) > o.iterations;
 }
 
+}  // namespace
+
+bool TrainOptions::weight_prune_applies() const {
+  return weight_prune_at > 0 && !in_final_stretch(*this, weight_prune_at);
+}
+
+namespace {
+
 /// View order: a fresh seeded permutation per epoch, a pure function of (seed, iteration).
 std::size_t view_for_iteration(std::uint64_t seed, int iteration, std::size_t n) {
   const auto epoch = static_cast<std::uint64_t>(iteration) / n;
@@ -481,7 +489,7 @@ Result<IterationStats> Trainer::step() {
     }
     st.mv_pruned = rep;
   }
-  if (o.weight_prune_at > 0 && it == o.weight_prune_at && !in_final_stretch(o, it)) {
+  if (it == o.weight_prune_at && o.weight_prune_applies()) {
     const auto largest = MVGSR_TRY(largest_weights(active_sh_));
     std::vector<std::uint8_t> keep(largest.size());
     std::size_t kept = 0;

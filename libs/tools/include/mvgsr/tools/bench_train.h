@@ -38,6 +38,8 @@ struct TrainBenchOptions {
   /// Per-point arithmetic of L_mv's NCC timed in each "mv" row: "float" (the trainer's) and
   /// "double" (MultiViewOptions::double_precision, the reference path).
   std::vector<std::string> ncc = {"float"};
+  /// L_mv patch point spacings timed in each "mv" row (MultiViewOptions::patch_step; 1 dense).
+  std::vector<int> patch_steps = {1};
 };
 
 struct TrainBenchRow {

@@ -74,6 +74,12 @@ struct MultiViewOptions {
   /// patch_size² pixel centres at integer offsets around the sample pixel, warped as a whole with
   /// the centre pixel's homography (PGSR).
   int patch_size = 11;
+  /// Spacing of the patch's points in pixels, 1..patch_size − 1: the points sit at offsets
+  /// −r, −r + s, …, ≤ r (r = patch_size / 2, s the step) on both axes, so the patch keeps its
+  /// patch_size footprint with ⌈(2r + 1) / s⌉² points (11, step 2: 36 points at ±1, ±3, ±5
+  /// instead of 121). 1 (the default) is the paper's dense patch; 2 is the sparse window that
+  /// multi-view stereo uses at this size (ACMM: window 11, step 2).
+  int patch_step = 1;
   /// Most reference pixels used as patch centres per call (PGSR: 102,400; see sample_share).
   /// When more pixels are candidates, this many are drawn uniformly without replacement with the
   /// caller's Rng; ≥ 1.

@@ -140,6 +140,8 @@ struct TrainOptions {
   /// iterations 0.67–0.73× as long (README, DTU scan24).
   int weight_prune_at = 7000;
   double weight_prune_min = 0.05;
+  /// Whether the weight prune runs in this training: on and not in the final stretch.
+  [[nodiscard]] bool weight_prune_applies() const;
   // Densification (iterations inclusive ranges as 3DGS).
   int densify_from = 500;
   /// 3,500, not PGSR's 15,000 (the 7k schedule's figure; REFERENCE.md): on DTU scan24 at 400×300,
