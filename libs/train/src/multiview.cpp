@@ -286,14 +286,13 @@ constexpr std::size_t kPad = 16;
 /// first point, so that every per-point loop runs over whole vectors. T: the kernel's scalar.
 template <class T>
 struct PatchLayout {
-  int side = 0;  ///< points per row and column: ⌈patch_size / step⌉
-  std::size_t points = 0, padded = 0;
+  std::size_t points = 0, padded = 0;  ///< ⌈patch_size / step⌉² real points; padded to kPad
   std::vector<T> dx, dy, weight;  ///< offset from the centre; 1 for a real point, 0 for padding
   std::vector<std::int64_t> ref_offset;  ///< dy · w + dx of each real point (reference grey)
 
   PatchLayout(int patch_size, int step, int w) {
     const int half = patch_size / 2;
-    side = (2 * half) / step + 1;
+    const int side = (2 * half) / step + 1;
     points = static_cast<std::size_t>(side) * side;
     padded = (points + kPad - 1) / kPad * kPad;
     dx.assign(padded, static_cast<T>(-half)), dy.assign(padded, static_cast<T>(-half));

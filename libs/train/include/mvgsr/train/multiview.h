@@ -78,7 +78,11 @@ struct MultiViewOptions {
   /// −r, −r + s, …, ≤ r (r = patch_size / 2, s the step) on both axes, so the patch keeps its
   /// patch_size footprint with ⌈(2r + 1) / s⌉² points (11, step 2: 36 points at ±1, ±3, ±5
   /// instead of 121). 1 (the default) is the paper's dense patch; 2 is the sparse window that
-  /// multi-view stereo uses at this size (ACMM: window 11, step 2).
+  /// multi-view stereo uses at this size (ACMM: window 11, step 2). A masked reference pixel
+  /// anywhere in the footprint still excludes the centre, as for the dense patch. On DTU scan24
+  /// with τ = 0.1 it held out the same as dense clean (400×300 and 800×600) and L_mv's NCC took
+  /// 0.70× as long at 800×600 (README, thirty-fourth session); not the default: with GT masks
+  /// the pair gave 0.21 dB less, not yet separated from τ.
   int patch_step = 1;
   /// Most reference pixels used as patch centres per call (PGSR: 102,400; see sample_share).
   /// When more pixels are candidates, this many are drawn uniformly without replacement with the
