@@ -81,8 +81,8 @@ struct MultiViewOptions {
   /// multi-view stereo uses at this size (ACMM: window 11, step 2). A masked reference pixel
   /// anywhere in the footprint still excludes the centre, as for the dense patch. On DTU scan24
   /// with τ = 0.1 it held out the same as dense clean (400×300 and 800×600) and L_mv's NCC took
-  /// 0.70× as long at 800×600 (README, thirty-fourth session); not the default: with GT masks
-  /// the pair gave 0.21 dB less, not yet separated from τ.
+  /// 0.70× as long at 800×600; with GT masks at τ = 0.05 25.37 dB against 25.38 dense (README,
+  /// thirty-fourth session). Measured last in that session, so not yet the default.
   int patch_step = 1;
   /// Most reference pixels used as patch centres per call (PGSR: 102,400; see sample_share).
   /// When more pixels are candidates, this many are drawn uniformly without replacement with the
