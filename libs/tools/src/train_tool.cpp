@@ -279,8 +279,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
     log::info(
         "{}: the weight prune at {} is skipped: it falls in the last {} iterations of this "
         "{}-iteration run",
-        ctx.tool, o.train.weight_prune_at, std::min(1000, o.train.iterations / 5),
-        o.train.iterations);
+        ctx.tool, o.train.weight_prune_at, o.train.final_stretch(), o.train.iterations);
 
   std::vector<HeldOutView> heldout;
   std::unique_ptr<splat::Rasterizer> heldout_raster;

@@ -110,7 +110,7 @@ namespace {
 /// The last min(1000, iterations / 5) iterations: no opacity reset and no MV-Prune there (the
 /// saved model would be left nearly transparent, or without time to regain what they remove).
 bool in_final_stretch(const TrainOptions& o, int it) {
-  return it + std::min(1000, o.iterations / 5) > o.iterations;
+  return it + o.final_stretch() > o.iterations;
 }
 
 }  // namespace

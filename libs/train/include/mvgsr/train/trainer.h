@@ -18,6 +18,7 @@
 /// constant in the gradient (the rendered normal is pulled towards it), a simplification of PGSR,
 /// which differentiates both. Edge weight (1 − |∇I|)² as PGSR (grey image gradient, clamped).
 
+#include <algorithm>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -142,6 +143,9 @@ struct TrainOptions {
   double weight_prune_min = 0.05;
   /// Whether the weight prune runs in this training: on and not in the final stretch.
   [[nodiscard]] bool weight_prune_applies() const;
+  /// Length of the final stretch, the last min(1000, iterations / 5) iterations: no opacity
+  /// reset, MV-Prune or weight prune there.
+  [[nodiscard]] int final_stretch() const { return std::min(1000, iterations / 5); }
   // Densification (iterations inclusive ranges as 3DGS).
   int densify_from = 500;
   /// 3,500, not PGSR's 15,000 (the 7k schedule's figure; REFERENCE.md): on DTU scan24 at 400×300,
