@@ -357,6 +357,10 @@ TEST_CASE("train/trainer: the spatial sort changes only the order of the Gaussia
   // almost everywhere.
   auto o = quick_options(40);
   o.densify_from = o.iterations + 1;
+  // The dense patch: NCC over the 9 points of a 5×5 patch at step 2 amplifies the tie's rounding
+  // to 0.15 by iteration 40 (25 points: 0.05, 160 parameters above 1e-3), a trajectory property,
+  // not the sort's.
+  o.mv.patch_step = 1;
   auto s1 = make_setup(), s2 = make_setup();
   const auto order = morton_order(s1.init);
   bool reordered = false;

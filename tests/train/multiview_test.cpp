@@ -142,6 +142,7 @@ MultiViewOptions all_samples() {
   MultiViewOptions o;
   o.max_ncc_loss = 2;  // keep every sample: no threshold crossings in the checks below
   o.sample_share = 1;  // and every candidate: no subset drawn
+  o.patch_step = 1;    // the dense patch unless a check sets its step
   o.threads = 2;
   return o;
 }

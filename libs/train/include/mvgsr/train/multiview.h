@@ -77,13 +77,13 @@ struct MultiViewOptions {
   /// Spacing of the patch's points in pixels, 1..patch_size − 1: the points sit at offsets
   /// −r, −r + s, …, ≤ r (r = patch_size / 2, s the step) on both axes, so the patch keeps its
   /// patch_size footprint with ⌈(2r + 1) / s⌉² points (11, step 2: 36 points at ±1, ±3, ±5
-  /// instead of 121). 1 (the default) is the paper's dense patch; 2 is the sparse window that
-  /// multi-view stereo uses at this size (ACMM: window 11, step 2). A masked reference pixel
-  /// anywhere in the footprint still excludes the centre, as for the dense patch. On DTU scan24
-  /// with τ = 0.1 it held out the same as dense clean (400×300 and 800×600) and L_mv's NCC took
-  /// 0.70× as long at 800×600; with GT masks at τ = 0.05 25.37 dB against 25.38 dense (README,
-  /// thirty-fourth session). Measured last in that session, so not yet the default.
-  int patch_step = 1;
+  /// instead of 121). 2 (the default since the thirty-fifth session) is the sparse window that
+  /// multi-view stereo uses at this size (ACMM: window 11, step 2); 1 is the paper's dense patch.
+  /// A masked reference pixel anywhere in the footprint still excludes the centre, as for the
+  /// dense patch. On DTU scan24 it held out the same as dense: clean 27.37 dB both (400×300,
+  /// with τ = 0.1) and 26.70 against 26.71 (800×600), GT masks at τ = 0.05 25.37 against 25.38,
+  /// and L_mv's NCC took 0.70× as long at 800×600 (README, thirty-fourth session).
+  int patch_step = 2;
   /// Most reference pixels used as patch centres per call (PGSR: 102,400; see sample_share).
   /// When more pixels are candidates, this many are drawn uniformly without replacement with the
   /// caller's Rng; ≥ 1.
