@@ -5,6 +5,7 @@
 #include "mvgsr/tools/cli.h"
 #include "mvgsr/tools/pipeline.h"
 #include "mvgsr/tools/report.h"
+#include "mvgsr/tools/train_cli.h"
 
 int main(int argc, char** argv) {
   using namespace mvgsr;
@@ -41,43 +42,9 @@ int main(int argc, char** argv) {
   run->add_flag("--veto,!--no-veto", o.masks.veto.enabled,
                 "Masks: the render veto (mvgsr-mask --veto; docs/run_dir.md)")
       ->default_str(o.masks.veto.enabled ? "true" : "false");
-  run->add_option("--masks.dilate", o.train.mask_dilate_px,
-                  "Final training: grow the masks by this many pixels (mvgsr-train --masks.dilate)")
-      ->default_val(o.train.mask_dilate_px);
   run->add_flag("--residual,!--no-residual", o.masks.residual.enabled,
                 "Masks: Mask_res (mvgsr-mask --residual; docs/run_dir.md)")
       ->default_str(o.masks.residual.enabled ? "true" : "false");
-  std::string prune = "reset";
-  run->add_option("--mv-prune", prune,
-                  "MV-Prune policy: off | reset | retain (measured: reset best, retain collapses)")
-      ->check(CLI::IsMember({"off", "reset", "retain"}))
-      ->default_val(prune);
-  run->add_option("--trim.views", o.train.train.observe_prune_views,
-                  "Final training: PGSR's observation trim, remove Gaussians seen in fewer "
-                  "training views (mvgsr-train --trim.views; 0: off)")
-      ->default_val(o.train.train.observe_prune_views);
-  run->add_option("--prune.weight-at", o.train.train.weight_prune_at,
-                  "Final training: one-time prune by contribution at this iteration "
-                  "(mvgsr-train --prune.weight-at; 0: off)")
-      ->default_val(o.train.train.weight_prune_at);
-  run->add_option("--prune.min-weight", o.train.train.weight_prune_min,
-                  "Final training: the weight prune's threshold (mvgsr-train --prune.min-weight)")
-      ->default_val(o.train.train.weight_prune_min);
-  run->add_option("--loss.mv", o.train.train.mv_weight, "L_mv weight (0: off)")
-      ->default_val(o.train.train.mv_weight);
-  run->add_option("--mv.samples", o.train.train.mv.max_samples,
-                  "Final training: L_mv reference pixels sampled per iteration")
-      ->default_val(o.train.train.mv.max_samples);
-  run->add_option("--mv.sample-share", o.train.train.mv.sample_share,
-                  "Final training: ...and at most this share of the image's pixels (default: "
-                  "PGSR's density at 800x600, 25,600 at 400x300; 1: --mv.samples alone)")
-      ->default_val(o.train.train.mv.sample_share);
-  run->add_option("--mv.patch-step", o.train.train.mv.patch_step,
-                  "Final training: L_mv patch point spacing (mvgsr-train --mv.patch-step)")
-      ->default_val(o.train.train.mv.patch_step);
-  run->add_flag("--mv.cached-depth,!--no-mv.cached-depth", o.train.train.mv_cached_neighbour_depth,
-                "Final training: L_mv's neighbour depth from its latest training render "
-                "(default; --no-mv.cached-depth renders the neighbour each iteration, as PGSR)");
   run->add_option("--eval-every", o.train.eval_every,
                   "Final training: score the test views every N iterations (mvgsr-train "
                   "--eval-every; 0: off)")
@@ -90,14 +57,17 @@ int main(int argc, char** argv) {
   run->add_flag("!--no-report", o.report, "Skip the HTML report");
   run->add_option("--web-dir", o.web_dirs, "Folder(s) with the built web bundle");
   add_threads_option(*run, o.threads);
+  auto* final_training = run->add_option_group(
+      "Final training",
+      "mvgsr-train's training options, for the final training (the coarse one "
+      "keeps its own schedule)");
+  const TrainingFlags training(*final_training, o.train);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     if (o.run_dir.empty()) o.run_dir = o.input;
     o.final_masks = masks == "gt"     ? PipelineMasks::kGroundTruth
                     : masks == "none" ? PipelineMasks::kNone
                                       : PipelineMasks::kMvgsr;
-    o.train.train.mv_prune = prune == "reset"    ? train::MvPrune::kReset
-                             : prune == "retain" ? train::MvPrune::kRetain
-                                                 : train::MvPrune::kOff;
+    training.apply(o.train.train);
     for (auto* t : {&o.coarse, &o.train}) {
       t->train.seed = seed;
       t->train.threads = o.threads;
@@ -106,7 +76,7 @@ int main(int argc, char** argv) {
     }
     o.coarse.train.densify_until =
         std::min(o.coarse.train.densify_until, o.coarse.train.iterations);
-    scale_schedule(o.train.train, o.train.train.iterations);
+    training.scale_schedule_keeping_given(o.train.train, o.train.train.iterations);
     if (o.web_dirs.empty()) o.web_dirs = default_web_dirs();
     const auto s = MVGSR_TRY(run_pipeline(o, ctx));
     std::fputs(format_timings(s).c_str(), stdout);

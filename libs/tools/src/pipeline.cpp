@@ -103,6 +103,9 @@ Json mv_key(const train::TrainOptions& t) {
   if (t.mv.sample_share < 1) key.push_back(t.mv.sample_share);
   // The sparse patch joins only when on (object form, so it cannot read as another entry).
   if (t.mv.patch_step != 1) key.push_back(Json{{"patch_step", t.mv.patch_step}});
+  // Settable on mvgsr run since the thirty-fifth session: joins only when not the default.
+  if (t.mv.max_reprojection_error_px != train::MultiViewOptions{}.max_reprojection_error_px)
+    key.push_back(Json{{"max_reprojection_error_px", t.mv.max_reprojection_error_px}});
   return key;
 }
 
@@ -143,6 +146,7 @@ Json train_key(const TrainToolOptions& o) {
   // Only when it runs (on, and not in the training's final stretch), so that keys of runs made
   // before the option existed, and of runs too short for it, still match.
   if (t.weight_prune_applies()) key["weight_prune"] = {t.weight_prune_at, t.weight_prune_min};
+  if (t.sparse_adam) key["sparse_adam"] = true;  // (settable on mvgsr run since then too)
   return key;
 }
 
