@@ -58,6 +58,12 @@ TEST_CASE("tools/pipeline: mvgsr run chains every stage, resumes and reruns what
     CHECK(fs::equivalent(fs::path(train["reference"].get<std::string>()), dir / "clean"));
     CHECK(std::isfinite(train["mean_psnr"].get<double>()));
   }
+  // L_mv's patch options join only the key of the training that runs L_mv: the coarse key of a
+  // run dir made before the sparse patch became the default still matches.
+  CHECK(stage_record(dir / "run", "coarse").at("key").get<std::string>().find("patch_step") ==
+        std::string::npos);
+  CHECK(stage_record(dir / "run", "train").at("key").get<std::string>().find("patch_step") !=
+        std::string::npos);
   const double coarse_s = stage_record(dir / "run", "coarse").at("seconds").get<double>();
   const auto masks_mtime = fs::last_write_time(dir / "run" / "masks" / "manifest.json");
 

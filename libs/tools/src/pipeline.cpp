@@ -101,6 +101,9 @@ Json mv_key(const train::TrainOptions& t) {
   Json key = Json::array({t.mv.patch_size, static_cast<int>(t.mv.max_samples)});
   if (t.mv_cached_neighbour_depth) key.push_back(1);
   if (t.mv.sample_share < 1) key.push_back(t.mv.sample_share);
+  // The options below change nothing while L_mv is off (the coarse training): they join only
+  // when it is on, so that a new default of theirs leaves the coarse stage's key alone.
+  if (t.mv_weight <= 0) return key;
   // The sparse patch joins only when on (object form, so it cannot read as another entry).
   if (t.mv.patch_step != 1) key.push_back(Json{{"patch_step", t.mv.patch_step}});
   // Settable on mvgsr run since the thirty-fifth session: joins only when not the default.
