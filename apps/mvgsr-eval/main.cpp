@@ -61,8 +61,8 @@ int main(int argc, char** argv) {
       ->default_val(co.model_stage);
   consistency->add_option("--neighbors", co.neighbors, "Neighbours per training view")
       ->default_val(co.neighbors);
-  consistency->add_flag("--object-masks,!--no-object-masks", co.object_masks,
-                        "Only pixels inside the views' object masks (where they have one)");
+  add_on_off_flag(*consistency, "object-masks", co.object_masks,
+                  "Only pixels inside the views' object masks (where they have one)");
   add_threads_option(*consistency, co.threads);
   return run_cli(app, argc, argv, flags, [&](const ToolContext& ctx) -> Result<void> {
     if (images->parsed()) {

@@ -89,10 +89,11 @@ int main(int argc, char** argv) {
                  "Mask_empty: flagged regions smaller than this (pixels) are dropped")
       ->default_val(o.empty.min_component_px);
   bool veto = o.veto.enabled;
-  app.add_flag("--veto,!--no-veto", veto,
-               "Render veto: keep a refinement's growth only where a render of the coarse model's "
-               "multi-view supported Gaussians does not explain the photo (on by default; "
-               "docs/run_dir.md)");
+  add_on_off_flag(
+      app, "veto", veto,
+      "Render veto: keep a refinement's growth only where a render of the coarse model's "
+      "multi-view supported Gaussians does not explain the photo (on by default; "
+      "docs/run_dir.md)");
   app.add_option("--veto.max-explained", o.veto.max_explained,
                  "Render veto: largest per-channel |photo - render| at or below this counts as "
                  "explained (the refinement may not grow there)")
@@ -108,10 +109,11 @@ int main(int argc, char** argv) {
                  "Render veto: blend weight T*alpha a Gaussian must exceed in a view to count it")
       ->default_val(o.veto.support_weight);
   bool residual = o.residual.enabled;
-  app.add_flag("--residual,!--no-residual", residual,
-               "Mask_res: add the large regions where the photo differs strongly from the render "
-               "of the multi-view supported Gaussians (--veto.min-views, --veto.support-weight; "
-               "on by default; docs/run_dir.md)");
+  add_on_off_flag(
+      app, "residual", residual,
+      "Mask_res: add the large regions where the photo differs strongly from the render "
+      "of the multi-view supported Gaussians (--veto.min-views, --veto.support-weight; "
+      "on by default; docs/run_dir.md)");
   app.add_option("--residual.min-residual", o.residual.min_residual,
                  "Mask_res: largest per-channel |photo - render| above this flags")
       ->default_val(o.residual.min_residual);
@@ -126,17 +128,14 @@ int main(int argc, char** argv) {
                  "view-dependent colour that paints distractors onto the scene)")
       ->check(CLI::Range(0, 3))
       ->default_val(o.residual.sh_degree);
-  app.add_flag("--residual.view-dependent-exempt,!--no-residual.view-dependent-exempt",
-               o.residual.view_dependent_exempt,
-               "Mask_res: with a lowered SH degree, do not flag pixels that the full-SH render "
-               "explains and that differ from the lowered render only as view-dependent colour "
-               "does (darker in every channel, or a grey highlight)")
-      ->default_str(o.residual.view_dependent_exempt ? "true" : "false");
-  app.add_flag("--residual.view-dependent-darker,!--no-residual.view-dependent-darker",
-               o.residual.view_dependent_darker,
-               "Mask_res: the view-dependent exemption also spares pixels darker in every channel "
-               "(off: only grey highlights; the photo agreement then decides the dark ones)")
-      ->default_str(o.residual.view_dependent_darker ? "true" : "false");
+  add_on_off_flag(app, "residual.view-dependent-exempt", o.residual.view_dependent_exempt,
+                  "Mask_res: with a lowered SH degree, do not flag pixels that the full-SH render "
+                  "explains and that differ from the lowered render only as view-dependent colour "
+                  "does (darker in every channel, or a grey highlight)");
+  add_on_off_flag(
+      app, "residual.view-dependent-darker", o.residual.view_dependent_darker,
+      "Mask_res: the view-dependent exemption also spares pixels darker in every channel "
+      "(off: only grey highlights; the photo agreement then decides the dark ones)");
   app.add_option("--residual.agreement-views", o.residual.agreement_views,
                  "Mask_res: do not flag pixels whose colour this many neighbours' photos show at "
                  "the point the supported model's depth puts them (static scene the coarse model "

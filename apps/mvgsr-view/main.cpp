@@ -53,7 +53,7 @@ int main(int argc, char** argv) {
   app.add_flag("--cameras", cameras, "Draw the training cameras (headless)");
   app.add_flag("--mesh", mesh, "Draw the run's newest mesh (headless)");
   app.add_flag("--mesh-grey", mesh_grey, "Shade the mesh in grey (judge the geometry)");
-  app.add_flag("--splats,!--no-splats", splats, "Draw the Gaussians (headless; default on)");
+  add_on_off_flag(app, "splats", splats, "Draw the Gaussians (headless; default on)");
   app.add_option("--floater-radius", floater_radius,
                  "floaters mode: distance to a camera centre that flags a Gaussian (0: 0.15 x the "
                  "mean camera distance)");

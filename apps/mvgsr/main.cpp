@@ -39,12 +39,10 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"builtin", "dinov2"}))
       ->default_val(o.masks.features.backend);
   run->add_option("--weights", o.masks.features.weights, "DINOv2 model.safetensors");
-  run->add_flag("--veto,!--no-veto", o.masks.veto.enabled,
-                "Masks: the render veto (mvgsr-mask --veto; docs/run_dir.md)")
-      ->default_str(o.masks.veto.enabled ? "true" : "false");
-  run->add_flag("--residual,!--no-residual", o.masks.residual.enabled,
-                "Masks: Mask_res (mvgsr-mask --residual; docs/run_dir.md)")
-      ->default_str(o.masks.residual.enabled ? "true" : "false");
+  add_on_off_flag(*run, "veto", o.masks.veto.enabled,
+                  "Masks: the render veto (mvgsr-mask --veto; docs/run_dir.md)");
+  add_on_off_flag(*run, "residual", o.masks.residual.enabled,
+                  "Masks: Mask_res (mvgsr-mask --residual; docs/run_dir.md)");
   run->add_option("--eval-every", o.train.eval_every,
                   "Final training: score the test views every N iterations (mvgsr-train "
                   "--eval-every; 0: off)")

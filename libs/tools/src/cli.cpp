@@ -20,6 +20,12 @@ CLI::Option* add_threads_option(CLI::App& app, int& threads, const std::string& 
       ->check(CLI::NonNegativeNumber);
 }
 
+CLI::Option* add_on_off_flag(CLI::App& app, const std::string& name, bool& variable,
+                             const std::string& help) {
+  return app.add_flag("--" + name + ",!--no-" + name, variable, help)
+      ->default_str(variable ? "true" : "false");
+}
+
 int run_cli(CLI::App& app, int argc, char** argv, CommonFlags& flags,
             const std::function<Result<void>(const ToolContext&)>& body) {
   try {

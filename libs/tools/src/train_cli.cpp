@@ -1,5 +1,6 @@
 #include "mvgsr/tools/train_cli.h"
 
+#include "mvgsr/tools/cli.h"
 #include "mvgsr/tools/pipeline.h"
 
 namespace mvgsr::tools {
@@ -13,13 +14,6 @@ template <typename T>
 CLI::Option* defaulted(CLI::App& app, const std::string& name, T& variable,
                        const std::string& help) {
   return app.add_option(name, variable, help)->capture_default_str();
-}
-
-/// A --name / --no-name flag pair whose default is the bound variable's current value.
-CLI::Option* on_off(CLI::App& app, const std::string& name, bool& variable,
-                    const std::string& help) {
-  return app.add_flag("--" + name + ",!--no-" + name, variable, help)
-      ->default_str(variable ? "true" : "false");
 }
 
 const char* policy_name(train::MvPrune p) {
@@ -36,11 +30,12 @@ TrainingFlags::TrainingFlags(CLI::App& app, TrainToolOptions& o)
     schedule_.emplace_back(defaulted(app, name, t.*member, help), member);
   };
   // Masks (which masks: each command's own --masks).
-  on_off(app, "masks.ssim-fill", t.ssim_fill_masked,
-         "SSIM target: the render's own values at masked pixels, so the windows next to a mask "
-         "read no masked content");
-  on_off(app, "densify.masked-centres", t.densify_masked_centres,
-         "Densification statistics: skip a view where the Gaussian's centre is masked");
+  add_on_off_flag(
+      app, "masks.ssim-fill", t.ssim_fill_masked,
+      "SSIM target: the render's own values at masked pixels, so the windows next to a mask "
+      "read no masked content");
+  add_on_off_flag(app, "densify.masked-centres", t.densify_masked_centres,
+                  "Densification statistics: skip a view where the Gaussian's centre is masked");
   defaulted(app, "--masks.dilate", o.mask_dilate_px,
             "Grow every mask by this many pixels before training (0: as given)");
   // Learning rates and SH.
@@ -76,10 +71,11 @@ TrainingFlags::TrainingFlags(CLI::App& app, TrainToolOptions& o)
   defaulted(app, "--mv.sample-share", t.mv.sample_share,
             "...and at most this share of the image's pixels (default: PGSR's density at "
             "800x600, 25,600 at 400x300; 1: --mv.samples alone)");
-  on_off(app, "mv.cached-depth", t.mv_cached_neighbour_depth,
-         "L_mv: the neighbour's depth from its own latest training render, not a new render "
-         "each iteration (only without --loss.mv-geometric; --no-mv.cached-depth: render it, "
-         "as PGSR)");
+  add_on_off_flag(
+      app, "mv.cached-depth", t.mv_cached_neighbour_depth,
+      "L_mv: the neighbour's depth from its own latest training render, not a new render "
+      "each iteration (only without --loss.mv-geometric; --no-mv.cached-depth: render it, "
+      "as PGSR)");
   defaulted(app, "--mv.max-reprojection-error", t.mv.max_reprojection_error_px,
             "Occlusion threshold of the forward-backward check (pixels)");
   // Densification.
@@ -134,9 +130,10 @@ TrainingFlags::TrainingFlags(CLI::App& app, TrainToolOptions& o)
                "0.5 dB lower on the sample) or all of them every step (--dense-adam, the "
                "default, PGSR)")
       ->default_str(t.sparse_adam ? "true" : "false");
-  on_off(app, "spatial-sort", t.spatial_sort,
-         "Keep the Gaussians in Morton order of their means (default; the rasterizer then skips "
-         "whole batches outside the view) or in creation order");
+  add_on_off_flag(
+      app, "spatial-sort", t.spatial_sort,
+      "Keep the Gaussians in Morton order of their means (default; the rasterizer then skips "
+      "whole batches outside the view) or in creation order");
   app.add_flag("--exposure", t.exposure,
                "Optimise a per-image exposure exp(a)·I + b (PGSR); test views render without it");
   defaulted(app, "--lr.exposure", t.lr_exposure, "Exposure learning rate");

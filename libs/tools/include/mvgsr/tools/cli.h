@@ -25,6 +25,11 @@ void add_common_flags(CLI::App& app, CommonFlags& flags);
 /// Adds -j/--threads (0: OMP_NUM_THREADS when set, else all cores) bound to `threads`.
 CLI::Option* add_threads_option(CLI::App& app, int& threads, const std::string& what = "Threads");
 
+/// Adds the flag pair --name / --no-name bound to `variable`; its help shows the variable's current
+/// value as the default.
+CLI::Option* add_on_off_flag(CLI::App& app, const std::string& name, bool& variable,
+                             const std::string& help);
+
 /// Parses argv, configures logging, then calls `body(ctx)`; prints "<tool>: error: <what>" and
 /// returns 1 on failure.
 int run_cli(CLI::App& app, int argc, char** argv, CommonFlags& flags,
