@@ -15,3 +15,7 @@ elif (($# > 0)); then
   cmake -S . -B "$BUILD_DIR" "$@"
 fi
 cmake --build "$BUILD_DIR" --parallel "$(nproc)"
+# The page that mvgsr-report inlines (and so `mvgsr run`'s report): without Node.js and npm
+# the C++ build still stands, and mvgsr run only warns that it wrote no report page.
+web/scripts/build.sh ||
+  echo "scripts/build.sh: web/dist not built (needs Node.js >= 20 and npm): no report pages" >&2

@@ -362,3 +362,79 @@ TEST_CASE("splat/rasterizer: active SH degree and invalid inputs") {
   bad.intrinsics.fx = 0;
   CHECK(!rast->forward(g, bad, RenderOptions{}));
 }
+
+TEST_CASE("splat/rasterizer: statistic_ignore leaves masked pixels out of max_weight only") {
+  const Camera cam = test_camera(50, 40);
+  const GaussianSet g = random_scene(cam, 150, 5);
+  auto rast = make_rasterizer(Backend::kCpu).value();
+  // A mask over the left half and a ragged block (tiles cut mid-row and mid-column).
+  ImageU8 mask(50, 40, 1);
+  for (int y = 0; y < 40; ++y)
+    for (int x = 0; x < 50; ++x) mask.at(x, y) = x < 21 || (y > 27 && x > 33 && x < 45) ? 1 : 0;
+  for (const bool observe : {false, true}) {
+    for (const bool geometry : {false, true}) {
+      CAPTURE(observe);
+      CAPTURE(geometry);
+      RenderOptions opt;
+      opt.threads = 2;
+      opt.max_transmittance = observe;
+      opt.geometry = geometry;
+      const ForwardOutput all = rast->forward(g, cam, opt).value();
+      opt.statistic_ignore = &mask;
+      const ForwardOutput some = rast->forward(g, cam, opt).value();
+      const ReferenceImage ref = render_reference(ReferenceGaussians::from(g), cam, opt).value();
+      // The images are those of the unmasked render, bit for bit.
+      CHECK(some.rgb == all.rgb);
+      CHECK(some.alpha == all.alpha);
+      if (geometry) CHECK(some.depth == all.depth);
+      double max_d = 0;
+      int lowered = 0, zeroed = 0, raised = 0;
+      for (std::size_t i = 0; i < g.size(); ++i) {
+        max_d = std::max(max_d, std::abs(some.max_weight[i] - ref.max_weight[i]));
+        raised += some.max_weight[i] > all.max_weight[i];
+        lowered += some.max_weight[i] < all.max_weight[i];
+        zeroed += some.max_weight[i] == 0 && all.max_weight[i] > 0;
+      }
+      CHECK(max_d < 2e-5);  // the reference skips the same pixels
+      CHECK(raised == 0);   // a maximum over fewer pixels
+      CHECK(lowered > 10);
+      CHECK(zeroed > 3);  // Gaussians only left of x = 21
+    }
+  }
+  // A Gaussian blending only into masked pixels counts in no view; one outside in both.
+  Rng rng(4);
+  GaussianSet two;
+  two.sh_degree = 0;
+  add_gaussian(
+      two, cam,
+      {cam_point(cam, 8, 20, 2.0), Vec3(-3.0, -3.0, -5), Eigen::Quaterniond::Identity(), 0.9}, rng);
+  add_gaussian(
+      two, cam,
+      {cam_point(cam, 30, 12, 2.0), Vec3(-3.0, -3.0, -5), Eigen::Quaterniond::Identity(), 0.9},
+      rng);
+  ForwardOutput scratch;
+  const std::vector<Camera> cams{cam, cam};
+  const std::vector<const ImageU8*> masks{&mask, nullptr}, both{&mask, &mask};
+  CHECK(count_contributing_views(*rast, two, cams, RenderOptions{}, 0.5f, scratch).value() ==
+        std::vector<std::uint32_t>{2, 2});
+  CHECK(count_contributing_views(*rast, two, cams, RenderOptions{}, 0.5f, scratch, masks).value() ==
+        std::vector<std::uint32_t>{1, 2});
+  CHECK(count_observing_views(*rast, two, cams, RenderOptions{}, 0.5f, scratch, both).value() ==
+        std::vector<std::uint32_t>{0, 2});
+  const auto largest =
+      largest_blend_weights(*rast, two, cams, RenderOptions{}, scratch, both).value();
+  CHECK(largest[0] == 0.0f);
+  CHECK(largest[1] > 0.5f);
+  // Wrong sizes are errors naming the problem.
+  const std::vector<const ImageU8*> one{&mask};
+  const auto e = count_contributing_views(*rast, two, cams, RenderOptions{}, 0.5f, scratch, one);
+  REQUIRE_FALSE(e.has_value());
+  CHECK(e.error().message().find("1 ignore masks for 2 cameras") != std::string::npos);
+  const ImageU8 small(49, 40, 1);
+  RenderOptions bad;
+  bad.statistic_ignore = &small;
+  const auto f = rast->forward(two, cam, bad);
+  REQUIRE_FALSE(f.has_value());
+  CHECK(f.error().what().find("49x40x1") != std::string::npos);
+  CHECK_FALSE(render_reference(ReferenceGaussians::from(two), cam, bad).has_value());
+}

@@ -292,13 +292,16 @@ struct ForwardTileIo {
   ForwardOutput* out;
   const CameraF* cam;
   Eigen::Vector3f bg;
+  // RenderOptions::statistic_ignore (row-major, image width), or null.
+  const ImageU8* stat_ignore = nullptr;
   std::uint64_t evaluations = 0;
   std::uint64_t traversed = 0;
 };
 
 // kObserve: the per-entry statistic is the transmittance in front of the entry at the pixels it
-// blends into (RenderOptions::max_transmittance) instead of T·α.
-template <bool kGeom, bool kObserve>
+// blends into (RenderOptions::max_transmittance) instead of T·α. kMaskStat: pixels of
+// io.stat_ignore do not count towards it (RenderOptions::statistic_ignore).
+template <bool kGeom, bool kObserve, bool kMaskStat>
 void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
   using namespace simd;
   const int n = io.n;
@@ -325,6 +328,13 @@ void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
     F nx = zero(), ny = zero(), nz = zero(), dd = zero(), zz = zero();
     F last = zero();
     M active = in_image;
+    M counted = in_image;  // the pixels whose blend weights the statistic takes
+    if constexpr (kMaskStat) {
+      const std::uint8_t* ig = io.stat_ignore->row(tg.y0 + row).data() + tg.x0;
+      std::uint32_t bits = 0;
+      for (int l = 0; l < tg.w; ++l) bits |= static_cast<std::uint32_t>(ig[l] == 0) << l;
+      counted = mask_from_bits(bits);
+    }
     // The row's candidates, front to back.
     std::uint32_t* list = scratch.list.data();
     const int m = compress_indices(scratch.rows.data(), n, row, 1u, list);
@@ -344,6 +354,7 @@ void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
       const F w = zero_unless(ok, T - test_T);  // = T·α, on the add pipe
       F stat = w;
       if constexpr (kObserve) stat = zero_unless(ok, T);
+      if constexpr (kMaskStat) stat = zero_unless(counted, stat);
       T = select(ok, test_T, T);
       cr = fmadd(w, set1(r.r), cr);
       cg = fmadd(w, set1(r.g), cg);
@@ -419,6 +430,15 @@ void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
     io.pair_weight[io.pair_q[i]] = reduce_max(load(entry_max + 16 * static_cast<std::size_t>(i)));
   io.evaluations = evals;
   io.traversed = traversed;
+}
+
+template <bool kGeom, bool kObserve>
+void forward_tile_dispatch(bool mask_statistic, const TileGeom& tg, ForwardTileIo& io,
+                           TileScratch& scratch) {
+  if (mask_statistic)
+    forward_tile<kGeom, kObserve, true>(tg, io, scratch);
+  else
+    forward_tile<kGeom, kObserve, false>(tg, io, scratch);
 }
 
 /// Per-pixel inputs of a backward tile kernel (tile-major, 256 each; geometry ones may be null).
@@ -705,8 +725,9 @@ void store_stride3(float* p, int count, const simd::F& x, const simd::F& y, cons
 Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& camera,
                                     const RenderOptions& options, ForwardOutput& out) {
   using namespace simd;
-  MVGSR_TRY_VOID_CTX(options.validate(), "render options");
   MVGSR_TRY_VOID_CTX(camera.intrinsics.validate(), "camera");
+  MVGSR_TRY_VOID_CTX(options.validate(camera.intrinsics.width, camera.intrinsics.height),
+                     "render options");
   MVGSR_TRY_VOID(check_model(model));
   const int degree = options.sh_degree < 0 ? model.sh_degree : options.sh_degree;
   if (degree > model.sh_degree)
@@ -1024,15 +1045,17 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
         // Pixels of the tile outside the image keep T = 1 and last = 0.
         std::fill(io.final_T, io.final_T + kTilePixels, 1.0f);
         std::fill(io.last, io.last + kTilePixels, 0.0f);
+        io.stat_ignore = options.statistic_ignore;
+        const bool masked = io.stat_ignore != nullptr;
         if (options.max_transmittance) {
           if (geom)
-            forward_tile<true, true>(tg, io, scratch);
+            forward_tile_dispatch<true, true>(masked, tg, io, scratch);
           else
-            forward_tile<false, true>(tg, io, scratch);
+            forward_tile_dispatch<false, true>(masked, tg, io, scratch);
         } else if (geom) {
-          forward_tile<true, false>(tg, io, scratch);
+          forward_tile_dispatch<true, false>(masked, tg, io, scratch);
         } else {
-          forward_tile<false, false>(tg, io, scratch);
+          forward_tile_dispatch<false, false>(masked, tg, io, scratch);
         }
         ws.tile_evals[static_cast<std::size_t>(t)] = io.evaluations;
         ws.tile_traversed[static_cast<std::size_t>(t)] = io.traversed;

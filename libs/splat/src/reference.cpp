@@ -74,8 +74,8 @@ ReferenceGaussians ReferenceGaussians::from(const GaussianSet& g) {
 Result<ReferenceImage> render_reference(const ReferenceGaussians& g, const Camera& camera,
                                         const RenderOptions& options, ReferenceTrace* record,
                                         const ReferenceTrace* replay) {
-  MVGSR_TRY_VOID(options.validate());
   MVGSR_TRY_VOID(camera.intrinsics.validate());
+  MVGSR_TRY_VOID(options.validate(camera.intrinsics.width, camera.intrinsics.height));
   const std::size_t n = g.size();
   const int K = sh_coeff_count(g.sh_degree);
   if (g.means.size() != 3 * n || g.log_scales.size() != 3 * n || g.quats.size() != 4 * n ||
@@ -210,6 +210,8 @@ Result<ReferenceImage> render_reference(const ReferenceGaussians& g, const Camer
     for (int x = 0; x < W; ++x) {
       const std::size_t p = static_cast<std::size_t>(y) * W + x;
       const double px = x + 0.5, py = y + 0.5;
+      const bool counted =
+          options.statistic_ignore == nullptr || options.statistic_ignore->at(x, y) == 0;
       double T = 1;
       Vec3 C = Vec3::Zero(), N = Vec3::Zero();
       double D = 0, Z = 0;
@@ -221,7 +223,8 @@ Result<ReferenceImage> render_reference(const ReferenceGaussians& g, const Camer
         N += w * q.normal;
         D += w * q.dist;
         Z += w * q.depth;
-        out.max_weight[i] = std::max(out.max_weight[i], options.max_transmittance ? T : w);
+        if (counted)
+          out.max_weight[i] = std::max(out.max_weight[i], options.max_transmittance ? T : w);
         T *= 1 - alpha;
       };
       const auto gauss = [&](const RefGaussian& q) {

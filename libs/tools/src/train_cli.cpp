@@ -124,6 +124,10 @@ TrainingFlags::TrainingFlags(CLI::App& app, TrainToolOptions& o)
   defaulted(app, "--prune.min-weight", t.weight_prune_min,
             "Weight prune: the largest blend weight T*alpha a Gaussian must reach in some "
             "training view to stay");
+  add_on_off_flag(app, "prune.skip-masked", t.counts_skip_masked,
+                  "The per-view counts of MV-Prune, the trim and the weight prune skip each "
+                  "view's masked pixels (a Gaussian seen only behind a mask counts as unseen "
+                  "there); --no-prune.skip-masked counts every pixel");
   // Optimiser, order, exposure.
   app.add_flag("--sparse-adam,!--dense-adam", t.sparse_adam,
                "Adam updates only the Gaussians visible in the step's view (3DGS sparse Adam; "

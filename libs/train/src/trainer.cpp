@@ -402,19 +402,21 @@ Result<IterationStats> Trainer::step() {
     return q.z() > 0 && u >= 0 && v >= 0 && u < ignore->width() && v < ignore->height() &&
            ignore->at(static_cast<int>(u), static_cast<int>(v)) != 0;
   };
-  for_chunks(n, o.threads, [&](std::size_t, std::size_t begin, std::size_t end) {
-    const auto norm2 = [](float a, float b) { return std::sqrt(a * a + b * b); };
-    for (std::size_t i = begin; i < end; ++i) {
-      if (!fwd_.visible[i]) continue;
-      state_.max_radius[i] = std::max(state_.max_radius[i], fwd_.radius[i]);
-      if (mask_centres && centre_masked(i)) continue;
-      state_.grad_accum[i] +=
-          norm2(grads_.mean2d[2 * i] * half_w, grads_.mean2d[2 * i + 1] * half_h);
-      state_.abs_grad_accum[i] +=
-          norm2(grads_.mean2d_abs[2 * i] * half_w, grads_.mean2d_abs[2 * i + 1] * half_h);
-      state_.denom[i] += 1;
-    }
-  });
+  // Only densification reads them (and resets them after each step): none after densify_until.
+  if (it < o.densify_until)
+    for_chunks(n, o.threads, [&](std::size_t, std::size_t begin, std::size_t end) {
+      const auto norm2 = [](float a, float b) { return std::sqrt(a * a + b * b); };
+      for (std::size_t i = begin; i < end; ++i) {
+        if (!fwd_.visible[i]) continue;
+        state_.max_radius[i] = std::max(state_.max_radius[i], fwd_.radius[i]);
+        if (mask_centres && centre_masked(i)) continue;
+        state_.grad_accum[i] +=
+            norm2(grads_.mean2d[2 * i] * half_w, grads_.mean2d[2 * i + 1] * half_h);
+        state_.abs_grad_accum[i] +=
+            norm2(grads_.mean2d_abs[2 * i] * half_w, grads_.mean2d_abs[2 * i + 1] * half_h);
+        state_.denom[i] += 1;
+      }
+    });
 
   // Adam steps with the per-group learning rates.
   const float lr_pos = static_cast<float>(exponential_lr(
@@ -546,20 +548,28 @@ bool resets_opacity_at(const TrainOptions& o, int it) {
 }
 
 Result<std::vector<std::uint32_t>> Trainer::multiview_contribution(int sh_degree) {
-  return splat::count_contributing_views(*raster_nb_, state_.params, view_cameras(),
-                                         count_options(sh_degree),
-                                         static_cast<float>(options_.mv_prune_opacity), fwd_nb_);
+  return splat::count_contributing_views(
+      *raster_nb_, state_.params, view_cameras(), count_options(sh_degree),
+      static_cast<float>(options_.mv_prune_opacity), fwd_nb_, count_masks());
 }
 
 Result<std::vector<std::uint32_t>> Trainer::observation_counts(int sh_degree) {
-  return splat::count_observing_views(*raster_nb_, state_.params, view_cameras(),
-                                      count_options(sh_degree),
-                                      static_cast<float>(options_.observe_transmittance), fwd_nb_);
+  return splat::count_observing_views(
+      *raster_nb_, state_.params, view_cameras(), count_options(sh_degree),
+      static_cast<float>(options_.observe_transmittance), fwd_nb_, count_masks());
 }
 
 Result<std::vector<float>> Trainer::largest_weights(int sh_degree) {
   return splat::largest_blend_weights(*raster_nb_, state_.params, view_cameras(),
-                                      count_options(sh_degree), fwd_nb_);
+                                      count_options(sh_degree), fwd_nb_, count_masks());
+}
+
+std::vector<const ImageU8*> Trainer::count_masks() const {
+  std::vector<const ImageU8*> masks;
+  if (!options_.counts_skip_masked) return masks;
+  masks.reserve(views_.size());
+  for (const TrainView& v : views_) masks.push_back(v.ignore_mask ? &*v.ignore_mask : nullptr);
+  return masks;
 }
 
 splat::RenderOptions Trainer::count_options(int sh_degree) const {

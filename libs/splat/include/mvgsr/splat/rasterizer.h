@@ -71,6 +71,14 @@ struct RenderOptions {
   /// T·α it reaches at a pixel (MV-Prune). On: the largest transmittance T in front of it at a
   /// pixel it blends into (PGSR's observation test: "seen" where T > 0.5). Nothing else changes.
   bool max_transmittance = false;
+  /// Pixels that ForwardOutput::max_weight does not count (nonzero = not counted): the
+  /// per-Gaussian statistic is then the largest over the other pixels only, so a Gaussian that
+  /// blends only into these pixels reads 0. The trainer passes a view's ignore mask, so that its
+  /// pruning counts (MV-Prune, the observation trim, the weight prune) take a Gaussian seen only
+  /// behind a distractor mask as unseen in that view. Null (default): every pixel counts. Not
+  /// owned: must outlive forward() and have the camera's image size (else kInvalidArgument).
+  /// Nothing else changes.
+  const ImageU8* statistic_ignore = nullptr;
   /// Bin each Gaussian tightly (on) instead of over its whole 3σ box (off): over the tiles of
   /// the box of the pixels where it can pass the α ≥ 1/255 test (Mahalanobis distance² ≤
   /// 2·ln(255·o), inside the 3σ ellipse; a Gaussian of opacity below 0.35 covers fewer tiles,
@@ -83,6 +91,9 @@ struct RenderOptions {
   /// Errors: kInvalidArgument naming the field (sh_degree < −1 or > 3, near_plane ≤ 0 or not
   /// finite, background not finite, threads < 0).
   [[nodiscard]] Result<void> validate() const;
+  /// validate(), and statistic_ignore (when set) of `width` × `height` × 1: else
+  /// kInvalidArgument naming both sizes.
+  [[nodiscard]] Result<void> validate(int width, int height) const;
 };
 
 /// Work counters and stage times of one forward().
@@ -188,29 +199,31 @@ class Rasterizer {
                                               GaussianGradients& out) = 0;
 };
 
+/// The per-view statistics below render every camera once with their `options` (geometry off)
+/// into `scratch`. `ignore`, when not empty, has one entry per camera: the pixels of that view
+/// the statistic does not count (RenderOptions::statistic_ignore; a null entry: all count).
+/// Errors: kInvalidArgument when `ignore` is neither empty nor one per camera; the rasterizer's.
+
 /// MV-Prune's per-Gaussian count: the number of `cameras` in which the Gaussian's largest blend
-/// weight T·α exceeds `threshold` (REFERENCE.md item 8: 0.5). Renders each camera once with
-/// `options` (geometry off) into `scratch`.
+/// weight T·α exceeds `threshold` (REFERENCE.md item 8: 0.5).
 [[nodiscard]] Result<std::vector<std::uint32_t>> count_contributing_views(
     Rasterizer& rasterizer, const GaussianSet& model, std::span<const Camera> cameras,
-    RenderOptions options, float threshold, ForwardOutput& scratch);
+    RenderOptions options, float threshold, ForwardOutput& scratch,
+    std::span<const ImageU8* const> ignore = {});
 
 /// PGSR's observation count: the number of `cameras` in which the Gaussian blends into at least
 /// one pixel with a transmittance in front of it above `min_transmittance` (PGSR: 0.5), i.e. in
-/// which it is seen rather than hidden. Renders each camera once with `options` (geometry off,
-/// max_transmittance on) into `scratch`.
+/// which it is seen rather than hidden (max_transmittance on).
 [[nodiscard]] Result<std::vector<std::uint32_t>> count_observing_views(
     Rasterizer& rasterizer, const GaussianSet& model, std::span<const Camera> cameras,
-    RenderOptions options, float min_transmittance, ForwardOutput& scratch);
+    RenderOptions options, float min_transmittance, ForwardOutput& scratch,
+    std::span<const ImageU8* const> ignore = {});
 
 /// Per Gaussian, the largest blend weight T·α it reaches at any pixel of any of `cameras` (0 for
-/// one no camera sees): the contribution test of the trainer's weight prune. Renders each camera
-/// once with `options` (geometry off) into `scratch`.
-[[nodiscard]] Result<std::vector<float>> largest_blend_weights(Rasterizer& rasterizer,
-                                                               const GaussianSet& model,
-                                                               std::span<const Camera> cameras,
-                                                               RenderOptions options,
-                                                               ForwardOutput& scratch);
+/// one no camera sees): the contribution test of the trainer's weight prune.
+[[nodiscard]] Result<std::vector<float>> largest_blend_weights(
+    Rasterizer& rasterizer, const GaussianSet& model, std::span<const Camera> cameras,
+    RenderOptions options, ForwardOutput& scratch, std::span<const ImageU8* const> ignore = {});
 
 /// Creates a rasterizer for `backend`. Errors: kUnsupported for a backend not built in.
 [[nodiscard]] Result<std::unique_ptr<Rasterizer>> make_rasterizer(Backend backend);

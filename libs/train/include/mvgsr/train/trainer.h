@@ -143,6 +143,12 @@ struct TrainOptions {
   double weight_prune_min = 0.05;
   /// Whether the weight prune runs in this training: on and not in the final stretch.
   [[nodiscard]] bool weight_prune_applies() const;
+  /// The per-view counts of MV-Prune, the observation trim and the weight prune skip each view's
+  /// ignored pixels (splat::RenderOptions::statistic_ignore): a Gaussian seen in a view only
+  /// behind its mask, where no loss supervises it, counts as unseen there, as the masks keep
+  /// those pixels out of the losses and the densification statistics. Off: every pixel counts
+  /// (before the thirty-seventh session). Changes nothing for views without a mask.
+  bool counts_skip_masked = true;
   /// Length of the final stretch, the last min(1000, iterations / 5) iterations: no opacity
   /// reset, MV-Prune or weight prune there.
   [[nodiscard]] int final_stretch() const { return std::min(1000, iterations / 5); }
@@ -263,6 +269,9 @@ class Trainer {
   [[nodiscard]] Result<std::vector<float>> largest_weights(int sh_degree);
   [[nodiscard]] splat::RenderOptions count_options(int sh_degree) const;
   [[nodiscard]] std::vector<Camera> view_cameras() const;
+  /// Per training view its ignore mask (null: none) for the per-view counts; empty when
+  /// TrainOptions::counts_skip_masked is off.
+  [[nodiscard]] std::vector<const ImageU8*> count_masks() const;
   /// Renders a neighbour of `view` and adds the multi-view terms to the loss and map gradients.
   void keep_depth(std::size_t view, const ImageF& depth);  ///< into depth_cache_
   /// Depth caches are written only with `keep_depths` (step(), not evaluate()).
