@@ -147,7 +147,9 @@ struct TrainOptions {
   /// ignored pixels (splat::RenderOptions::statistic_ignore): a Gaussian seen in a view only
   /// behind its mask, where no loss supervises it, counts as unseen there, as the masks keep
   /// those pixels out of the losses and the densification statistics. Off: every pixel counts
-  /// (before the thirty-seventh session). Changes nothing for views without a mask.
+  /// (before the thirty-seventh session). Changes nothing for views without a mask. On DTU
+  /// scan24 at 400×300, r = 1.0, 30k: GT masks 25.37 → 25.47 dB held out, MVGSR masks (`mvgsr
+  /// run`) 24.06 → 24.42; inside the objects −0.1 dB each (one run each, docs/results/pipeline.md).
   bool counts_skip_masked = true;
   /// Length of the final stretch, the last min(1000, iterations / 5) iterations: no opacity
   /// reset, MV-Prune or weight prune there.
