@@ -324,3 +324,53 @@ TEST_CASE("splat/rasterizer: the tight bounds change no bit, and bin fewer pairs
     check_same(grads[0], grads[1]);
   }
 }
+
+TEST_CASE("splat/rasterizer: max_weights and abs_gradients off skip their statistic only") {
+  const Camera cam = oblique_camera(96, 72);
+  const GaussianSet g = surface_scene(3000);
+  const MapGradients mg = all_map_gradients(96, 72, 17);
+  auto rast = make_rasterizer(Backend::kCpu).value();
+  for (const bool geometry : {true, false}) {
+    CAPTURE(geometry);
+    RenderOptions opt;
+    opt.threads = 2;
+    opt.geometry = geometry;
+    MapGradients grads_in = mg;
+    if (!geometry)
+      grads_in.normal = grads_in.distance = grads_in.depth = grads_in.expected_depth = {};
+    ForwardOutput full, lean;
+    GaussianGradients full_g, lean_g;
+    REQUIRE(rast->forward(g, cam, opt, full));
+    REQUIRE(rast->backward(grads_in, full_g));
+    opt.max_weights = false;
+    opt.abs_gradients = false;
+    REQUIRE(rast->forward(g, cam, opt, lean));
+    REQUIRE(rast->backward(grads_in, lean_g));
+    check_same_maps(full, lean);
+    CHECK(lean.radius == full.radius);
+    CHECK(lean.visible == full.visible);
+    CHECK(lean.max_weight.empty());
+    CHECK(lean_g.means == full_g.means);
+    CHECK(lean_g.log_scales == full_g.log_scales);
+    CHECK(lean_g.quats == full_g.quats);
+    CHECK(lean_g.opacity_logits == full_g.opacity_logits);
+    CHECK(lean_g.sh == full_g.sh);
+    CHECK(lean_g.mean2d == full_g.mean2d);
+    REQUIRE(lean_g.mean2d_abs.size() == full_g.mean2d_abs.size());
+    std::size_t nonzero = 0;
+    for (std::size_t i = 0; i < full_g.mean2d_abs.size(); ++i) {
+      nonzero += full_g.mean2d_abs[i] != 0;
+      CHECK(lean_g.mean2d_abs[i] == 0.0f);
+    }
+    CHECK(nonzero > 100);  // the full backward does compute them
+    // And back: the statistic returns with the option (no state kept from the lean render).
+    opt.max_weights = true;
+    opt.abs_gradients = true;
+    ForwardOutput again;
+    GaussianGradients again_g;
+    REQUIRE(rast->forward(g, cam, opt, again));
+    REQUIRE(rast->backward(grads_in, again_g));
+    check_same(full, again);
+    check_same(full_g, again_g);
+  }
+}

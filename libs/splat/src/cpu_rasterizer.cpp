@@ -298,16 +298,18 @@ struct ForwardTileIo {
   std::uint64_t traversed = 0;
 };
 
-// kObserve: the per-entry statistic is the transmittance in front of the entry at the pixels it
-// blends into (RenderOptions::max_transmittance) instead of T·α. kMaskStat: pixels of
-// io.stat_ignore do not count towards it (RenderOptions::statistic_ignore).
-template <bool kGeom, bool kObserve, bool kMaskStat>
+// kStat: the per-entry statistic of ForwardOutput::max_weight (RenderOptions::max_weights).
+// kObserve: it is the transmittance in front of the entry at the pixels it blends into
+// (RenderOptions::max_transmittance) instead of T·α. kMaskStat: pixels of io.stat_ignore do not
+// count towards it (RenderOptions::statistic_ignore).
+template <bool kGeom, bool kStat, bool kObserve, bool kMaskStat>
 void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
   using namespace simd;
+  static_assert(kStat || (!kObserve && !kMaskStat));
   const int n = io.n;
   // Per-entry running maximum of T·α, one lane per pixel column (reduced once per tile).
   float* const entry_max = scratch.entry_max.data();
-  std::memset(entry_max, 0, sizeof(float) * 16 * static_cast<std::size_t>(n));
+  if constexpr (kStat) std::memset(entry_max, 0, sizeof(float) * 16 * static_cast<std::size_t>(n));
   const F px = set1(static_cast<float>(tg.x0) + 0.5f) + iota();
   const M in_image = first_lanes(tg.w);
   const F max_alpha = set1(kMaxAlpha);
@@ -352,7 +354,7 @@ void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
       const M ok = cmp_ge(valid, test_T, min_T);
       const M stop = mask_andnot(valid, ok);
       const F w = zero_unless(ok, T - test_T);  // = T·α, on the add pipe
-      F stat = w;
+      [[maybe_unused]] F stat = w;
       if constexpr (kObserve) stat = zero_unless(ok, T);
       if constexpr (kMaskStat) stat = zero_unless(counted, stat);
       T = select(ok, test_T, T);
@@ -367,8 +369,10 @@ void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
         zz = fmadd(w, set1(r.depth), zz);
       }
       last = select(ok, set1(r.pad), last);  // pad holds float(i + 1)
-      float* em = entry_max + 16 * static_cast<std::size_t>(i);
-      store(em, max(load(em), stat));
+      if constexpr (kStat) {
+        float* em = entry_max + 16 * static_cast<std::size_t>(i);
+        store(em, max(load(em), stat));
+      }
       if (!none(stop)) {  // rare: at most 16 times per row
         active = mask_andnot(active, stop);
         // A stopped pixel evaluated the row's candidates 0..k and traversed the entries 0..i.
@@ -426,19 +430,25 @@ void forward_tile(const TileGeom& tg, ForwardTileIo& io, TileScratch& scratch) {
       }
     }
   }
-  for (int i = 0; i < n; ++i)
-    io.pair_weight[io.pair_q[i]] = reduce_max(load(entry_max + 16 * static_cast<std::size_t>(i)));
+  if constexpr (kStat)
+    for (int i = 0; i < n; ++i)
+      io.pair_weight[io.pair_q[i]] = reduce_max(load(entry_max + 16 * static_cast<std::size_t>(i)));
   io.evaluations = evals;
   io.traversed = traversed;
 }
 
-template <bool kGeom, bool kObserve>
-void forward_tile_dispatch(bool mask_statistic, const TileGeom& tg, ForwardTileIo& io,
+template <bool kGeom>
+void forward_tile_dispatch(const RenderOptions& o, const TileGeom& tg, ForwardTileIo& io,
                            TileScratch& scratch) {
-  if (mask_statistic)
-    forward_tile<kGeom, kObserve, true>(tg, io, scratch);
+  const bool masked = io.stat_ignore != nullptr;
+  if (!o.max_weights)
+    forward_tile<kGeom, false, false, false>(tg, io, scratch);
+  else if (o.max_transmittance)
+    masked ? forward_tile<kGeom, true, true, true>(tg, io, scratch)
+           : forward_tile<kGeom, true, true, false>(tg, io, scratch);
   else
-    forward_tile<kGeom, kObserve, false>(tg, io, scratch);
+    masked ? forward_tile<kGeom, true, false, true>(tg, io, scratch)
+           : forward_tile<kGeom, true, false, false>(tg, io, scratch);
 }
 
 /// Per-pixel inputs of a backward tile kernel (tile-major, 256 each; geometry ones may be null).
@@ -455,7 +465,9 @@ struct BackwardTileIo {
   int n;                        // tile entries
 };
 
-template <bool kGeom>
+// kAbs: the two sums of GaussianGradients::mean2d_abs (RenderOptions::abs_gradients); without
+// them they stay zero and every other sum keeps its bits.
+template <bool kGeom, bool kAbs>
 void backward_tile(const TileGeom& tg, BackwardTileIo& io, const TileScratch& scratch) {
   using namespace simd;
   alignas(64) float T[kTilePixels], A[kTilePixels], L[kTilePixels];
@@ -591,8 +603,10 @@ void backward_tile(const TileGeom& tg, BackwardTileIo& io, const TileScratch& sc
       acc[kSxx] = fmadd(t, dx, acc[kSxx]);
       acc[kSxy] = fmadd(t, dyv, acc[kSxy]);
       acc[kSyy] = fmadd(dpow, set1(dy * dy), acc[kSyy]);
-      acc[kAbsU] = acc[kAbsU] + abs(dpow * fmadd(dx, set1(2.0f * r.a2), set1(rb[row])));
-      acc[kAbsV] = acc[kAbsV] + abs(dpow * fmadd(dx, set1(r.b2), set1(2.0f * r.c2 * dy)));
+      if constexpr (kAbs) {
+        acc[kAbsU] = acc[kAbsU] + abs(dpow * fmadd(dx, set1(2.0f * r.a2), set1(rb[row])));
+        acc[kAbsV] = acc[kAbsV] + abs(dpow * fmadd(dx, set1(r.b2), set1(2.0f * r.c2 * dy)));
+      }
       acc[kDog] = fmadd(dog, G, acc[kDog]);
       const F w = zero_unless(valid, alpha * Ti);
       acc[kCr] = fmadd(w, gR, acc[kCr]);
@@ -763,7 +777,11 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
   }
   out.radius.resize(n);
   out.visible.resize(n);
-  out.max_weight.resize(n);
+  const bool stat = options.max_weights;
+  if (stat)
+    out.max_weight.resize(n);
+  else
+    out.max_weight.clear();
   out.counters = {};
 
   // 1. Preprocess, 16 Gaussians per vector.
@@ -834,7 +852,7 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
             ws.tile_counts[i] = 0;
             out.radius[i] = 0;
             out.visible[i] = 0;
-            out.max_weight[i] = 0;
+            if (stat) out.max_weight[i] = 0;
             if (!lane_set(b.valid, l)) continue;
             const int xl = std::max(0, static_cast<int>(a_xlo[l])),
                       xh = std::min(W - 1, static_cast<int>(a_xhi[l]));
@@ -1008,7 +1026,7 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
   // 3. Blend.
   t0 = Clock::now();
   const std::size_t state_size = static_cast<std::size_t>(num_tiles) * kTilePixels;
-  ws.pair_weight.resize(pairs);
+  if (stat) ws.pair_weight.resize(pairs);
   ws.final_T.resize(state_size);
   ws.last.resize(state_size);
   if (geom) {
@@ -1046,17 +1064,10 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
         std::fill(io.final_T, io.final_T + kTilePixels, 1.0f);
         std::fill(io.last, io.last + kTilePixels, 0.0f);
         io.stat_ignore = options.statistic_ignore;
-        const bool masked = io.stat_ignore != nullptr;
-        if (options.max_transmittance) {
-          if (geom)
-            forward_tile_dispatch<true, true>(masked, tg, io, scratch);
-          else
-            forward_tile_dispatch<false, true>(masked, tg, io, scratch);
-        } else if (geom) {
-          forward_tile_dispatch<true, false>(masked, tg, io, scratch);
-        } else {
-          forward_tile_dispatch<false, false>(masked, tg, io, scratch);
-        }
+        if (geom)
+          forward_tile_dispatch<true>(options, tg, io, scratch);
+        else
+          forward_tile_dispatch<false>(options, tg, io, scratch);
         ws.tile_evals[static_cast<std::size_t>(t)] = io.evaluations;
         ws.tile_traversed[static_cast<std::size_t>(t)] = io.traversed;
       },
@@ -1069,18 +1080,19 @@ Result<void> CpuRasterizer::forward(const GaussianSet& model, const Camera& came
 
   // 4. Per-Gaussian maximum weight (max is exact in any order).
   t0 = Clock::now();
-  parallel_for(
-      static_cast<std::int64_t>((n + 4095) / 4096), threads,
-      [&](std::int64_t chunk) {
-        const std::size_t end = std::min(n, static_cast<std::size_t>(chunk + 1) * 4096);
-        for (std::size_t i = static_cast<std::size_t>(chunk) * 4096; i < end; ++i) {
-          float m = 0;
-          for (std::uint32_t q = ws.pair_offset[i]; q < ws.pair_offset[i + 1]; ++q)
-            m = std::max(m, ws.pair_weight[q]);
-          out.max_weight[i] = m;
-        }
-      },
-      1);
+  if (stat)
+    parallel_for(
+        static_cast<std::int64_t>((n + 4095) / 4096), threads,
+        [&](std::int64_t chunk) {
+          const std::size_t end = std::min(n, static_cast<std::size_t>(chunk + 1) * 4096);
+          for (std::size_t i = static_cast<std::size_t>(chunk) * 4096; i < end; ++i) {
+            float m = 0;
+            for (std::uint32_t q = ws.pair_offset[i]; q < ws.pair_offset[i + 1]; ++q)
+              m = std::max(m, ws.pair_weight[q]);
+            out.max_weight[i] = m;
+          }
+        },
+        1);
   out.counters.finish_ms = ms_since(t0);
 
   ws.have_forward = true;
@@ -1122,6 +1134,7 @@ Result<void> CpuRasterizer::backward(const MapGradients& grads, GaussianGradient
   const std::size_t pairs = ws.tile_list.size();
 
   // 1. Reverse traversal per tile into (tile, Gaussian) slots.
+  const bool abs_sums = ws.options.abs_gradients;
   auto t0 = Clock::now();
   ws.pair_slots.resize(pairs);
   ws.prepare_scratch(threads, num_tiles);
@@ -1151,9 +1164,11 @@ Result<void> CpuRasterizer::backward(const MapGradients& grads, GaussianGradient
                           ws.pair_q.data() + start,
                           static_cast<int>(ws.tile_start[static_cast<std::size_t>(t) + 1] - start)};
         if (geom)
-          backward_tile<true>(tg, io, scratch);
+          abs_sums ? backward_tile<true, true>(tg, io, scratch)
+                   : backward_tile<true, false>(tg, io, scratch);
         else
-          backward_tile<false>(tg, io, scratch);
+          abs_sums ? backward_tile<false, true>(tg, io, scratch)
+                   : backward_tile<false, false>(tg, io, scratch);
       },
       1);
   out.counters.blend_ms = ms_since(t0);

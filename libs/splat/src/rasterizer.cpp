@@ -71,6 +71,7 @@ Result<void> for_each_view_statistic(Rasterizer& rasterizer, const GaussianSet& 
                                      Take&& take) {
   MVGSR_TRY_VOID(check_ignore(cameras, ignore));
   options.geometry = false;  // only the per-Gaussian statistic is needed
+  options.max_weights = true;
   for (std::size_t v = 0; v < cameras.size(); ++v) {
     options.statistic_ignore = ignore.empty() ? nullptr : ignore[v];
     MVGSR_TRY_VOID(rasterizer.forward(model, cameras[v], options, scratch));

@@ -245,6 +245,9 @@ Result<void> Trainer::loss_and_gradient(std::size_t vi, IterationStats& st, bool
   ro.threads = o.threads;
   ro.geometry = geometry;
   ro.tight_bounds = o.tight_bounds;
+  ro.max_weights = false;  // the per-view counts render on their own (count_options)
+  // mean2d_abs feeds only the densification statistics (Trainer::step).
+  ro.abs_gradients = it < o.densify_until;
   MVGSR_TRY_VOID(raster_->forward(state_.params, view.camera, ro, fwd_));
   // Depths are cached only once densification has ended: before it, densification, the trims,
   // MV-Prune and the opacity resets change the model between a view's iterations.
@@ -608,6 +611,7 @@ Result<void> Trainer::multiview_terms(const TrainView& view, const splat::Render
   // "the SH degree changes colour only") and skips the SH evaluation and its backward.
   splat::RenderOptions nro = ro;
   nro.sh_degree = 0;
+  nro.abs_gradients = false;  // the densification statistics are the trained view's
   using Clock = std::chrono::steady_clock;
   const auto ms_since = [](Clock::time_point t) {
     return std::chrono::duration<double, std::milli>(Clock::now() - t).count();

@@ -79,6 +79,13 @@ struct RenderOptions {
   /// owned: must outlive forward() and have the camera's image size (else kInvalidArgument).
   /// Nothing else changes.
   const ImageU8* statistic_ignore = nullptr;
+  /// Compute ForwardOutput::max_weight. Off: it is left empty and the blend kernel skips the
+  /// statistic (the trainer's renders, which never read it). Nothing else changes.
+  bool max_weights = true;
+  /// Compute GaussianGradients::mean2d_abs (the absolute-gradient densification statistic) in
+  /// the backward() of this forward. Off: it is all zero and the backward kernel skips its two
+  /// sums (the trainer after densification). Every other gradient keeps its bits.
+  bool abs_gradients = true;
   /// Bin each Gaussian tightly (on) instead of over its whole 3σ box (off): over the tiles of
   /// the box of the pixels where it can pass the α ≥ 1/255 test (Mahalanobis distance² ≤
   /// 2·ln(255·o), inside the 3σ ellipse; a Gaussian of opacity below 0.35 covers fewer tiles,
