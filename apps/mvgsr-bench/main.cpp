@@ -105,6 +105,11 @@ int main(int argc, char** argv) {
                    "L_mv patch point spacings timed per mv row: 1 dense (the paper), 2 every "
                    "other pixel over the same footprint")
       ->default_str("1");
+  train
+      ->add_option("--phases", to.phases,
+                   "Training phases timed per row: densify (before --densify-until: statistics "
+                   "gathered, L_mv renders its neighbour), refine (after it: neither)")
+      ->default_str("densify");
   CLI::App* densify = app.add_subcommand(
       "densify", "One densification step: the trainer's one-gather form vs the stepwise form");
   DensifyBenchOptions dbo;

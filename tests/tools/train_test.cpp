@@ -516,7 +516,24 @@ TEST_CASE("tools/bench: mvgsr-bench train times a real scene's model in both ord
   CHECK((*ncc)[1].ncc == "double");
   CHECK((*ncc)[2].ncc == "float");
   CHECK((*ncc)[2].mv_photometric_ms > 0);
-  CHECK(tools::format_train_bench(*ncc).find("| mv | double |") != std::string::npos);
+  CHECK(tools::format_train_bench(*ncc).find("| mv | densify | double |") != std::string::npos);
+  // Each phase is a row of its own; after densification L_mv reuses cached neighbour depths.
+  o.terms = {"mv"};
+  o.ncc = {"float"};
+  o.warmup = 12;
+  o.phases = {"densify", "refine"};
+  const auto phases = tools::run_train_bench(o);
+  REQUIRE(phases);
+  REQUIRE(phases->size() == 2);
+  CHECK((*phases)[0].phase == "densify");
+  CHECK((*phases)[1].phase == "refine");
+  CHECK((*phases)[0].mv_render_ms > 0);  // before densify_until the neighbour is rendered
+  CHECK(tools::format_train_bench(*phases).find("| mv | refine | float |") != std::string::npos);
+  o.phases = {"late"};
+  CHECK(!tools::run_train_bench(o));
+  o.phases = {"densify"};
+  o.warmup = 3;
+  o.terms = {"base", "mv"};
   o.ncc = {"half"};
   CHECK(!tools::run_train_bench(o));
   o.ncc = {"float"};

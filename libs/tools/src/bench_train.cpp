@@ -30,10 +30,11 @@ struct Variant {
   int threads = 0;
   std::string order, bounds, terms, ncc;
   int patch_step = 1;
+  std::string phase = "densify";
 };
 
-/// Every variant of the options, terms outermost; orders, bounds and NCC precisions alternate
-/// inside each thread count, so that drift of the machine hits every variant.
+/// Every variant of the options, terms outermost; orders, bounds, NCC precisions and phases
+/// alternate inside each thread count, so that drift of the machine hits every variant.
 std::vector<Variant> variants(const TrainBenchOptions& o) {
   std::vector<Variant> out;
   for (const auto& terms : o.terms)
@@ -41,12 +42,14 @@ std::vector<Variant> variants(const TrainBenchOptions& o) {
       for (const auto& order : o.orders)
         for (const auto& bounds : o.bounds)
           for (const auto& ncc : o.ncc) {
-            if (terms != "mv") {  // the NCC's precision and patch only matter with L_mv
-              out.push_back({threads, order, bounds, terms, ncc});
-              break;
-            }
-            for (const int step : o.patch_steps)
-              out.push_back({threads, order, bounds, terms, ncc, step});
+            // The NCC's precision and patch only matter with L_mv.
+            const std::vector<int> steps =
+                terms == "mv" ? o.patch_steps : std::vector<int>{o.patch_steps.front()};
+            for (const int step : steps)
+              for (const auto& phase : o.phases)
+                out.push_back(
+                    {threads, order, bounds, terms, ncc, terms == "mv" ? step : 1, phase});
+            if (terms != "mv") break;
           }
   return out;
 }
@@ -59,7 +62,8 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
   const int w = views.front().camera.intrinsics.width, h = views.front().camera.intrinsics.height;
   train::TrainOptions to;
   to.iterations = o.warmup + o.iterations;
-  to.densify_from = to.iterations + 1;  // fixed Gaussian count
+  to.densify_from = to.iterations + 1;            // fixed Gaussian count
+  if (v.phase == "refine") to.densify_until = 0;  // no statistics, L_mv's cached depth
   to.normal_from_iteration = terms == "base" ? to.iterations + 1 : 0;
   to.mv_from_iteration = terms == "mv" ? 0 : to.iterations + 1;
   to.mv_prune = train::MvPrune::kOff;
@@ -91,6 +95,7 @@ Result<TrainBenchRow> time_training(std::vector<train::TrainView> views, const G
   TrainBenchRow r;
   r.width = w, r.height = h, r.threads = threads, r.order = order, r.terms = terms;
   r.bounds = bounds;
+  r.phase = v.phase;
   r.ncc = terms != "mv"       ? "-"
           : v.patch_step == 1 ? v.ncc
                               : v.ncc + ", step " + std::to_string(v.patch_step);
@@ -123,8 +128,14 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
     if (ncc != "float" && ncc != "double")
       return fail(ErrorCode::kInvalidArgument,
                   "--ncc: \"" + ncc + "\" is neither \"float\" nor \"double\"");
+  if (o.patch_steps.empty() || o.phases.empty())
+    return fail(ErrorCode::kInvalidArgument, "--patch-steps and --phases need a value each");
   for (const int step : o.patch_steps)
     if (step < 1) return fail(ErrorCode::kInvalidArgument, "--patch-steps must be >= 1");
+  for (const auto& phase : o.phases)
+    if (phase != "densify" && phase != "refine")
+      return fail(ErrorCode::kInvalidArgument,
+                  "--phases: \"" + phase + "\" is neither \"densify\" nor \"refine\"");
   for (const auto& terms : o.terms) {
     if (terms != "base" && terms != "normal" && terms != "mv")
       return fail(ErrorCode::kInvalidArgument,
@@ -168,11 +179,12 @@ Result<std::vector<TrainBenchRow>> run_train_bench(const TrainBenchOptions& o) {
 
 std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
   std::string out =
-      "| size | Gaussians | order | bounds | terms | NCC | threads | ms/iteration | forward ms | "
+      "| size | Gaussians | order | bounds | terms | phase | NCC | threads | ms/iteration | "
+      "forward ms | "
       "loss + backward ms | of which L_mv ms (render + NCC + geometric) | update ms | OpenSplat "
       "--cpu ms | speed-up | "
       "target ms |\n"
-      "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+      "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : rows) {
     char mv[96] = "-";
     if (r.terms == "mv")
@@ -181,10 +193,11 @@ std::string format_train_bench(const std::vector<TrainBenchRow>& rows) {
     char line[320];
     std::snprintf(
         line, sizeof line,
-        "| %dx%d | %zu | %s | %s | %s | %s | %d | %.2f | %.2f | %.2f | %s | %.2f | %s | %s | %s "
-        "|\n",
+        "| %dx%d | %zu | %s | %s | %s | %s | %s | %d | %.2f | %.2f | %.2f | %s | %.2f | %s | %s | "
+        "%s |\n",
         r.width, r.height, r.gaussians, r.order.c_str(), r.bounds.c_str(), r.terms.c_str(),
-        r.ncc.c_str(), r.threads, r.ms_per_iteration, r.forward_ms, r.backward_ms, mv, r.update_ms,
+        r.phase.c_str(), r.ncc.c_str(), r.threads, r.ms_per_iteration, r.forward_ms, r.backward_ms,
+        mv, r.update_ms,
         r.opensplat_ms > 0 ? std::to_string(static_cast<int>(r.opensplat_ms)).c_str() : "-",
         r.opensplat_ms > 0
             ? (std::to_string(r.opensplat_ms / r.ms_per_iteration).substr(0, 5) + "x").c_str()

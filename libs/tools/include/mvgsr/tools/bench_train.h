@@ -40,11 +40,17 @@ struct TrainBenchOptions {
   std::vector<std::string> ncc = {"float"};
   /// L_mv patch point spacings timed in each "mv" row (MultiViewOptions::patch_step; 1 dense).
   std::vector<int> patch_steps = {1};
+  /// Training phases timed in each row: "densify" (an iteration before TrainOptions::
+  /// densify_until: the densification statistics are gathered and L_mv renders its neighbour)
+  /// and "refine" (one after it: no statistics, L_mv reads the neighbour's cached planar depth
+  /// once that view has been rendered; raise --warmup so that most have been). Neither phase
+  /// densifies: the Gaussian count stays fixed.
+  std::vector<std::string> phases = {"densify"};
 };
 
 struct TrainBenchRow {
   int width = 0, height = 0, threads = 0;
-  std::string order, terms, bounds, ncc;
+  std::string order, terms, bounds, ncc, phase;
   std::size_t gaussians = 0;
   double ms_per_iteration = 0;  ///< median
   double forward_ms = 0, backward_ms = 0;
