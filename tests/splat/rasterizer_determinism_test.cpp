@@ -43,13 +43,18 @@ void check_same(const ForwardOutput& a, const ForwardOutput& b) {
   CHECK(a.counters.tile_pairs == b.counters.tile_pairs);
 }
 
-void check_same(const GaussianGradients& a, const GaussianGradients& b) {
+/// Every gradient but the densification statistic mean2d_abs.
+void check_same_parameter_gradients(const GaussianGradients& a, const GaussianGradients& b) {
   CHECK(a.means == b.means);
   CHECK(a.log_scales == b.log_scales);
   CHECK(a.quats == b.quats);
   CHECK(a.opacity_logits == b.opacity_logits);
   CHECK(a.sh == b.sh);
   CHECK(a.mean2d == b.mean2d);
+}
+
+void check_same(const GaussianGradients& a, const GaussianGradients& b) {
+  check_same_parameter_gradients(a, b);
   CHECK(a.mean2d_abs == b.mean2d_abs);
 }
 
@@ -350,12 +355,7 @@ TEST_CASE("splat/rasterizer: max_weights and abs_gradients off skip their statis
     CHECK(lean.radius == full.radius);
     CHECK(lean.visible == full.visible);
     CHECK(lean.max_weight.empty());
-    CHECK(lean_g.means == full_g.means);
-    CHECK(lean_g.log_scales == full_g.log_scales);
-    CHECK(lean_g.quats == full_g.quats);
-    CHECK(lean_g.opacity_logits == full_g.opacity_logits);
-    CHECK(lean_g.sh == full_g.sh);
-    CHECK(lean_g.mean2d == full_g.mean2d);
+    check_same_parameter_gradients(lean_g, full_g);
     REQUIRE(lean_g.mean2d_abs.size() == full_g.mean2d_abs.size());
     std::size_t nonzero = 0;
     for (std::size_t i = 0; i < full_g.mean2d_abs.size(); ++i) {

@@ -488,14 +488,20 @@ TEST_CASE("tools/bench: mvgsr-bench train times a real scene's model in both ord
   CHECK((*rows)[0].order == "stored");
   CHECK((*rows)[1].order == "sorted");
   CHECK(tools::format_train_bench(*rows).find("| stored |") != std::string::npos);
+  // A two-valued list gives two rows, in its order, and the table shows the first value.
+  const auto two_rows = [&](auto field, const char* first, const char* second,
+                            const char* table_cells) {
+    const auto r = tools::run_train_bench(o);
+    REQUIRE(r);
+    REQUIRE(r->size() == 2);
+    CHECK((*r)[0].*field == first);
+    CHECK((*r)[1].*field == second);
+    CHECK(tools::format_train_bench(*r).find(table_cells) != std::string::npos);
+    return *r;
+  };
   o.orders = {"sorted"};
   o.bounds = {"3sigma", "tight"};
-  const auto bounds = tools::run_train_bench(o);
-  REQUIRE(bounds);
-  REQUIRE(bounds->size() == 2);
-  CHECK((*bounds)[0].bounds == "3sigma");
-  CHECK((*bounds)[1].bounds == "tight");
-  CHECK(tools::format_train_bench(*bounds).find("| sorted | 3sigma |") != std::string::npos);
+  two_rows(&tools::TrainBenchRow::bounds, "3sigma", "tight", "| sorted | 3sigma |");
   o.bounds = {"opacity"};
   CHECK_FALSE(tools::run_train_bench(o));
   o.bounds = {"tight"};
@@ -522,13 +528,9 @@ TEST_CASE("tools/bench: mvgsr-bench train times a real scene's model in both ord
   o.ncc = {"float"};
   o.warmup = 12;
   o.phases = {"densify", "refine"};
-  const auto phases = tools::run_train_bench(o);
-  REQUIRE(phases);
-  REQUIRE(phases->size() == 2);
-  CHECK((*phases)[0].phase == "densify");
-  CHECK((*phases)[1].phase == "refine");
-  CHECK((*phases)[0].mv_render_ms > 0);  // before densify_until the neighbour is rendered
-  CHECK(tools::format_train_bench(*phases).find("| mv | refine | float |") != std::string::npos);
+  const auto phases =
+      two_rows(&tools::TrainBenchRow::phase, "densify", "refine", "| mv | refine | float |");
+  CHECK(phases[0].mv_render_ms > 0);  // before densify_until the neighbour is rendered
   o.phases = {"late"};
   CHECK(!tools::run_train_bench(o));
   o.phases = {"densify"};
