@@ -130,9 +130,22 @@ TEST_CASE(
   CHECK(seven.densify_until == 3500);
   CHECK(seven.normal_from_iteration == 1633);
   CHECK(seven.opacity_reset_every == 700);
+  CHECK(full.observe_prune_every == d.observe_prune_every);
+  CHECK(full.weight_prune_at == d.weight_prune_at);
+  CHECK(seven.observe_prune_every == 1000);  // densifies to 3,500 as well
+  CHECK(seven.weight_prune_at == 3500 + 816);
+  CHECK(seven.weight_prune_applies());
   const auto demo = scaled(3000);
   CHECK(demo.densify_until == 1500);
   CHECK(demo.mv_from_iteration == 700);
+  // Three trims while densifying, as at 30k, and the weight prune after it, inside the run.
+  CHECK(demo.observe_prune_every == 428);
+  CHECK(demo.weight_prune_at == 1500 + 350);
+  CHECK(demo.weight_prune_applies());
+  train::TrainOptions off;
+  off.weight_prune_at = 0;
+  tools::scale_schedule(off, 3000);
+  CHECK(off.weight_prune_at == 0);  // off stays off
   CHECK(scaled(1).densify_until == 1);
   CHECK(scaled(60000).densify_until == 3500);
 }

@@ -25,7 +25,8 @@ bool same_schedule(const train::TrainOptions& a, const train::TrainOptions& b) {
   return a.normal_from_iteration == b.normal_from_iteration &&
          a.mv_from_iteration == b.mv_from_iteration && a.densify_until == b.densify_until &&
          a.opacity_reset_every == b.opacity_reset_every && a.mv_prune_from == b.mv_prune_from &&
-         a.mv_prune_every == b.mv_prune_every;
+         a.mv_prune_every == b.mv_prune_every && a.observe_prune_every == b.observe_prune_every &&
+         a.weight_prune_at == b.weight_prune_at;
 }
 
 }  // namespace
@@ -99,9 +100,15 @@ TEST_CASE("tools/train_cli: schedule points given on the command line survive th
   const auto plain = scaled({}, 3000);
   CHECK(same_schedule(plain, expected));  // nothing given: scale_schedule's result
   CHECK(plain.densify_until == 1500);
-  const auto given = scaled({"--densify.until", "2500", "--loss.mv-from", "100"}, 3000);
+  const auto given = scaled(
+      {"--densify.until", "2500", "--loss.mv-from", "100", "--prune.weight-at", "2200"}, 3000);
   CHECK(given.densify_until == 2500);
   CHECK(given.mv_from_iteration == 100);
+  CHECK(given.weight_prune_at == 2200);
+  CHECK(given.observe_prune_every == 714);  // scaled from the given densifying stretch
+  const auto shorter = scaled({"--densify.until", "1000"}, 3000);
+  CHECK(shorter.weight_prune_at == 1000 + 350);  // follows the given end of densifying
+  CHECK(shorter.observe_prune_every == 285);
   CHECK(given.normal_from_iteration == expected.normal_from_iteration);  // the rest scaled
   CHECK(given.opacity_reset_every == expected.opacity_reset_every);
   CHECK(given.mv_prune_from == expected.mv_prune_from);

@@ -55,7 +55,7 @@ PipelineOptions PipelineOptions::mvgsr_defaults() {
   return o;
 }
 
-void scale_schedule(train::TrainOptions& t, int iterations) {
+void scale_schedule(train::TrainOptions& t, int iterations, std::optional<int> densify_until) {
   const train::TrainOptions d;  // the 30k defaults
   const auto at = [&](int point) {
     return std::max(1, static_cast<int>(static_cast<long long>(point) * iterations / d.iterations));
@@ -64,10 +64,19 @@ void scale_schedule(train::TrainOptions& t, int iterations) {
   t.normal_from_iteration = at(d.normal_from_iteration);
   t.mv_from_iteration = at(d.mv_from_iteration);
   // Half the run (PGSR's 15,000 of 30,000) for short runs, at most the default 3,500.
-  t.densify_until = std::min(d.densify_until, std::max(1, iterations / 2));
+  t.densify_until = densify_until.value_or(std::min(d.densify_until, std::max(1, iterations / 2)));
   t.opacity_reset_every = at(d.opacity_reset_every);
   t.mv_prune_from = at(d.mv_prune_from);
   t.mv_prune_every = at(d.mv_prune_every);
+  // The observation trim: as many per densifying stretch as the 30k schedule's (every 1,000 of
+  // 3,500); the weight prune: after densifying by the 30k schedule's gap (3,500 → 7,000), scaled
+  // (a 3,000-iteration run: trims at 428, 856, 1,284, the prune at 1,850; before the thirty-ninth
+  // session one trim at 1,000 and no prune, 7,000 lying past the run).
+  const auto dense = static_cast<long long>(t.densify_until);
+  t.observe_prune_every =
+      std::max(1, static_cast<int>(dense * d.observe_prune_every / d.densify_until));
+  if (t.weight_prune_at > 0)  // 0 stays off
+    t.weight_prune_at = t.densify_until + at(d.weight_prune_at - d.densify_until);
 }
 
 Result<void> PipelineOptions::validate() const {

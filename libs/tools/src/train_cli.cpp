@@ -113,14 +113,14 @@ TrainingFlags::TrainingFlags(CLI::App& app, TrainToolOptions& o)
   defaulted(app, "--trim.views", t.observe_prune_views,
             "PGSR's observation trim while densifying: remove Gaussians seen in fewer training "
             "views than this (0: off)");
-  defaulted(app, "--trim.every", t.observe_prune_every, "Observation trim interval");
+  schedule("--trim.every", &train::TrainOptions::observe_prune_every, "Observation trim interval");
   defaulted(app, "--trim.transmittance", t.observe_transmittance,
             "Observation trim: a view sees a Gaussian where the transmittance in front of it "
             "exceeds this");
-  defaulted(app, "--prune.weight-at", t.weight_prune_at,
-            "One-time prune by contribution at this iteration (0: off; skipped in the final "
-            "stretch): remove the Gaussians whose largest blend weight in every training view is "
-            "below --prune.min-weight");
+  schedule("--prune.weight-at", &train::TrainOptions::weight_prune_at,
+           "One-time prune by contribution at this iteration (0: off; skipped in the final "
+           "stretch): remove the Gaussians whose largest blend weight in every training view is "
+           "below --prune.min-weight");
   defaulted(app, "--prune.min-weight", t.weight_prune_min,
             "Weight prune: the largest blend weight T*alpha a Gaussian must reach in some "
             "training view to stay");
@@ -151,7 +151,11 @@ void TrainingFlags::apply(train::TrainOptions& t) const {
 
 void TrainingFlags::scale_schedule_keeping_given(train::TrainOptions& t, int iterations) const {
   const train::TrainOptions given = t;
-  scale_schedule(t, iterations);
+  std::optional<int> densify_until;  // the points after densifying follow a given end of it
+  for (const auto& [option, member] : schedule_)
+    if (option->count() > 0 && member == &train::TrainOptions::densify_until)
+      densify_until = given.densify_until;
+  scale_schedule(t, iterations, densify_until);
   for (const auto& [option, member] : schedule_)
     if (option->count() > 0) t.*member = given.*member;
 }

@@ -49,8 +49,13 @@ struct PipelineOptions {
 /// Moves the schedule points of a 30,000-iteration run (normal and multi-view terms from 7,000,
 /// MV-Prune from/every, opacity resets every 3,000) to the same fractions of `iterations` (short
 /// runs: demos, tests); densification ends at half the run or at the default 3,500, whichever
-/// comes first (PGSR's half of the run for every run up to 7,000 iterations).
-void scale_schedule(train::TrainOptions& t, int iterations);
+/// comes first (PGSR's half of the run for every run up to 7,000 iterations). The observation
+/// trim's period keeps its count per densifying stretch (every 1,000 of 3,500) and the weight
+/// prune follows densification by the default's gap (3,500 iterations at 30k) scaled with the
+/// run. 30,000 leaves every default as it is. A given `densify_until` replaces the scaled one
+/// (the trim and the weight prune then follow it).
+void scale_schedule(train::TrainOptions& t, int iterations,
+                    std::optional<int> densify_until = std::nullopt);
 
 struct StageTiming {
   std::string stage;
