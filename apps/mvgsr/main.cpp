@@ -26,7 +26,9 @@ int main(int argc, char** argv) {
   run->add_option("-o,--run-dir", o.run_dir, "Run directory (default: the input when it is one)");
   run->add_option("--downscale", o.import.downscale, "Import: integer image downscale")
       ->default_val(o.import.downscale);
-  run->add_option("-n,--iterations", o.train.train.iterations, "Final training iterations")
+  run->add_option("-n,--iterations", o.train.train.iterations,
+                  "Final training iterations (other than 30000: the final training's schedule "
+                  "points, trims and weight prune included, scale with it unless given)")
       ->default_val(o.train.train.iterations);
   run->add_option("--coarse-iterations", o.coarse.train.iterations, "Coarse training iterations")
       ->default_val(o.coarse.train.iterations);
