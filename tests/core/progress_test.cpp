@@ -3,6 +3,7 @@
 #include <doctest/doctest.h>
 
 #include <sstream>
+#include <stdexcept>
 
 #include "mvgsr/core/fs.h"
 #include "mvgsr/core/parallel.h"
@@ -103,5 +104,23 @@ TEST_CASE(
     REQUIRE_FALSE(r);
     CHECK(r.error().message() == "item 37");
     CHECK(calls == 100);
+  }
+}
+
+TEST_CASE("core/parallel: an exception inside parallel_try_for becomes its index's error") {
+  for (int threads : {1, 2}) {
+    std::size_t calls = 0;
+    const auto r = parallel_try_for(
+        50, threads,
+        [](std::int64_t i) -> Result<void> {
+          if (i == 12) throw std::length_error("vector too long");
+          if (i == 30) return fail(ErrorCode::kParse, "item 30");
+          return ok();
+        },
+        [&](std::size_t, std::int64_t) { ++calls; });
+    REQUIRE_FALSE(r);
+    CHECK(r.error().code() == ErrorCode::kInternal);
+    CHECK(r.error().message() == "unexpected exception: vector too long");
+    CHECK(calls == 50);
   }
 }

@@ -293,6 +293,49 @@ TEST_CASE("io/mesh_io: glb export reads back with tinygltf and is flipped to the
   CHECK(junk.error().what().find("junk.glb: not a valid glb") != std::string::npos);
 }
 
+TEST_CASE("io/mesh_io: glb accessors whose count or offsets wrap are refused, not read") {
+  test::ScratchDir dir("glb-bad");
+  const auto good = dir / "mesh.glb";
+  REQUIRE(write_mesh_glb(good, octahedron(true, true)));
+  // Each case edits one field of the POSITION accessor or its view and rewrites the file with
+  // tinygltf's own writer (which checks nothing of the kind; offsets and lengths it cannot store
+  // past 2^63, so those stay in range here and only the count wraps).
+  const auto crafted = [&](const char* name, auto&& edit) {
+    tinygltf::Model model;
+    std::string err, warn;
+    tinygltf::TinyGLTF io;
+    REQUIRE_MESSAGE(io.LoadBinaryFromFile(&model, &err, &warn, good.string()), err);
+    const auto& prim = model.meshes.at(0).primitives.at(0);
+    auto& acc = model.accessors.at(static_cast<std::size_t>(prim.attributes.at("POSITION")));
+    edit(acc, model.bufferViews.at(static_cast<std::size_t>(acc.bufferView)));
+    const auto path = dir / name;
+    REQUIRE(io.WriteGltfSceneToFile(&model, path.string(), false, true, false, true));
+    return read_mesh_glb(path);
+  };
+  // (2^64 + 2) / 3 VEC3 floats: 12·(count − 1) + 12 wraps to 8 bytes past the start, and
+  // count · 3 to 2 values.
+  const auto wrap = crafted("wrap.glb", [](tinygltf::Accessor& a, tinygltf::BufferView&) {
+    a.count = 6148914691236517206ull;
+  });
+  REQUIRE_FALSE(wrap);
+  CHECK(wrap.error().what().find("wrap.glb: POSITION") != std::string::npos);
+  CHECK(wrap.error().what().find("runs past its buffer") != std::string::npos);
+  const auto long_count =
+      crafted("count.glb", [](tinygltf::Accessor& a, tinygltf::BufferView&) { a.count = 1000; });
+  REQUIRE_FALSE(long_count);
+  CHECK(long_count.error().what().find("runs past its buffer") != std::string::npos);
+  const auto offset = crafted("offset.glb", [](tinygltf::Accessor& a, tinygltf::BufferView&) {
+    a.byteOffset = std::size_t{1} << 20;
+  });
+  REQUIRE_FALSE(offset);
+  CHECK(offset.error().what().find("offset.glb: POSITION") != std::string::npos);
+  const auto view = crafted("view.glb", [](tinygltf::Accessor&, tinygltf::BufferView& v) {
+    v.byteLength = std::size_t{1} << 20;
+  });
+  REQUIRE_FALSE(view);
+  CHECK(view.error().what().find("view.glb: POSITION") != std::string::npos);
+}
+
 TEST_CASE("io/mesh_io: glb JSON chunk checked by an independent reader") {
   if (!test::have_command("/usr/bin/python3")) {
     MESSAGE("skipped: /usr/bin/python3 not available");

@@ -97,6 +97,62 @@ TEST_CASE("io/npz: corrupt archives give errors naming the file") {
   CHECK(t.error().what().find("t.npz") != std::string::npos);
 }
 
+TEST_CASE("io/npz: a flipped bit, an implausible size and a short zip64 record are refused") {
+  test::ScratchDir dir("npz_fields");
+  const std::vector<double> a(64, 0.5);
+  const std::vector<NpzEntry> entries = {
+      {"a", encode_npy(a, std::vector<std::size_t>{64}, NpyDtype::kFloat64)}};
+  const auto load = [&](const std::vector<std::uint8_t>& bytes, const char* name) {
+    REQUIRE(write_file_atomic(dir / name, bytes));
+    return read_npz(dir / name);
+  };
+  const auto le32 = [](std::vector<std::uint8_t>& v, std::size_t at, std::uint32_t x) {
+    for (int k = 0; k < 4; ++k) v[at + static_cast<std::size_t>(k)] = (x >> (8 * k)) & 0xFF;
+  };
+  // The central directory's first record: 46 bytes after "PK\1\2".
+  const auto cd_of = [](const std::vector<std::uint8_t>& v) {
+    for (std::size_t i = 0; i + 4 <= v.size(); ++i)
+      if (v[i] == 'P' && v[i + 1] == 'K' && v[i + 2] == 1 && v[i + 3] == 2) return i;
+    return std::string::npos;
+  };
+  for (bool compress : {false, true}) {
+    CAPTURE(compress);
+    REQUIRE(write_npz(dir / "ok.npz", entries, compress));
+    const auto good = read_file_bytes(dir / "ok.npz").value();
+    REQUIRE(read_npz(dir / "ok.npz"));
+    const std::size_t cd = cd_of(good);
+    REQUIRE(cd != std::string::npos);
+    // A value byte flipped inside the stored data: only the CRC can tell (deflate's stream may
+    // still decode; a stored entry always does).
+    if (!compress) {
+      auto flipped = good;
+      flipped[30 + 5 + 128 + 8] ^= 0x01;  // local header, "a.npy", the npy header, a value
+      const auto r = load(flipped, "flip.npz");
+      REQUIRE_FALSE(r);
+      CHECK(r.error().what().find("flip.npz: CRC mismatch in zip entry a.npy") !=
+            std::string::npos);
+    }
+    // A 4 GiB − 2 uncompressed size in a 700-byte file: refused before allocating it.
+    auto huge = good;
+    le32(huge, cd + 24, 0xFFFFFFFEu);
+    const auto h = load(huge, "huge.npz");
+    REQUIRE_FALSE(h);
+    CHECK(h.error().what().find("huge.npz: implausible size") != std::string::npos);
+    // Sizes marked zip64 (0xFFFFFFFF) with no zip64 record to hold them.
+    auto z64 = good;
+    le32(z64, cd + 24, 0xFFFFFFFFu);
+    const auto z = load(z64, "z64.npz");
+    REQUIRE_FALSE(z);
+    CHECK(z.error().what().find("z64.npz") != std::string::npos);
+    // A local-header offset far past the end: no wrap back into the file.
+    auto far = good;
+    le32(far, cd + 42, 0xFFFFFFF0u);
+    const auto f = load(far, "far.npz");
+    REQUIRE_FALSE(f);
+    CHECK(f.error().what().find("far.npz: corrupt zip entry a.npy") != std::string::npos);
+  }
+}
+
 TEST_CASE("io/npz: a shape whose element count overflows is an error naming the file") {
   // 2^61 elements of 8 bytes: count × width wraps to 0 in 64 bits, which once slipped past the
   // truncation check and reached an allocation.

@@ -535,6 +535,25 @@ TEST_CASE(
   const auto bad = read_splat(dir / "bad.splat");
   REQUIRE_FALSE(bad);
   CHECK(bad.error().what().find("not a multiple of 32") != std::string::npos);
+  // A zero scale (log: −∞) or a NaN position in a record of another tool's file: refused, with
+  // the record named, as the PLY reader does.
+  const auto with_float = [&](const char* name, int record, int at, float v) {
+    std::string bytes(64, '\0');
+    for (int r = 0; r < 2; ++r) {
+      const float one = 1.0f;
+      for (int c = 0; c < 3; ++c) std::memcpy(&bytes[32 * r + 12 + 4 * c], &one, 4);
+    }
+    std::memcpy(&bytes[32 * record + at], &v, 4);
+    write_text(dir / name, bytes);
+    return read_splat(dir / name);
+  };
+  REQUIRE(with_float("ok.splat", 1, 0, 0.5f));
+  const auto zero = with_float("zero.splat", 1, 16, 0.0f);
+  REQUIRE_FALSE(zero);
+  CHECK(zero.error().what().find("zero.splat: splat 1: scale y is 0") != std::string::npos);
+  const auto nan = with_float("nan.splat", 0, 8, std::nanf(""));
+  REQUIRE_FALSE(nan);
+  CHECK(nan.error().what().find("nan.splat: splat 0: position z") != std::string::npos);
 }
 
 TEST_CASE("io/ply: corrupted and truncated files give errors and never crash") {

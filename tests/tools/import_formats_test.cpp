@@ -78,6 +78,28 @@ TEST_CASE("tools/import: transforms.json written from a scene imports to the sam
   const auto again = tools::load_scene(RunDir(dir / "run2")).value();
   // Re-normalising an already normalised scene is the identity up to rounding.
   check_same_cameras(scene, again, 1e-9);
+  // A field of the wrong type or an impossible size: an error naming the file, the frame and
+  // the key (a string "k1" threw from inside nlohmann; w = 1e12 converted to int, undefined).
+  const fs::path tf = dir / "run" / "scene" / "transforms.json";
+  const Json good = read_json(tf).value();
+  const auto refused = [&](const char* name, auto&& edit) {
+    Json j = good;
+    edit(j);
+    const fs::path bad = dir / "run" / "scene" / name;
+    REQUIRE(write_json(bad, j));
+    tools::ImportOptions ob;
+    ob.input = bad;
+    ob.run_dir = dir / (std::string("bad_") + name);
+    const auto r = tools::run_import(ob, quiet_ctx());
+    REQUIRE_FALSE(r);
+    CHECK_FALSE(fs::exists(ob.run_dir));
+    return r.error().what();
+  };
+  const std::string k1 = refused("k1.json", [](Json& j) { j["frames"][1]["k1"] = "0.1"; });
+  CHECK(k1.find("k1.json: frames[1]: \"k1\" must be a number") != std::string::npos);
+  const std::string w = refused("w.json", [](Json& j) { j["frames"][0]["w"] = 1e12; });
+  CHECK(w.find("w.json: frames[0]: \"w\"") != std::string::npos);
+  CHECK(w.find("is not an image size") != std::string::npos);
 }
 
 TEST_CASE("tools/import: Blender camera_angle_x files and RGBA alpha masks") {

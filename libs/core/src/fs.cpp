@@ -33,7 +33,9 @@ Result<std::vector<std::uint8_t>> read_file_bytes(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return fail(ErrorCode::kIo, path.string() + ": cannot open: " + errno_text());
   in.seekg(0, std::ios::end);
-  const auto size = static_cast<std::size_t>(in.tellg());
+  const auto end = in.tellg();
+  if (end < 0) return fail(ErrorCode::kIo, path.string() + ": cannot seek (not a regular file?)");
+  const auto size = static_cast<std::size_t>(end);
   in.seekg(0);
   std::vector<std::uint8_t> data(size);
   if (size > 0 &&

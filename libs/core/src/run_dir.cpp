@@ -42,16 +42,18 @@ Json Manifest::to_json() const {
 }
 
 Result<Manifest> Manifest::from_json(const Json& j, std::string_view source) {
-  Manifest m;
-  m.stage = MVGSR_TRY(json_get<std::string>(j, "stage", source));
-  m.tool = MVGSR_TRY(json_get<std::string>(j, "tool", source));
-  m.argv = MVGSR_TRY(json_get<std::vector<std::string>>(j, "argv", source));
-  m.inputs = MVGSR_TRY(json_get<std::vector<std::string>>(j, "inputs", source));
-  m.outputs = MVGSR_TRY(json_get<std::vector<std::string>>(j, "outputs", source));
-  m.options = j.value("options", Json::object());
-  m.summary = j.value("summary", Json::object());
-  m.elapsed_s = j.value("elapsed_s", 0.0);
-  return m;
+  return json_guard(source, [&]() -> Result<Manifest> {
+    Manifest m;
+    m.stage = MVGSR_TRY(json_get<std::string>(j, "stage", source));
+    m.tool = MVGSR_TRY(json_get<std::string>(j, "tool", source));
+    m.argv = MVGSR_TRY(json_get<std::vector<std::string>>(j, "argv", source));
+    m.inputs = MVGSR_TRY(json_get<std::vector<std::string>>(j, "inputs", source));
+    m.outputs = MVGSR_TRY(json_get<std::vector<std::string>>(j, "outputs", source));
+    m.options = j.value("options", Json::object());
+    m.summary = j.value("summary", Json::object());
+    m.elapsed_s = j.value("elapsed_s", 0.0);
+    return m;
+  });
 }
 
 Result<void> write_manifest(const std::filesystem::path& stage_dir, const Manifest& manifest) {

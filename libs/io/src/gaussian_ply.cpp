@@ -332,8 +332,17 @@ Result<GaussianSet> read_splat(const std::filesystem::path& path) {
   auto mid = [](std::uint8_t q) { return (static_cast<float>(q) + 0.5f) / 255.0f; };
   for (std::size_t i = 0; i < n; ++i) {
     const std::size_t at = i * kSplatRecordBytes;
-    for (int c = 0; c < 3; ++c) g.means[3 * i + c] = load_f32(at + 4 * c);
-    for (int c = 0; c < 3; ++c) g.log_scales[3 * i + c] = std::log(load_f32(at + 12 + 4 * c));
+    for (int c = 0; c < 3; ++c) {
+      const float x = load_f32(at + 4 * c), s = load_f32(at + 12 + 4 * c);
+      // As the PLY reader: a non-finite position or a scale that is not positive and finite
+      // would reach every renderer as NaN or −∞.
+      if (!std::isfinite(x) || !(s > 0.0f && std::isfinite(s)))
+        return fail(ErrorCode::kParse, fmt::format("{}: splat {}: {} {} is {}", path.string(), i,
+                                                   std::isfinite(x) ? "scale" : "position",
+                                                   "xyz"[c], std::isfinite(x) ? s : x));
+      g.means[3 * i + c] = x;
+      g.log_scales[3 * i + c] = std::log(s);
+    }
     for (int c = 0; c < 3; ++c) g.sh[3 * i + c] = (mid(bytes[at + 24 + c]) - 0.5f) / kShC0;
     const float alpha = std::min(mid(bytes[at + 27]), 1.0f - 0.25f / 255.0f);
     g.opacity_logits[i] = std::log(alpha / (1.0f - alpha));

@@ -310,12 +310,17 @@ Result<std::vector<double>> read_accessor(const tinygltf::Model& model, int inde
     return bad("invalid type, component type or stride");
   const std::size_t elem_size =
       static_cast<std::size_t>(components) * static_cast<std::size_t>(comp_size);
+  // Every bound in subtractions: the offsets and the count come from the file, and sums or
+  // products of them may wrap.
+  if (view.byteOffset > buf.size() || view.byteLength > buf.size() - view.byteOffset)
+    return bad("its buffer view runs past the buffer");
+  const std::size_t avail = view.byteOffset + view.byteLength;
+  if (acc.byteOffset > avail - view.byteOffset) return bad("its offset lies past its buffer view");
   const std::size_t start = view.byteOffset + acc.byteOffset;
-  if (acc.count > 0) {
-    const std::size_t end = start + static_cast<std::size_t>(stride) * (acc.count - 1) + elem_size;
-    if (end > view.byteOffset + view.byteLength || end > buf.size())
-      return bad("data runs past its buffer");
-  }
+  if (acc.count > 0 &&
+      (elem_size > avail - start ||
+       acc.count - 1 > (avail - start - elem_size) / static_cast<std::size_t>(stride)))
+    return bad("data runs past its buffer");
   std::vector<double> out(acc.count * static_cast<std::size_t>(components));
   for (std::size_t i = 0; i < acc.count; ++i) {
     const unsigned char* p = buf.data() + start + i * static_cast<std::size_t>(stride);

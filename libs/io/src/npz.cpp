@@ -168,6 +168,10 @@ Result<std::map<std::string, NpyArray>> read_npz(const std::filesystem::path& pa
   const std::string src = path.string();
   const std::uint8_t* b = bytes.data();
   const std::size_t n = bytes.size();
+  // [off, off + len) lies in the file; in subtractions, as both come from it and may wrap.
+  const auto fits = [n](std::uint64_t off, std::uint64_t len) {
+    return off <= n && len <= n - off;
+  };
   // End of central directory: last occurrence of PK\5\6 in the final 64 KiB + 22 bytes.
   std::size_t eocd = std::string::npos;
   const std::size_t lowest = n > 65557 ? n - 65557 : 0;
@@ -184,14 +188,14 @@ Result<std::map<std::string, NpyArray>> read_npz(const std::filesystem::path& pa
   if ((entries == 0xFFFF || cd_offset == 0xFFFFFFFF) && eocd >= 20 &&
       load_le<std::uint32_t>(b + eocd - 20) == 0x07064b50) {
     const std::uint64_t z64 = load_le<std::uint64_t>(b + eocd - 20 + 8);
-    if (z64 + 56 > n) return fail(ErrorCode::kParse, src + ": truncated zip64 directory");
+    if (!fits(z64, 56)) return fail(ErrorCode::kParse, src + ": truncated zip64 directory");
     entries = load_le<std::uint64_t>(b + z64 + 32);
     cd_offset = load_le<std::uint64_t>(b + z64 + 48);
   }
   std::map<std::string, NpyArray> out;
-  std::size_t pos = cd_offset;
+  std::uint64_t pos = cd_offset;
   for (std::uint64_t e = 0; e < entries; ++e) {
-    if (pos + 46 > n || load_le<std::uint32_t>(b + pos) != 0x02014b50)
+    if (!fits(pos, 46) || load_le<std::uint32_t>(b + pos) != 0x02014b50)
       return fail(ErrorCode::kParse, src + ": corrupt zip central directory");
     const std::uint16_t method = load_le<std::uint16_t>(b + pos + 10);
     std::uint64_t csize = load_le<std::uint32_t>(b + pos + 20);
@@ -200,35 +204,44 @@ Result<std::map<std::string, NpyArray>> read_npz(const std::filesystem::path& pa
     const std::uint16_t extra_len = load_le<std::uint16_t>(b + pos + 30);
     const std::uint16_t comment_len = load_le<std::uint16_t>(b + pos + 32);
     std::uint64_t local = load_le<std::uint32_t>(b + pos + 42);
-    if (pos + 46 + name_len + extra_len > n)
+    const std::uint32_t crc = load_le<std::uint32_t>(b + pos + 16);
+    if (!fits(pos + 46, std::uint64_t{name_len} + extra_len))
       return fail(ErrorCode::kParse, src + ": corrupt zip central directory");
     std::string name(reinterpret_cast<const char*>(b + pos + 46), name_len);
-    // zip64 extended information: present fields are those whose 32-bit value is 0xFFFFFFFF.
-    for (std::size_t x = pos + 46 + name_len; x + 4 <= pos + 46 + name_len + extra_len;) {
+    // zip64 extended information: present fields are those whose 32-bit value is 0xFFFFFFFF,
+    // each read only inside its record, and the records only inside the extra field.
+    const std::uint64_t extra_end = pos + 46 + name_len + extra_len;
+    for (std::uint64_t x = pos + 46 + name_len; x + 4 <= extra_end;) {
       const std::uint16_t id = load_le<std::uint16_t>(b + x),
                           len = load_le<std::uint16_t>(b + x + 2);
+      if (len > extra_end - x - 4)
+        return fail(ErrorCode::kParse, src + ": corrupt zip extra field in entry " + name);
       if (id == 0x0001) {
-        std::size_t f = x + 4;
-        if (usize == 0xFFFFFFFF) {
-          usize = load_le<std::uint64_t>(b + f);
+        std::uint64_t f = x + 4;
+        const std::uint64_t f_end = f + len;
+        for (std::uint64_t* field : {&usize, &csize, &local}) {
+          if (*field != 0xFFFFFFFF) continue;
+          if (f_end - f < 8)
+            return fail(ErrorCode::kParse, src + ": short zip64 record in entry " + name);
+          *field = load_le<std::uint64_t>(b + f);
           f += 8;
-        }
-        if (csize == 0xFFFFFFFF) {
-          csize = load_le<std::uint64_t>(b + f);
-          f += 8;
-        }
-        if (local == 0xFFFFFFFF) {
-          local = load_le<std::uint64_t>(b + f);
         }
       }
       x += 4 + len;
     }
     pos += 46 + name_len + extra_len + comment_len;
-    if (local + 30 > n || load_le<std::uint32_t>(b + local) != 0x04034b50)
+    if (!fits(local, 30) || load_le<std::uint32_t>(b + local) != 0x04034b50)
       return fail(ErrorCode::kParse, src + ": corrupt zip entry " + name);
-    const std::size_t data = local + 30 + load_le<std::uint16_t>(b + local + 26) +
-                             load_le<std::uint16_t>(b + local + 28);
-    if (data + csize > n) return fail(ErrorCode::kParse, src + ": truncated zip entry " + name);
+    const std::uint64_t data = local + 30 + load_le<std::uint16_t>(b + local + 26) +
+                               load_le<std::uint16_t>(b + local + 28);
+    if (!fits(data, csize)) return fail(ErrorCode::kParse, src + ": truncated zip entry " + name);
+    // Sizes come from the file: refuse what zlib's 32-bit counters cannot take, and an
+    // uncompressed size past deflate's largest ratio (1032:1) before allocating it.
+    // A stored entry's two sizes are one.
+    if (usize >= 0xFFFFFFFFu || (method == 8 && usize > 1032 * csize + 1024) ||
+        (method == 0 && usize != csize))
+      return fail(ErrorCode::kParse,
+                  src + ": implausible size " + std::to_string(usize) + " of zip entry " + name);
     std::vector<std::uint8_t> raw;
     if (method == 0) {
       raw.assign(b + data, b + data + csize);
@@ -249,6 +262,8 @@ Result<std::map<std::string, NpyArray>> read_npz(const std::filesystem::path& pa
       return fail(ErrorCode::kUnsupported,
                   src + ": zip compression method " + std::to_string(method) + " in entry " + name);
     }
+    if (crc32(0L, raw.data(), static_cast<uInt>(raw.size())) != crc)
+      return fail(ErrorCode::kParse, src + ": CRC mismatch in zip entry " + name);
     if (name.ends_with(".npy")) name.resize(name.size() - 4);
     out[name] = MVGSR_TRY(parse_npy(raw, src + ":" + name));
   }
@@ -318,9 +333,14 @@ Result<void> write_npz(const std::filesystem::path& path, std::span<const NpzEnt
   for (const auto& e : entries) {
     const std::string name = e.name + ".npy";
     std::vector<std::uint8_t> body;
+    if (e.npy.size() >= 0xFFFFFFFFu)
+      return fail(ErrorCode::kUnsupported,
+                  path.string() + ": npz entries over 4 GiB are not supported");
     if (compress) {
       z_stream zs{};
-      deflateInit2(&zs, Z_DEFAULT_COMPRESSION, Z_DEFLATED, -MAX_WBITS, 8, Z_DEFAULT_STRATEGY);
+      if (deflateInit2(&zs, Z_DEFAULT_COMPRESSION, Z_DEFLATED, -MAX_WBITS, 8, Z_DEFAULT_STRATEGY) !=
+          Z_OK)
+        return fail(ErrorCode::kInternal, path.string() + ": zlib init failed");
       body.resize(deflateBound(&zs, e.npy.size()));
       zs.next_in = const_cast<Bytef*>(e.npy.data());
       zs.avail_in = static_cast<uInt>(e.npy.size());

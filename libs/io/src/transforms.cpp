@@ -1,4 +1,7 @@
 #include <cmath>
+#include <optional>
+#include <string>
+#include <utility>
 
 #include "mvgsr/core/json.h"
 #include "mvgsr/io/image_io.h"
@@ -20,22 +23,32 @@ struct FrameIntrinsics {
   Distortion dist;
 };
 
-void read_intrinsics(const Json& j, FrameIntrinsics& k) {
-  const auto num = [&](const char* key, std::optional<double>& out) {
-    if (j.contains(key) && j[key].is_number()) out = j[key].get<double>();
+/// The intrinsics keys present in `j` (the file's top level or one frame); a present key must be
+/// a number, and a size a whole count in 1..2^20 (read as a double: converting an out-of-range
+/// float to int is undefined).
+Result<void> read_intrinsics(const Json& j, FrameIntrinsics& k, const std::string& ctx) {
+  const auto number = [&](const char* key) -> Result<std::optional<double>> {
+    if (!j.is_object() || !j.contains(key) || j[key].is_null()) return std::optional<double>();
+    if (!j[key].is_number())
+      return fail(ErrorCode::kParse, ctx + ": \"" + key + "\" must be a number");
+    return std::optional<double>(j[key].get<double>());
   };
-  num("fl_x", k.fl_x);
-  num("fl_y", k.fl_y);
-  num("cx", k.cx);
-  num("cy", k.cy);
-  num("camera_angle_x", k.angle_x);
-  num("camera_angle_y", k.angle_y);
-  if (j.contains("w") && j["w"].is_number()) k.w = j["w"].get<int>();
-  if (j.contains("h") && j["h"].is_number()) k.h = j["h"].get<int>();
-  k.dist.k1 = j.value("k1", k.dist.k1);
-  k.dist.k2 = j.value("k2", k.dist.k2);
-  k.dist.p1 = j.value("p1", k.dist.p1);
-  k.dist.p2 = j.value("p2", k.dist.p2);
+  for (const auto& [key, out] :
+       {std::pair{"fl_x", &k.fl_x}, std::pair{"fl_y", &k.fl_y}, std::pair{"cx", &k.cx},
+        std::pair{"cy", &k.cy}, std::pair{"camera_angle_x", &k.angle_x},
+        std::pair{"camera_angle_y", &k.angle_y}})
+    if (const auto v = MVGSR_TRY(number(key))) *out = *v;
+  for (const auto& [key, out] : {std::pair{"w", &k.w}, std::pair{"h", &k.h}})
+    if (const auto v = MVGSR_TRY(number(key))) {
+      if (!(*v >= 1 && *v <= (1 << 20) && *v == std::floor(*v)))
+        return fail(ErrorCode::kParse,
+                    ctx + ": \"" + key + "\" = " + std::to_string(*v) + " is not an image size");
+      *out = static_cast<int>(*v);
+    }
+  for (const auto& [key, out] : {std::pair{"k1", &k.dist.k1}, std::pair{"k2", &k.dist.k2},
+                                 std::pair{"p1", &k.dist.p1}, std::pair{"p2", &k.dist.p2}})
+    if (const auto v = MVGSR_TRY(number(key))) *out = *v;
+  return ok();
 }
 
 Result<void> read_frames(const std::filesystem::path& file, SourceScene& scene,
@@ -43,7 +56,7 @@ Result<void> read_frames(const std::filesystem::path& file, SourceScene& scene,
   const std::string src = file.string();
   const Json j = MVGSR_TRY(read_json(file));
   FrameIntrinsics global;
-  read_intrinsics(j, global);
+  MVGSR_TRY_VOID(read_intrinsics(j, global, src));
   const auto frames = MVGSR_TRY(json_get<Json>(j, "frames", src));
   if (!frames.is_array() || frames.empty())
     return fail(ErrorCode::kParse, src + ": \"frames\" must be a non-empty array");
@@ -82,7 +95,7 @@ Result<void> read_frames(const std::filesystem::path& file, SourceScene& scene,
     const Rigid3 world_from_cam{R_wc, c2w_cv.topRightCorner<3, 1>()};
 
     FrameIntrinsics k = global;
-    read_intrinsics(f, k);
+    MVGSR_TRY_VOID(read_intrinsics(f, k, ctx));
     int w = k.w.value_or(0), h = k.h.value_or(0);
     if (w <= 0 || h <= 0) {  // Blender files omit the size: take it from the image
       const auto im = MVGSR_TRY_CTX(read_image(img), ctx);

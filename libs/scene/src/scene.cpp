@@ -172,7 +172,8 @@ Json scene_to_json(const Scene& scene) {
               {"views", views}};
 }
 
-Result<Scene> scene_from_json(const Json& j, std::string_view source) {
+namespace {
+Result<Scene> scene_from_json_fields(const Json& j, std::string_view source) {
   const std::string src(source);
   Scene scene;
   if (!j.is_object()) return fail(ErrorCode::kParse, src + ": top level must be an object");
@@ -225,6 +226,11 @@ Result<Scene> scene_from_json(const Json& j, std::string_view source) {
     scene.views.push_back(std::move(v));
   }
   return scene;
+}
+}  // namespace
+
+Result<Scene> scene_from_json(const Json& j, std::string_view source) {
+  return json_guard(source, [&] { return scene_from_json_fields(j, source); });
 }
 
 Json neighbors_to_json(const Scene& scene, const std::vector<std::vector<ViewIdx>>& nbrs,

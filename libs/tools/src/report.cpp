@@ -319,7 +319,7 @@ std::string thin_progress(const std::string& text, std::size_t max_lines, std::s
       ++dropped;
       continue;
     }
-    lines.emplace_back(j.value("stage", std::string()), std::move(line));
+    lines.emplace_back(json_value_or(j, "stage", std::string()), std::move(line));
   }
   std::map<std::string, std::size_t> per_stage;
   for (const auto& l : lines) ++per_stage[l.first];
@@ -505,11 +505,11 @@ Result<ReportSummary> run_report(const ReportOptions& o, const ToolContext& ctx)
   }
 
   // Gallery thumbnails: every view's image and the masks shown over it.
-  const Json views = scene.value("views", Json::array());
+  const Json views = json_value_or(scene, "views", Json::array());
   Progress progress("report", views.size(),
                     {.jsonl_path = run.progress_jsonl(), .style = ctx.progress_style});
   for (std::size_t i = 0; i < views.size(); ++i) {
-    const std::string name = views[i].value("name", std::string());
+    const std::string name = json_value_or(views[i], "name", std::string());
     if (name.empty()) continue;
     const fs::path image = run.scene().image(name);
     if (fs::is_regular_file(image, ec)) {

@@ -119,7 +119,7 @@ bool ProgressReader::poll() {
                                   : curves_.stage;
     if (o.contains("iteration") && o.contains("loss")) {
       // A new stage, or the same stage run again, restarts its iteration count: new curves.
-      const float iteration = o.value("iteration", 0.f);
+      const float iteration = json_value_or(o, "iteration", 0.f);
       if (stage != curves_stage_ ||
           (!curves_.iteration.empty() && iteration < curves_.iteration.back()))
         curves_.iteration.clear(), curves_.loss.clear(), curves_.psnr.clear(),
@@ -127,14 +127,14 @@ bool ProgressReader::poll() {
       curves_stage_ = stage;
     }
     curves_.stage = stage;
-    curves_.done = o.value("done", curves_.done);
-    curves_.total = o.value("total", curves_.total);
-    curves_.it_per_s = o.value("it_per_s", curves_.it_per_s);
+    curves_.done = json_value_or(o, "done", curves_.done);
+    curves_.total = json_value_or(o, "total", curves_.total);
+    curves_.it_per_s = json_value_or(o, "it_per_s", curves_.it_per_s);
     if (o.contains("iteration") && o.contains("loss")) {
-      curves_.iteration.push_back(o.value("iteration", 0.f));
-      curves_.loss.push_back(o.value("loss", 0.f));
-      curves_.psnr.push_back(o.value("psnr", 0.f));
-      curves_.gaussians.push_back(o.value("gaussians", 0.f));
+      curves_.iteration.push_back(json_value_or(o, "iteration", 0.f));
+      curves_.loss.push_back(json_value_or(o, "loss", 0.f));
+      curves_.psnr.push_back(json_value_or(o, "psnr", 0.f));
+      curves_.gaussians.push_back(json_value_or(o, "gaussians", 0.f));
     }
     any = true;
   }
@@ -149,8 +149,8 @@ std::string pipeline_stage(const fs::path& run) {
   double last_time = -1;
   for (const auto& [name, st] : j->items()) {
     if (!st.is_object()) continue;
-    if (!st.value("finished", false)) return name;
-    const double t = st.value("finished_unix", 0.0);
+    if (!json_value_or(st, "finished", false)) return name;
+    const double t = json_value_or(st, "finished_unix", 0.0);
     if (t >= last_time) last_done = name, last_time = t;
   }
   return last_done.empty() ? std::string() : last_done + " (done)";

@@ -8,7 +8,9 @@
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <exception>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "mvgsr/core/result.h"
@@ -38,12 +40,22 @@ void parallel_for(std::int64_t n, int threads, Fn&& fn, std::int64_t chunk = 1) 
 /// Runs fn(i) -> Result<void> for i in [0, n) in parallel. Returns the error of the smallest
 /// failing index, so the message does not depend on thread timing. `on_done(count, i)` is called
 /// after each item inside a critical section (progress reporting); it may be a no-op lambda.
+/// An exception escaping fn(i) (std::bad_alloc, a library's own) becomes that index's error:
+/// one may not leave an OpenMP region, where it would terminate the process without a message
+/// and without unwinding (staging directories left behind).
 template <typename Fn, typename OnDone>
 Result<void> parallel_try_for(std::int64_t n, int threads, Fn&& fn, OnDone&& on_done) {
   std::vector<std::optional<Error>> errors(static_cast<std::size_t>(n));
   std::atomic<std::size_t> done{0};
   parallel_for(n, threads, [&](std::int64_t i) {
-    if (auto r = fn(i); !r) errors[static_cast<std::size_t>(i)] = std::move(r).error();
+    auto& error = errors[static_cast<std::size_t>(i)];
+    try {
+      if (auto r = fn(i); !r) error = std::move(r).error();
+    } catch (const std::exception& e) {
+      error = Error(ErrorCode::kInternal, std::string("unexpected exception: ") + e.what());
+    } catch (...) {
+      error = Error(ErrorCode::kInternal, "unexpected exception");
+    }
     const std::size_t d = ++done;
 #pragma omp critical(mvgsr_parallel_try_for)
     on_done(d, i);
