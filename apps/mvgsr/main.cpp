@@ -80,7 +80,10 @@ int main(int argc, char** argv) {
     if (o.web_dirs.empty()) o.web_dirs = default_web_dirs();
     const auto s = MVGSR_TRY(run_pipeline(o, ctx));
     std::fputs(format_timings(s).c_str(), stdout);
-    std::printf("test PSNR %.2f dB, SSIM %.4f\n", s.test_psnr, s.test_ssim);
+    if (s.test_psnr)
+      std::printf("test PSNR %.2f dB, SSIM %.4f\n", *s.test_psnr, *s.test_ssim);
+    else
+      std::printf("no test views: no test PSNR\n");
     if (s.train_clean_psnr)
       std::printf("training views against their clean photos: PSNR %.2f dB, SSIM %.4f\n",
                   *s.train_clean_psnr, *s.train_clean_ssim);

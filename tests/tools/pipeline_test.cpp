@@ -12,6 +12,7 @@
 #include "mvgsr/core/json.h"
 #include "mvgsr/tools/import.h"
 #include "mvgsr/tools/robustify.h"
+#include "mvgsr/tools/tool.h"
 #include "test_util.h"
 
 using namespace mvgsr;
@@ -42,6 +43,11 @@ TEST_CASE("tools/pipeline: mvgsr run chains every stage, resumes and reruns what
   ro.seed = 1;
   REQUIRE(tools::run_robustify(ro, kQuiet));
   const std::string run = (dir / "run").string();
+  // Checkpoints some other invocation left in train/ (a killed standalone mvgsr-train): with no
+  // record of this pipeline's for the stage, they are removed, not resumed.
+  REQUIRE(ensure_dir(dir / "run" / "train" / "checkpoints"));
+  REQUIRE(write_file_atomic(dir / "run" / "train" / "checkpoints" / "ckpt_000040.bin",
+                            std::string_view("foreign")));
   const std::string cmd = (test::bin_dir() / "mvgsr").string() + " run " + run +
                           " -q --progress none --coarse-iterations 60 -n 80 --voxel 0.02 "
                           "--no-report -j 2";
@@ -49,6 +55,7 @@ TEST_CASE("tools/pipeline: mvgsr run chains every stage, resumes and reruns what
   for (const char* f : {"coarse/point_cloud.ply", "masks/manifest.json", "train/point_cloud.ply",
                         "mesh/mesh.ply", "eval/images.json", "pipeline.json"})
     CHECK_MESSAGE(fs::exists(dir / "run" / f), f);
+  CHECK_FALSE(fs::exists(dir / "run" / "train" / "checkpoints" / "ckpt_000040.bin"));
   // The scene was robustified from dir/clean, which still exists: the training views are also
   // scored against those clean photos.
   {
@@ -97,6 +104,57 @@ TEST_CASE("tools/pipeline: mvgsr run chains every stage, resumes and reruns what
                           (dir / "err.txt").string()) != 0);
   CHECK(read_file_text(dir / "err.txt").value().find("no_such_dataset") != std::string::npos);
   CHECK_FALSE(fs::exists(dir / "bad_run"));
+}
+
+TEST_CASE("tools/pipeline: a failed call removes the run dir it created, unless told to keep it") {
+  test::ScratchDir dir("pipeline-keep-" + std::to_string(::getpid()));
+  const auto failing = [](const fs::path& root) {
+    return [root]() -> Result<int> {
+      REQUIRE(ensure_dir(root / "coarse"));
+      REQUIRE(write_file_atomic(root / "coarse" / "point_cloud.ply", std::string_view("x")));
+      return fail(ErrorCode::kIo, "late stage failed");
+    };
+  };
+  CHECK_FALSE(tools::remove_new_dir_on_failure(dir / "a", failing(dir / "a")));
+  CHECK_FALSE(fs::exists(dir / "a"));
+  CHECK_FALSE(tools::remove_new_dir_on_failure(dir / "b", failing(dir / "b"), [] { return true; }));
+  CHECK(fs::exists(dir / "b" / "coarse" / "point_cloud.ply"));
+  // A directory that existed before is never removed.
+  REQUIRE(ensure_dir(dir / "c"));
+  CHECK_FALSE(tools::remove_new_dir_on_failure(dir / "c", failing(dir / "c")));
+  CHECK(fs::exists(dir / "c" / "coarse"));
+}
+
+TEST_CASE(
+    "tools/pipeline: a late failure keeps the finished stages; a split without test views "
+    "skips the image metrics") {
+  // Six views: the default split (every 8th from the 8th) holds none out.
+  test::ScratchDir dir("pipeline-late-" + std::to_string(::getpid()));
+  REQUIRE(test::run_command((test::bin_dir() / "mvgsr-synth").string() + " -o " +
+                            (dir / "data").string() +
+                            " -q --seed 3 --views 6 --width 64 --height 48 -j 2") == 0);
+  const fs::path run = dir / "run";
+  const std::string cmd = (test::bin_dir() / "mvgsr").string() + " run " + (dir / "data").string() +
+                          " -o " + run.string() +
+                          " -q --progress none --coarse-iterations 60 -n 80 --no-report -j 2";
+  // A 3-unit voxel extracts no surface: the mesh stage fails after three finished stages, which
+  // stay (the run dir was this call's, and before, any failure removed it).
+  CHECK(test::run_command(cmd + " --voxel 3 2> " + (dir / "err.txt").string()) != 0);
+  CHECK(read_file_text(dir / "err.txt").value().find("no surface extracted") != std::string::npos);
+  REQUIRE(fs::exists(run / "train" / "point_cloud.ply"));
+  const double coarse_s = stage_record(run, "coarse").at("seconds").get<double>();
+  // The same command with a workable voxel resumes after them.
+  REQUIRE(test::run_command(cmd + " --voxel 0.02 > " + (dir / "out.txt").string()) == 0);
+  CHECK(stage_record(run, "coarse").at("seconds").get<double>() == coarse_s);
+  CHECK(fs::exists(run / "mesh" / "mesh.ply"));
+  CHECK_FALSE(fs::exists(run / "eval" / "images.json"));
+  CHECK(read_file_text(dir / "out.txt").value().find("no test views") != std::string::npos);
+  // PGSR's geometric term alone reads the reprojection threshold too: it joins the final
+  // training's key (it once did only with the photometric L_mv on, and the stage was reused).
+  REQUIRE(test::run_command(cmd + " --voxel 0.02 --loss.mv 0 --loss.mv-geometric 0.03 "
+                                  "--mv.max-reprojection-error 2.5 > /dev/null") == 0);
+  CHECK(stage_record(run, "train").at("key").get<std::string>().find("max_reprojection_error_px") !=
+        std::string::npos);
 }
 
 TEST_CASE("tools/pipeline: the timing table's total is the run's, not the invocation's") {
@@ -172,4 +230,14 @@ TEST_CASE("tools/pipeline: every stage's options are checked before the first st
   auto no_masks = dino;  // the mask stage does not run: its options do not matter
   no_masks.final_masks = tools::PipelineMasks::kNone;
   CHECK(no_masks.validate());
+  // An opacity-reset interval of 0 was checked nowhere and divided by zero on iteration 1; a
+  // final position rate of 0 froze the positions (the decay is log-linear).
+  auto reset0 = o;
+  reset0.train.train.opacity_reset_every = 0;
+  REQUIRE_FALSE(reset0.validate());
+  CHECK(reset0.validate().error().what().find("intervals must be >= 1") != std::string::npos);
+  auto lr0 = o;
+  lr0.train.train.lr_position_final = 0;
+  REQUIRE_FALSE(lr0.validate());
+  CHECK(lr0.validate().error().what().find("final position learning rate") != std::string::npos);
 }

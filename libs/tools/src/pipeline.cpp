@@ -112,7 +112,8 @@ Json mv_key(const train::TrainOptions& t) {
   if (t.mv.sample_share < 1) key.push_back(t.mv.sample_share);
   // The options below change nothing while L_mv is off (the coarse training): they join only
   // when it is on, so that a new default of theirs leaves the coarse stage's key alone.
-  if (t.mv_weight <= 0) return key;
+  // The geometric term alone reads the reprojection threshold too.
+  if (t.mv_weight <= 0 && t.mv_geometric_weight <= 0) return key;
   // The sparse patch joins only when on (object form, so it cannot read as another entry).
   if (t.mv.patch_step != 1) key.push_back(Json{{"patch_step", t.mv.patch_step}});
   // Settable on mvgsr run since the thirty-fifth session: joins only when not the default.
@@ -285,8 +286,8 @@ class Driver {
     t.masks = o_.final_masks == PipelineMasks::kMvgsr         ? TrainMasks::kMvgsrSam
               : o_.final_masks == PipelineMasks::kGroundTruth ? TrainMasks::kDistractorGt
                                                               : TrainMasks::kNone;
-    if (t.eval_every > 0 && MVGSR_TRY(load_scene(run_)).indices(Split::kTest).empty())
-      t.eval_every = 0;  // nothing held out to score
+    const bool have_test_views = !MVGSR_TRY(load_scene(run_)).indices(Split::kTest).empty();
+    if (!have_test_views) t.eval_every = 0;  // nothing held out to score
     key = key + "|" + train_key(t).dump();
     MVGSR_TRY_VOID(stage(t.stage, t.stage, key, [&]() -> Result<std::string> {
       const auto s = MVGSR_TRY(run_train(t, sub("mvgsr-train")));
@@ -311,8 +312,12 @@ class Driver {
       return std::to_string(s.faces) + " faces";
     }));
 
-    // 6. Test renders and image metrics (cheap: always rerun), geometry when a GT mesh exists.
-    {
+    // 6. Test renders and image metrics (cheap: always rerun; skipped when the split holds no
+    // test view), geometry when a GT mesh exists.
+    if (!have_test_views) {
+      log::warn("{}: the scene has no test views: no test renders or image metrics", ctx_.tool);
+      summary_.stages.push_back({"eval", 0, false, "no test views", 0});
+    } else {
       const Stopwatch sw;
       reset_peak_rss();
       RenderToolOptions ro;
@@ -414,16 +419,17 @@ class Driver {
   Result<void> stage(const std::string& name, const std::string& folder, const std::string& key,
                      Body&& body) {
     const bool finished = read_manifest(run_, folder).has_value();
-    if (finished && record_.contains(name) && record_[name].value("key", "") == key &&
-        record_[name].value("finished", false)) {
-      summary_.stages.push_back({name, record_[name].value("seconds", 0.0), true,
-                                 record_[name].value("note", ""),
-                                 record_[name].value("peak_rss_bytes", std::size_t{0})});
+    if (finished && record_.contains(name) && json_value_or(record_[name], "key", "") == key &&
+        json_value_or(record_[name], "finished", false)) {
+      summary_.stages.push_back({name, json_value_or(record_[name], "seconds", 0.0), true,
+                                 json_value_or(record_[name], "note", ""),
+                                 json_value_or(record_[name], "peak_rss_bytes", std::size_t{0})});
       log::info("{}: {} is up to date (skipped)", ctx_.tool, name);
       return ok();
     }
-    if (record_.contains(name) && record_[name].value("key", "") != key) {
-      // Options changed: checkpoints of the old run must not be resumed.
+    if (!record_.contains(name) || json_value_or(record_[name], "key", "") != key) {
+      // Options changed, or the checkpoints are another invocation's (a standalone
+      // mvgsr-train into the same folder, killed): they must not be resumed under this key.
       std::error_code ec;
       std::filesystem::remove_all(run_.stage_dir(folder) / "checkpoints", ec);
     }
@@ -445,6 +451,7 @@ class Driver {
     record_[name] = Json{{"key", key},   {"finished", true},       {"seconds", s},
                          {"note", note}, {"peak_rss_bytes", peak}, {"finished_unix", unix_s}};
     MVGSR_TRY_VOID(save_record());
+    finished_any_ = true;
     summary_.stages.push_back({name, s, false, note, peak});
     return ok();
   }
@@ -461,19 +468,36 @@ class Driver {
     std::size_t peak_rss_bytes = 0;
   };
   std::optional<Carried> carried_;
+  bool finished_any_ = false;
+
+ public:
+  /// Whether a stage finished in this invocation (its outputs are worth keeping on a failure).
+  [[nodiscard]] bool finished_any() const { return finished_any_; }
 };
 
 }  // namespace
 
 Result<PipelineSummary> run_pipeline(const PipelineOptions& options, const ToolContext& ctx) {
   MVGSR_TRY_VOID(options.validate());
-  return remove_new_dir_on_failure(options.run_dir, [&]() -> Result<PipelineSummary> {
-    if (!std::filesystem::exists(options.input))
-      return fail(ErrorCode::kNotFound, options.input.string() + ": no such dataset or run dir");
-    MVGSR_TRY_VOID(ensure_dir(options.run_dir));
-    Driver d(options, ctx);
-    return d.run();
-  });
+  if (!std::filesystem::exists(options.input))
+    return fail(ErrorCode::kNotFound, options.input.string() + ": no such dataset or run dir");
+  // A run dir this call created goes again on a failure, unless a stage finished in it: hours
+  // of finished stages are kept, and the next invocation resumes after them.
+  bool keep = false;
+  auto r = remove_new_dir_on_failure(
+      options.run_dir,
+      [&]() -> Result<PipelineSummary> {
+        MVGSR_TRY_VOID(ensure_dir(options.run_dir));
+        Driver d(options, ctx);
+        auto s = d.run();
+        keep = d.finished_any();
+        return s;
+      },
+      [&] { return keep; });
+  if (!r && keep)
+    log::warn("{}: the finished stages stay in {}; run the same command again to resume", ctx.tool,
+              options.run_dir.string());
+  return r;
 }
 
 std::string format_timings(const PipelineSummary& s) {

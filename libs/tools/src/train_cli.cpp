@@ -56,12 +56,12 @@ TrainingFlags::TrainingFlags(CLI::App& app, TrainToolOptions& o)
   defaulted(app, "--loss.flatten", t.flatten_weight, "Smallest-scale loss weight");
   defaulted(app, "--loss.normal", t.normal_weight, "Normal consistency weight");
   schedule("--loss.normal-from", &train::TrainOptions::normal_from_iteration,
-           "Normal consistency from iteration");
+           "Normal consistency in the iterations after this one (PGSR: it > 7000)");
   defaulted(app, "--loss.mv", t.mv_weight, "Multi-view photometric (NCC) loss weight (0: off)");
   defaulted(app, "--loss.mv-geometric", t.mv_geometric_weight,
             "PGSR multi-view geometric loss weight (0: off; PGSR 0.03)");
   schedule("--loss.mv-from", &train::TrainOptions::mv_from_iteration,
-           "Multi-view terms from iteration");
+           "Multi-view terms in the iterations after this one (PGSR: it > 7000)");
   // L_mv.
   defaulted(app, "--mv.patch", t.mv.patch_size, "NCC patch size (odd)");
   defaulted(app, "--mv.patch-step", t.mv.patch_step,
@@ -79,9 +79,11 @@ TrainingFlags::TrainingFlags(CLI::App& app, TrainToolOptions& o)
   defaulted(app, "--mv.max-reprojection-error", t.mv.max_reprojection_error_px,
             "Occlusion threshold of the forward-backward check (pixels)");
   // Densification.
-  defaulted(app, "--densify.from", t.densify_from, "First densification iteration");
+  defaulted(app, "--densify.from", t.densify_from,
+            "Densify in the iterations after this one (3DGS: it > 500)");
   schedule("--densify.until", &train::TrainOptions::densify_until,
-           "Last densification iteration (PGSR: 15000; 3500 held out +1.5 dB clean, +1.9 dB "
+           "Densify in the iterations before this one (3DGS: it < until; PGSR: 15000; 3500 held "
+           "out +1.5 dB clean, +1.9 dB "
            "masked on DTU scan24 at 30k, README)");
   defaulted(app, "--densify.every", t.densify_every, "Densification interval");
   schedule("--densify.opacity-reset-every", &train::TrainOptions::opacity_reset_every,

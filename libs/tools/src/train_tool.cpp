@@ -199,7 +199,7 @@ Result<int> trim_heldout_log(const fs::path& path, int iteration) {
       const std::string line = text.substr(start, end - start);
       start = end + 1;
       const Json j = Json::parse(line, nullptr, false);
-      if (j.is_object() && j.value("iteration", iteration + 1) <= iteration) {
+      if (j.is_object() && json_value_or(j, "iteration", iteration + 1) <= iteration) {
         kept += line + "\n";
         last = std::max(last, j["iteration"].get<int>());
       }
@@ -261,9 +261,9 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
       const fs::path rec = checkpoint_record_path(ckpts.back());
       const auto text = read_file_text(rec);
       const Json j = text ? Json::parse(*text, nullptr, false) : Json();
-      if (j.is_object() && j.value("iteration", -1) == trainer.iteration()) {
-        seconds_before = j.value("seconds", 0.0);
-        peak_before = j.value("peak_rss_bytes", std::size_t{0});
+      if (j.is_object() && json_value_or(j, "iteration", -1) == trainer.iteration()) {
+        seconds_before = json_value_or(j, "seconds", 0.0);
+        peak_before = json_value_or(j, "peak_rss_bytes", std::size_t{0});
       } else {
         log::warn(
             "{}: {} is missing or does not match the checkpoint: the time before it is not "
@@ -344,7 +344,8 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
     window.mv_render += st.mv_render_ms;
     window.mv_ncc += st.mv_photometric_ms;
     window.mv_geometric += st.mv_geometric_ms;
-    recent_psnr.push_back(st.psnr);
+    // A view masked everywhere has no PSNR (NaN): it stays out of the mean.
+    if (std::isfinite(st.psnr)) recent_psnr.push_back(st.psnr);
     if (recent_psnr.size() > 100) recent_psnr.pop_front();
     const int it = st.iteration;
     if (it % o.log_every == 0 || it == o.train.iterations) {

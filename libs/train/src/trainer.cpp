@@ -19,7 +19,8 @@ Result<void> TrainOptions::validate() const {
     return fail(ErrorCode::kInvalidArgument, "max SH degree must be 0..3");
   if (!(lambda_dssim >= 0 && lambda_dssim <= 1))
     return fail(ErrorCode::kInvalidArgument, "lambda-dssim must be in [0, 1]");
-  if (densify_every < 1 || sh_increase_every < 1 || mv_prune_every < 1 || observe_prune_every < 1)
+  if (densify_every < 1 || sh_increase_every < 1 || mv_prune_every < 1 || observe_prune_every < 1 ||
+      opacity_reset_every < 1)
     return fail(ErrorCode::kInvalidArgument, "intervals must be >= 1");
   if (observe_prune_views < 0)
     return fail(ErrorCode::kInvalidArgument, "observation trim views must be >= 0 (0: off)");
@@ -32,6 +33,11 @@ Result<void> TrainOptions::validate() const {
   for (double lr : {lr_position_init, lr_position_final, lr_sh_dc, lr_sh_rest, lr_opacity,
                     lr_scaling, lr_rotation, lr_exposure})
     if (!(lr >= 0)) return fail(ErrorCode::kInvalidArgument, "learning rates must be >= 0");
+  // The position schedule is log-linear: a zero end would freeze the positions for the whole run.
+  if (lr_position_init > 0 && !(lr_position_final > 0))
+    return fail(ErrorCode::kInvalidArgument,
+                "the final position learning rate must be > 0 (the decay is log-linear; 0 for "
+                "both freezes the positions)");
   return ok();
 }
 
@@ -792,7 +798,9 @@ Result<void> Trainer::load_checkpoint(const std::filesystem::path& path) {
   const std::size_t sh_entries = static_cast<std::size_t>(s.params.coeffs()) * 3;
   if (s.params.means.size() != 3 * n || s.means.size() != 3 * n || s.log_scales.size() != 3 * n ||
       s.quats.size() != 4 * n || s.opacity.size() != n || s.sh.size() != sh_entries * n ||
-      s.params.sh.size() != sh_entries * n || s.denom.size() != n || !per_item_steps(s.means, 3) ||
+      s.params.sh.size() != sh_entries * n || s.params.log_scales.size() != 3 * n ||
+      s.params.quats.size() != 4 * n || s.grad_accum.size() != n || s.abs_grad_accum.size() != n ||
+      s.max_radius.size() != n || s.denom.size() != n || !per_item_steps(s.means, 3) ||
       !per_item_steps(s.log_scales, 3) || !per_item_steps(s.quats, 4) ||
       !per_item_steps(s.opacity, 1) || !per_item_steps(s.sh, sh_entries))
     return fail(ErrorCode::kParse, path.string() + ": inconsistent array sizes");

@@ -71,7 +71,8 @@ struct PipelineSummary {
   std::vector<StageTiming> stages;
   double seconds = 0;
   std::size_t peak_rss_bytes = 0;  ///< the largest stage peak of this invocation
-  double test_psnr = 0, test_ssim = 0;
+  /// Mean over the test views; none when the split holds no test view.
+  std::optional<double> test_psnr, test_ssim;
   /// A robustified scene whose clean source run still exists: its training views scored against
   /// the clean photos (what the distractors hid), eval/images_train.*.
   std::optional<double> train_clean_psnr, train_clean_ssim;

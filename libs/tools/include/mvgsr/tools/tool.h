@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <string>
 #include <system_error>
+#include <utility>
 #include <vector>
 
 #include "mvgsr/core/progress.h"
@@ -19,14 +20,19 @@ struct ToolContext {
 };
 
 /// Runs `body()` (returning a Result); when it fails and `root` did not exist before, removes
-/// `root` again, so a failed tool leaves nothing behind — not even an empty run dir.
-template <typename Body>
-auto remove_new_dir_on_failure(const std::filesystem::path& root, Body&& body) {
+/// `root` again, so a failed tool leaves nothing behind — not even an empty run dir — unless
+/// `keep()` says its contents are worth keeping (mvgsr run's finished stages).
+template <typename Body, typename Keep>
+auto remove_new_dir_on_failure(const std::filesystem::path& root, Body&& body, Keep&& keep) {
   std::error_code ec;
   const bool created = !std::filesystem::exists(root, ec);
   auto r = body();
-  if (!r && created) std::filesystem::remove_all(root, ec);
+  if (!r && created && !keep()) std::filesystem::remove_all(root, ec);
   return r;
+}
+template <typename Body>
+auto remove_new_dir_on_failure(const std::filesystem::path& root, Body&& body) {
+  return remove_new_dir_on_failure(root, std::forward<Body>(body), [] { return false; });
 }
 
 /// The model a stage reads: `model` when given, else `<run>/<model_stage>/point_cloud.ply`.

@@ -154,7 +154,8 @@ struct TrainOptions {
   /// Length of the final stretch, the last min(1000, iterations / 5) iterations: no opacity
   /// reset, MV-Prune or weight prune there.
   [[nodiscard]] int final_stretch() const { return std::min(1000, iterations / 5); }
-  // Densification (iterations inclusive ranges as 3DGS).
+  // Densification, as 3DGS: in the iterations it with densify_from < it < densify_until, every
+  // densify_every.
   int densify_from = 500;
   /// 3,500, not PGSR's 15,000 (the 7k schedule's figure; REFERENCE.md): on DTU scan24 at 400×300,
   /// 30k iterations, densifying through 15,000 with its opacity resets every 3,000 keeps growing
