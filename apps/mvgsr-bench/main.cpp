@@ -60,7 +60,8 @@ int main(int argc, char** argv) {
   raster->add_option("--seed", o.seed, "Seed of the Gaussian sampling")->default_val(o.seed);
   raster->add_option("--scene.seed", scene_seed, "mvgsr-synth scene seed")->default_val(scene_seed);
   raster->add_option("--scene.view", view, "mvgsr-synth view used as the camera")
-      ->default_val(view);
+      ->default_val(view)
+      ->check(CLI::NonNegativeNumber);
   raster->add_option("-o,--output", output, "Also write the tables to this Markdown file");
   bool kernel_reference = true;
   raster->add_flag("!--no-kernel-reference", kernel_reference,

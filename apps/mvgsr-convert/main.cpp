@@ -11,7 +11,7 @@ int main(int argc, char** argv) {
   add_common_flags(app, flags);
   ConvertOptions o;
   std::string kind = "auto";
-  app.add_option("input", o.input, "Input .ply")->required();
+  app.add_option("input", o.input, "Input .ply (Gaussians or mesh) or .glb (mesh)")->required();
   app.add_option("output", o.output, "Output .ply, .splat or .glb")->required();
   app.add_option("--kind", kind, "auto | gaussians | mesh")
       ->check(CLI::IsMember({"auto", "gaussians", "mesh"}));

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <sstream>
 #include <string>
@@ -209,4 +210,15 @@ TEST_CASE("features/builtin: unit vectors, identical images give cosine 1, tiny 
   CHECK(one.width == 1);
   CHECK(one.height == 1);
   CHECK(cosine(one, one, 0, 0) == doctest::Approx(1.0).epsilon(1e-5));
+  // Non-finite pixels (a float photo's, a render's) count as black, not as an index far outside
+  // the colour histogram: the same features as the image with zeros there, all finite.
+  ImageF holes = img, zeros = img;
+  for (int k = 0; k < 40; ++k) {
+    const int x = (k * 7) % img.width(), y = (k * 5) % img.height(), c = k % 3;
+    holes.at(x, y, c) = k % 2 ? std::nanf("") : -std::numeric_limits<float>::infinity();
+    zeros.at(x, y, c) = 0.0f;
+  }
+  const FeatureMap h = builtin_features(holes, 2);
+  CHECK(h.data == builtin_features(zeros, 2).data);
+  CHECK(std::all_of(h.data.begin(), h.data.end(), [](float v) { return std::isfinite(v); }));
 }

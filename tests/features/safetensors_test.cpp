@@ -161,6 +161,25 @@ TEST_CASE("features/safetensors: errors name the file (and the tensor)") {
     CHECK(mentions(r.error(), "count.safetensors"));
     CHECK(mentions(r.error(), "'w'"));
   }
+  SUBCASE("a shape whose byte count wraps in 64 bits") {
+    // 2^62 F32 elements are 2^64 bytes: 0 in 64 bits, which once matched offsets [0, 0].
+    const auto p = dir / "wrap.safetensors";
+    write_raw(
+        p, R"({"w": {"dtype": "F32", "shape": [4611686018427387904], "data_offsets": [0, 0]}})", 0);
+    auto r = SafetensorsFile::open(p);
+    REQUIRE(!r);
+    CHECK(r.error().code() == ErrorCode::kParse);
+    CHECK(mentions(r.error(), "wrap.safetensors"));
+    CHECK(mentions(r.error(), "overflows 64 bits"));
+    // A dimension past INT64_MAX (it became negative through get<int64_t>).
+    const auto q = dir / "big.safetensors";
+    write_raw(
+        q, R"({"w": {"dtype": "U8", "shape": [9223372036854775809, 0], "data_offsets": [0, 0]}})",
+        0);
+    r = SafetensorsFile::open(q);
+    REQUIRE(!r);
+    CHECK(mentions(r.error(), "overflows 64 bits"));
+  }
   SUBCASE("missing tensor") {
     const auto f = SafetensorsFile::open(good);
     REQUIRE(f);

@@ -3,6 +3,7 @@
 
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <fstream>
 
 #include "mvgsr/core/fs.h"
@@ -147,4 +148,11 @@ TEST_CASE("recon/geometry-eval: crop, k nearest neighbours and bad input") {
   const auto empty = evaluate_meshes(no_faces, tri, 0.05, {});
   REQUIRE_FALSE(empty);
   CHECK(empty.error().what().find("predicted mesh has no faces") != std::string::npos);
+  // A NaN vertex that a face uses: its area is NaN, which passed the sample-count guard.
+  TriangleMesh nan_mesh = tri;
+  nan_mesh.vertices[1].x() = std::nanf("");
+  const auto nan = evaluate_meshes(nan_mesh, tri, 0.05, {});
+  REQUIRE_FALSE(nan);
+  CHECK(nan.error().what().find("predicted mesh has a face with a non-finite vertex") !=
+        std::string::npos);
 }

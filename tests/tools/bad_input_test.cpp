@@ -177,3 +177,36 @@ TEST_CASE("tools/bad-input: a failed re-import keeps the previous scene intact")
   for (const auto& e : fs::directory_iterator(dir / "run"))
     CHECK(e.path().filename().string().find(".tmp-") == std::string::npos);
 }
+
+TEST_CASE("tools/convert: the input's kind comes from its header, not from a text match") {
+  test::ScratchDir dir("convert_kind");
+  // A Gaussian PLY whose properties are spelt float32 (the PLY reader takes both spellings):
+  // converted to .ply it stays Gaussians, not a vertex-only mesh.
+  GaussianSet g;
+  g.sh_degree = 0;
+  g.resize(3);
+  for (std::size_t i = 0; i < 3; ++i) g.means[3 * i] = static_cast<float>(i);
+  REQUIRE(write_gaussian_ply(dir / "g.ply", g));
+  std::string text = read_file_text(dir / "g.ply").value();
+  for (std::size_t at; (at = text.find("property float ")) != std::string::npos;)
+    text.replace(at, 15, "property float32 ");
+  REQUIRE(write_file_atomic(dir / "g32.ply", text));
+  const auto o = run_tool(
+      bin("mvgsr-convert") + " " + (dir / "g32.ply").string() + " " + (dir / "out.ply").string(),
+      dir);
+  INFO(o.err);
+  REQUIRE(o.rc == 0);
+  const auto back = read_gaussian_ply(dir / "out.ply");
+  REQUIRE_MESSAGE(back, back.error().what());
+  CHECK(back->size() == 3);
+  CHECK(back->means[6] == 2.0f);
+  // A .glb mesh input goes to the mesh reader (it was read as a PLY: "not a PLY file").
+  REQUIRE(test::run_command(bin("mvgsr-convert") + " " + (dir / "out.ply").string() + " " +
+                            (dir / "points.glb").string() + " --kind mesh > /dev/null 2>&1") == 0);
+  const auto m = run_tool(bin("mvgsr-convert") + " " + (dir / "points.glb").string() + " " +
+                              (dir / "points.ply").string(),
+                          dir);
+  INFO(m.err);
+  CHECK(m.rc == 0);
+  CHECK(fs::exists(dir / "points.ply"));
+}

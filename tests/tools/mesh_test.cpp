@@ -395,6 +395,30 @@ TEST_CASE("tools/render: --out-stage must be a folder of its own in the run dir"
                           " --model-stage ideal --out-stage scene 2> " + err) == 1);
   CHECK(read_text(err).find("--out-stage must not be empty or 'scene'") != std::string::npos);
   CHECK(read_text(run / "scene" / "manifest.json") == scene_manifest);
+  // A folder of another tool's outputs (its manifest says which) is not replaced: the folder
+  // is swapped as a whole, so `--out-stage masks` deleted the masks.
+  fs::create_directories(run / "masks");
+  Manifest masks;
+  masks.stage = "masks";
+  masks.tool = "mvgsr-mask";
+  REQUIRE(write_manifest(run / "masks", masks));
+  REQUIRE(write_file_atomic(run / "masks" / "keep.png", std::string_view("x")));
+  tools::RenderToolOptions into_masks{.run_dir = run, .model_stage = "ideal", .out_stage = "masks"};
+  const auto m = tools::run_render(into_masks, kQuiet);
+  REQUIRE_FALSE(m);
+  CHECK(m.error().what().find("names a folder of mvgsr-mask's outputs") != std::string::npos);
+  CHECK(fs::exists(run / "masks" / "keep.png"));
+  // An empty view set is an error, and the renders already there stay.
+  tools::RenderToolOptions all{.run_dir = run, .model_stage = "ideal", .out_stage = "render"};
+  REQUIRE(tools::run_render(all, kQuiet));
+  const auto frames_before = fs::last_write_time(run / "render" / "test");
+  Json scene = read_json(run / "scene" / "scene.json").value();
+  for (auto& v : scene["views"]) v["split"] = "train";
+  REQUIRE(write_json(run / "scene" / "scene.json", scene));
+  const auto none = tools::run_render(all, kQuiet);
+  REQUIRE_MESSAGE(!none, (none ? std::to_string(none->frames) + " frames" : ""));
+  CHECK(none.error().what().find("no test views to render") != std::string::npos);
+  CHECK(fs::last_write_time(run / "render" / "test") == frames_before);
 }
 
 TEST_CASE("tools/render: a failed render leaves the previous frames, or no stage folder") {

@@ -67,9 +67,12 @@ class App {
     });
   }
 
-  /// Loads everything a source has; resolves to a summary (also kept in `this.summary`).
+  /// Loads everything a source has; resolves to a summary (also kept in `this.summary`). Opens
+  /// run one after another: a run dropped while another still loads waits for it, so the two
+  /// never interleave their models, cameras and gallery cards (the later one wins, whole).
   open(source) {
-    this.loaded = this._open(source);
+    const previous = this.loaded || Promise.resolve();
+    this.loaded = previous.catch(() => {}).then(() => this._open(source));
     return this.loaded;
   }
 

@@ -31,7 +31,9 @@ static_assert(2 * kColourBins + 5 * kOrientations == kBuiltinChannels);
 
 std::array<float, 3> srgb_to_lab(float r, float g, float b) {
   const auto lin = [](float c) {
-    c = std::clamp(c, 0.0f, 1.0f);
+    // NaN (a float photo's, a render's) as black: std::clamp passes it through, and a NaN bin
+    // coordinate converted to int indexed far outside the histogram.
+    c = c >= 0.0f ? std::min(c, 1.0f) : 0.0f;
     return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f);
   };
   const float rl = lin(r), gl = lin(g), bl = lin(b);

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <limits>
 
 #include "mvgsr/core/fs.h"
 
@@ -155,18 +156,24 @@ Result<SafetensorsFile> SafetensorsFile::open(const std::filesystem::path& path)
       return fail(ErrorCode::kParse, where + ": \"data_offsets\" must be two unsigned integers");
     TensorInfo info;
     info.dtype = dtype->get<std::string>();
+    const std::size_t esize = element_size(info.dtype);
+    if (esize == 0) return fail(ErrorCode::kParse, where + ": unknown dtype '" + info.dtype + "'");
+    // The byte count of the shape, with every product checked: a shape whose count wraps
+    // (2^62 F32 elements: 0 bytes in 64 bits) must not pass the offsets check.
+    std::uint64_t expected = esize;
     for (const auto& d : *shape) {
       if (!d.is_number_unsigned())
         return fail(ErrorCode::kParse, where + ": shape entries must be unsigned integers");
-      info.shape.push_back(d.get<std::int64_t>());
+      const auto dim = d.get<std::uint64_t>();
+      if (dim > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()) ||
+          __builtin_mul_overflow(expected, dim, &expected))
+        return fail(ErrorCode::kParse, where + ": shape " + shape->dump() + " overflows 64 bits");
+      info.shape.push_back(static_cast<std::int64_t>(dim));
     }
     info.begin = (*offsets)[0].get<std::uint64_t>();
     info.end = (*offsets)[1].get<std::uint64_t>();
-    const std::size_t esize = element_size(info.dtype);
-    if (esize == 0) return fail(ErrorCode::kParse, where + ": unknown dtype '" + info.dtype + "'");
     if (info.end < info.begin)
       return fail(ErrorCode::kParse, where + ": data_offsets end before they begin");
-    const auto expected = static_cast<std::uint64_t>(numel_of(info.shape)) * esize;
     if (info.end - info.begin != expected)
       return fail(ErrorCode::kParse, where + ": " + std::to_string(info.end - info.begin) +
                                          " bytes for shape " + shape_string(info.shape) + " of " +

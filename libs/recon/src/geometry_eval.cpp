@@ -6,6 +6,7 @@
 #include <nanoflann.hpp>
 #include <numeric>
 
+#include "mvgsr/core/check.h"
 #include "mvgsr/core/parallel.h"
 #include "mvgsr/core/random.h"
 
@@ -51,8 +52,8 @@ std::size_t NearestNeighbors::size() const {
 
 std::vector<double> NearestNeighbors::knn_distances(std::span<const Eigen::Vector3f> queries, int k,
                                                     int threads) const {
-  const auto kk = static_cast<std::size_t>(
-      std::min<std::size_t>(static_cast<std::size_t>(std::max(k, 1)), impl_->points.size()));
+  MVGSR_CHECK(k >= 1 && k <= 64, "knn_distances: k must be in 1..64");
+  const auto kk = std::min<std::size_t>(static_cast<std::size_t>(k), impl_->points.size());
   std::vector<double> out(queries.size() * static_cast<std::size_t>(k),
                           std::numeric_limits<double>::infinity());
   if (impl_->points.empty()) return out;
@@ -61,7 +62,7 @@ std::vector<double> NearestNeighbors::knn_distances(std::span<const Eigen::Vecto
       [&](std::int64_t qi) {
         std::uint32_t idx[64];
         float d2[64];
-        const std::size_t n = std::min<std::size_t>(kk, 64);
+        const std::size_t n = kk;
         nanoflann::KNNResultSet<float, std::uint32_t> rs(n);
         rs.init(idx, d2);
         impl_->tree.findNeighbors(rs, queries[static_cast<std::size_t>(qi)].data(),
@@ -106,7 +107,7 @@ std::vector<Eigen::Vector3f> sample_surface(const TriangleMesh& mesh, double spa
     cumulative[f] = total;
   }
   std::vector<Eigen::Vector3f> out;
-  if (total <= 0 || !(spacing > 0)) return out;
+  if (!(total > 0) || !std::isfinite(total) || !(spacing > 0)) return out;
   const auto count = static_cast<std::size_t>(std::ceil(total / (spacing * spacing)));
   out.reserve(count);
   Rng rng(Rng::mix(seed));
@@ -195,6 +196,12 @@ Result<GeometryEvalResult> evaluate_meshes(const TriangleMesh& prediction,
                   std::string(m == &prediction ? "the predicted" : "the ground-truth") +
                       " mesh has no faces");
     const double samples = surface_area(*m) / (spacing * spacing);
+    // A non-finite vertex a face uses makes the area NaN or ∞: refused by name here (NaN passed
+    // the comparison below and reached a reserve of 2^63 samples).
+    if (!std::isfinite(samples))
+      return fail(ErrorCode::kInvalidArgument,
+                  std::string(m == &prediction ? "the predicted" : "the ground-truth") +
+                      " mesh has a face with a non-finite vertex (NaN or infinite area)");
     if (samples > kMaxSamples)
       return fail(ErrorCode::kInvalidArgument,
                   "sampling spacing " + std::to_string(spacing) + " gives " +

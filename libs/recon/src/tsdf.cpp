@@ -166,6 +166,8 @@ std::size_t TsdfVolume::memory_bytes() const {
 std::pair<float, float> TsdfVolume::voxel(const Eigen::Vector3i& g) const {
   const auto floor_div = [](int a) { return a >= 0 ? a / kB : -((-a + kB - 1) / kB); };
   const Eigen::Vector3i b(floor_div(g.x()), floor_div(g.y()), floor_div(g.z()));
+  // Outside the packable range a key would alias another block's (b and b − 2^21 share one).
+  if (b.cwiseAbs().maxCoeff() > kMaxBlockCoord) return {0.f, 0.f};
   const std::int32_t idx = find_block(pack_key(b));
   if (idx < 0) return {0.f, 0.f};
   const Eigen::Vector3i l = g - kB * b;

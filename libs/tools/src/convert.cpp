@@ -1,8 +1,13 @@
 #include "mvgsr/tools/convert.h"
 
+#include <cctype>
+#include <fstream>
+#include <vector>
+
 #include "mvgsr/core/fs.h"
 #include "mvgsr/io/gaussian_ply.h"
 #include "mvgsr/io/mesh_io.h"
+#include "mvgsr/io/ply.h"
 
 namespace mvgsr::tools {
 
@@ -17,15 +22,21 @@ Result<void> ConvertOptions::validate() const {
 }
 
 namespace {
-/// A PLY holds Gaussians when its header names the 3DGS properties.
+/// A PLY holds Gaussians when its vertex element has the 3DGS colour property f_dc_0 (of any
+/// type the reader takes: float, float32, double). Reads the header only (the first 64 KiB, far
+/// more than any header), parsed by the PLY reader; a .glb input is a mesh.
 Result<bool> looks_like_gaussians(const std::filesystem::path& path) {
-  const auto bytes = MVGSR_TRY(read_file_bytes(path));
-  const std::string_view text(reinterpret_cast<const char*>(bytes.data()),
-                              std::min<std::size_t>(bytes.size(), 16384));
-  const auto end = text.find("end_header");
-  if (!text.starts_with("ply") || end == std::string_view::npos)
-    return fail(ErrorCode::kParse, path.string() + ": not a PLY file");
-  return text.substr(0, end).find("property float f_dc_0") != std::string_view::npos;
+  std::string ext = path.extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (ext == ".glb") return false;
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return fail(ErrorCode::kNotFound, path.string() + ": cannot open");
+  std::vector<std::uint8_t> head(65536);
+  in.read(reinterpret_cast<char*>(head.data()), static_cast<std::streamsize>(head.size()));
+  head.resize(static_cast<std::size_t>(in.gcount()));
+  const auto parsed = MVGSR_TRY(ply::parse_header(head, path.string()));
+  const auto vertex = parsed.header.find("vertex");
+  return vertex && parsed.header.elements[*vertex].find("f_dc_0").has_value();
 }
 }  // namespace
 

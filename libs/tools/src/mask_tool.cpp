@@ -15,7 +15,8 @@
 namespace mvgsr::tools {
 
 Result<void> MaskToolOptions::validate() const {
-  MVGSR_TRY_VOID(validate_stage_folders(run_dir, out_stage, model_stage, model, "the masks"));
+  MVGSR_TRY_VOID(
+      validate_stage_folders(run_dir, out_stage, model_stage, model, "the masks", "mvgsr-mask"));
   if (threads < 0) return fail(ErrorCode::kInvalidArgument, "--threads must be >= 0");
   MVGSR_TRY_VOID_CTX(features.validate(), "feature options");
   MVGSR_TRY_VOID_CTX(mv.validate(), "Mask_mv options");
@@ -99,6 +100,10 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
                                           "--model)");
   const GaussianSet model =
       MVGSR_TRY_CTX(read_gaussian_ply(model_file), "reading the coarse model");
+  // An empty model renders black with alpha 0 everywhere: Mask_empty and Mask_res would mark
+  // every bright pixel of every view as a distractor.
+  if (model.size() == 0)
+    return fail(ErrorCode::kInvalidArgument, model_file.string() + ": the model has no Gaussians");
   const auto train_idx = scene.indices(Split::kTrain);
   if (train_idx.empty())
     return fail(ErrorCode::kInvalidArgument,
@@ -352,6 +357,12 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
     pixels += scene.view(train_idx[k]).camera.intrinsics.width *
               static_cast<std::size_t>(scene.view(train_idx[k]).camera.intrinsics.height);
   }
+  if (surface == 0)
+    return fail(ErrorCode::kInvalidArgument,
+                model_file.string() + ": the model renders no surface (alpha >= " +
+                    std::to_string(mv_options.min_alpha) +
+                    ") in any training view: the masks would mark every bright pixel (a model "
+                    "right after an opacity reset, or of another scene?)");
   if (surface * 20 < pixels / static_cast<std::size_t>(mv_options.stride * mv_options.stride))
     log::warn(
         "{}: the model renders alpha >= {} on only {:.1f} % of the pixels: Mask_mv can only mark "

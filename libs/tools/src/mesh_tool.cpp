@@ -19,7 +19,8 @@
 namespace mvgsr::tools {
 
 Result<void> MeshToolOptions::validate() const {
-  MVGSR_TRY_VOID(validate_stage_folders(run_dir, out_stage, model_stage, model, "the mesh"));
+  MVGSR_TRY_VOID(
+      validate_stage_folders(run_dir, out_stage, model_stage, model, "the mesh", "mvgsr-mesh"));
   if (!(voxel > 0)) return fail(ErrorCode::kInvalidArgument, "--voxel must be > 0");
   if (!(sdf_trunc >= 0))
     return fail(ErrorCode::kInvalidArgument, "--sdf-trunc must be >= 0 (0: 4 voxels)");

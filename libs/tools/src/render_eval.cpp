@@ -45,8 +45,8 @@ const char* view_set_name(ViewSet views) {
 }  // namespace
 
 Result<void> RenderToolOptions::validate() const {
-  MVGSR_TRY_VOID(
-      validate_stage_folders(run_dir, out_stage, model_stage, model, "the renders", "--out-stage"));
+  MVGSR_TRY_VOID(validate_stage_folders(run_dir, out_stage, model_stage, model, "the renders",
+                                        "mvgsr-render", "--out-stage"));
   if (views == ViewSet::kOrbit && orbit_frames < 1)
     return fail(ErrorCode::kInvalidArgument, "orbit needs >= 1 frame");
   if (sh_degree < -1 || sh_degree > 3)
@@ -172,6 +172,10 @@ Result<RenderSummary> run_render_impl(const RenderToolOptions& o, const ToolCont
       if (in_view_set(o.views, v.split)) frames.emplace_back(v.name, v.camera);
     set = view_set_name(o.views);
   }
+  if (frames.empty())
+    return fail(ErrorCode::kInvalidArgument,
+                run.scene().scene_json().string() + ": no " + set +
+                    " views to render (the existing renders are kept)");
   auto raster = MVGSR_TRY(splat::make_rasterizer(splat::Backend::kCpu));
   // The frames go into a staging folder swapped in for <stage>/<set> when all are written: a
   // failed or killed render leaves the previous frames (or none), never a partial set. The other
@@ -232,7 +236,12 @@ ViewScore score_image(std::string name, const ImageF& render, const ImageF& phot
               {},
               {},
               {}};
-  if (object != nullptr) s.psnr_object = psnr(render, photo, object, threads);
+  // An object mask with no pixel set has no PSNR (NaN): the view then has none inside the
+  // object, rather than a NaN in the mean.
+  if (object != nullptr) {
+    const double p = psnr(render, photo, object, threads);
+    if (!std::isnan(p)) s.psnr_object = p;
+  }
   return s;
 }
 

@@ -247,6 +247,12 @@ Result<RobustifySummary> robustify_impl(const RobustifyOptions& o, const ToolCon
     if (v.has_object_mask) {
       const ImageU8 obj =
           MVGSR_TRY_CTX(read_mask(in.scene().mask(MaskKind::kObject, v.name)), "view " + v.name);
+      if (obj.width() != mask.width() || obj.height() != mask.height())
+        return fail(ErrorCode::kInconsistent, in.scene().mask(MaskKind::kObject, v.name).string() +
+                                                  ": object mask " + std::to_string(obj.width()) +
+                                                  "x" + std::to_string(obj.height()) +
+                                                  ", its image " + std::to_string(mask.width()) +
+                                                  "x" + std::to_string(mask.height()));
       c.has_object = true;
       for (std::size_t p = 0; p < obj.pixel_count(); ++p) {
         c.object += obj.data()[p] != 0;

@@ -14,7 +14,7 @@
 ///
 /// Integration of one frame (Open3D's projective TSDF):
 ///  1. Pixels are valid where 0 < depth ≤ depth_trunc (camera z), alpha ≥ min_alpha (when an
-///     alpha map is given) and mask = 255 (when a mask is given).
+///     alpha map is given) and mask ≥ 128 (when a mask is given; binary masks: 255).
 ///  2. For every valid pixel, the blocks that the ray through its centre crosses between ray
 ///     distance −sdf_trunc and +sdf_trunc around the observed point are allocated (a voxel DDA on
 ///     the block grid) and marked as touched by the frame.
@@ -102,7 +102,7 @@ class TsdfVolume {
 
   /// Fuses one view. `depth`: 1 channel, camera z, 0 = no measurement, of the camera's image size.
   /// `rgb`: 3 channels 0..1 of the same size (ignored, and may be empty, without `colors`).
-  /// `alpha` (1 channel) and `mask` (1 channel, 255 = use the pixel) are optional.
+  /// `alpha` (1 channel) and `mask` (1 channel, ≥ 128 = use the pixel) are optional.
   /// Errors: kInvalidArgument for invalid intrinsics or an image whose size or channel count does
   /// not match; nothing is changed then.
   [[nodiscard]] Result<TsdfFrameStats> integrate(const Camera& camera, const ImageF& depth,

@@ -43,14 +43,16 @@ inline std::filesystem::path model_path(const RunDir& run, const std::filesystem
 
 /// Checks the folders of a stage that reads a model and writes `out_stage`: a run dir is given,
 /// the output is one plain folder name inside it (not absolute, no '/', not '.' or '..'), not
-/// scene/, does not replace the model's folder and holds no model of its own (train/, coarse/:
-/// <out_stage>/point_cloud.ply). `what` names the output in the error ("the mesh"), `flag` the
-/// option that sets `out_stage`.
+/// scene/, does not replace the model's folder, holds no model of its own (train/, coarse/:
+/// <out_stage>/point_cloud.ply) and no other tool's outputs (a manifest whose "tool" is not
+/// `tool`: the folder is replaced as a whole, so `mvgsr-mesh --stage masks` would delete the
+/// masks). `what` names the output in the error ("the mesh"), `flag` the option that sets
+/// `out_stage`.
 inline Result<void> validate_stage_folders(const std::filesystem::path& run_dir,
                                            const std::string& out_stage,
                                            const std::string& model_stage,
                                            const std::filesystem::path& model,
-                                           const std::string& what,
+                                           const std::string& what, const std::string& tool,
                                            const std::string& flag = "--stage") {
   if (run_dir.empty()) return fail(ErrorCode::kInvalidArgument, "no run directory given");
   if (out_stage.empty() || out_stage == "scene")
@@ -68,6 +70,12 @@ inline Result<void> validate_stage_folders(const std::filesystem::path& run_dir,
     return fail(ErrorCode::kInvalidArgument, model_there.string() + ": " + flag +
                                                  " names a model's folder (" + what +
                                                  " must not go there); give another folder name");
+  // Only another mvgsr tool's manifest counts (library callers may name themselves otherwise).
+  if (const auto m = read_manifest(RunDir(run_dir), out_stage);
+      m && m->tool != tool && m->tool.starts_with("mvgsr-"))
+    return fail(ErrorCode::kInvalidArgument,
+                (run_dir / out_stage).string() + ": " + flag + " names a folder of " + m->tool +
+                    "'s outputs (" + what + " would replace them); give another folder name");
   return ok();
 }
 
