@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cctype>
 #include <cerrno>
 #include <cstring>
 #include <fstream>
@@ -23,6 +24,12 @@ fs::path make_temp_name(const fs::path& target) {
   return p;
 }
 }  // namespace
+
+std::string lower_extension(const fs::path& path) {
+  std::string ext = path.extension().string();
+  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return ext;
+}
 
 Result<std::vector<std::uint8_t>> read_file_bytes(const fs::path& path) {
   std::error_code ec;

@@ -383,13 +383,6 @@ Result<std::vector<Eigen::Vector3f>> read_vec3_attribute(const tinygltf::Model& 
   return out;
 }
 
-std::string lower_extension(const std::filesystem::path& path) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return ext;
-}
-
 }  // namespace
 
 Result<void> write_mesh_ply(const std::filesystem::path& path, const TriangleMesh& mesh) {

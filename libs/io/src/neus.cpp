@@ -1,6 +1,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "mvgsr/core/fs.h"
 #include "mvgsr/io/image_io.h"
 #include "mvgsr/io/npz.h"
 #include "mvgsr/io/source.h"
@@ -25,8 +26,7 @@ std::vector<std::filesystem::path> list_images(const std::filesystem::path& dir)
   std::vector<std::filesystem::path> out;
   std::error_code ec;
   for (const auto& e : std::filesystem::directory_iterator(dir, ec)) {
-    auto ext = e.path().extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+    const std::string ext = lower_extension(e.path());
     if (e.is_regular_file() && (ext == ".png" || ext == ".jpg" || ext == ".jpeg"))
       out.push_back(e.path());
   }

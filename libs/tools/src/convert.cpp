@@ -1,6 +1,5 @@
 #include "mvgsr/tools/convert.h"
 
-#include <cctype>
 #include <fstream>
 #include <vector>
 
@@ -26,9 +25,7 @@ namespace {
 /// type the reader takes: float, float32, double). Reads the header only (the first 64 KiB, far
 /// more than any header), parsed by the PLY reader; a .glb input is a mesh.
 Result<bool> looks_like_gaussians(const std::filesystem::path& path) {
-  std::string ext = path.extension().string();
-  for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  if (ext == ".glb") return false;
+  if (lower_extension(path) == ".glb") return false;
   std::ifstream in(path, std::ios::binary);
   if (!in) return fail(ErrorCode::kNotFound, path.string() + ": cannot open");
   std::vector<std::uint8_t> head(65536);

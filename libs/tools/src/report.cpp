@@ -488,10 +488,7 @@ Result<ReportSummary> run_report(const ReportOptions& o, const ToolContext& ctx)
   }
   if (!mesh_path.empty()) {
     // Embedded as it is, so it must be a glb the viewer can load: read it once to be sure.
-    std::string ext = mesh_path.extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(),
-                   [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-    if (ext != ".glb")
+    if (lower_extension(mesh_path) != ".glb")
       return fail(ErrorCode::kUnsupported,
                   mesh_path.string() +
                       ": the report embeds a binary glTF mesh (.glb); convert it with "

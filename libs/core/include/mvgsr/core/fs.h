@@ -18,6 +18,9 @@ namespace mvgsr {
 
 namespace fs = std::filesystem;
 
+/// The path's extension in lower case (".GLB" → ".glb"), "" when it has none.
+[[nodiscard]] std::string lower_extension(const fs::path& path);
+
 /// Reads a whole file. Errors: kNotFound, kIo.
 [[nodiscard]] Result<std::vector<std::uint8_t>> read_file_bytes(const fs::path& path);
 [[nodiscard]] Result<std::string> read_file_text(const fs::path& path);
