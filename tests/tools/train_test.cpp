@@ -754,6 +754,22 @@ TEST_CASE("train/trainer: the observation trim removes the Gaussians too few vie
     floater_left |= t.model().means[3 * i] == model.means[3 * f] &&
                     t.model().means[3 * i + 1] == model.means[3 * f + 1];
   CHECK_FALSE(floater_left);
+  // After densifying has stopped the trim runs only up to --trim.until (default: densify_until).
+  {
+    auto late = o;
+    late.densify_until = 1;  // this step (iteration 1) is past densifying
+    auto t1 = train::Trainer::create(setup.views, model, setup.extent, late).value();
+    CHECK_FALSE(t1.step().value().observe_pruned);
+    CHECK(t1.model().size() == model.size());
+    late.observe_prune_until = 5;
+    auto t2 = train::Trainer::create(setup.views, model, setup.extent, late).value();
+    const auto st2 = t2.step().value();
+    REQUIRE(st2.observe_pruned);
+    CHECK(*st2.observe_pruned == below);
+    CHECK(t2.model().size() == model.size() - below);
+    late.observe_prune_until = -1;
+    CHECK_FALSE(train::Trainer::create(setup.views, model, setup.extent, late));
+  }
   // Off: nothing is trimmed.
   o.observe_prune_views = 0;
   auto t0 = train::Trainer::create(setup.views, model, setup.extent, o).value();

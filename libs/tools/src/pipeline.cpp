@@ -160,6 +160,8 @@ Json train_key(const TrainToolOptions& o) {
   // before the option existed, and of runs too short for it, still match.
   if (t.weight_prune_applies()) key["weight_prune"] = {t.weight_prune_at, t.weight_prune_min};
   if (t.sparse_adam) key["sparse_adam"] = true;  // (settable on mvgsr run since then too)
+  // Only when set (forty-first session), so that keys of runs made before it still match.
+  if (t.observe_prune_until > 0) key["trim_until"] = t.observe_prune_until;
   // Only with masks (it changes nothing without): since the thirty-seventh session.
   if (o.masks != TrainMasks::kNone) key["counts_skip_masked"] = t.counts_skip_masked;
   return key;

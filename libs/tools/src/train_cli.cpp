@@ -116,6 +116,9 @@ TrainingFlags::TrainingFlags(CLI::App& app, TrainToolOptions& o)
             "PGSR's observation trim while densifying: remove Gaussians seen in fewer training "
             "views than this (0: off)");
   schedule("--trim.every", &train::TrainOptions::observe_prune_every, "Observation trim interval");
+  schedule("--trim.until", &train::TrainOptions::observe_prune_until,
+           "Observation trim: runs at iterations below this (0: while densifying, PGSR's); later "
+           "than --densify.until it also trims after densifying has stopped");
   defaulted(app, "--trim.transmittance", t.observe_transmittance,
             "Observation trim: a view sees a Gaussian where the transmittance in front of it "
             "exceeds this");

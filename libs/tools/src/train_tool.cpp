@@ -478,6 +478,7 @@ Result<TrainSummary> run_train(const TrainToolOptions& o, const ToolContext& ctx
                                                                    : "retain"},
                {"mv_prune_views", t.mv_prune_views},
                {"trim_views", t.observe_prune_views},
+               {"trim_until", t.observe_prune_end()},
                {"weight_prune", {t.weight_prune_at, t.weight_prune_min}},
                {"counts_skip_masked", t.counts_skip_masked}};
   m.summary = {{"iterations", sum.iterations},

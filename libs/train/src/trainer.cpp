@@ -24,6 +24,9 @@ Result<void> TrainOptions::validate() const {
     return fail(ErrorCode::kInvalidArgument, "intervals must be >= 1");
   if (observe_prune_views < 0)
     return fail(ErrorCode::kInvalidArgument, "observation trim views must be >= 0 (0: off)");
+  if (observe_prune_until < 0)
+    return fail(ErrorCode::kInvalidArgument,
+                "observation trim end must be >= 0 (0: the end of densification)");
   if (weight_prune_at < 0)
     return fail(ErrorCode::kInvalidArgument, "weight prune iteration must be >= 0 (0: off)");
   if (!(weight_prune_min >= 0 && weight_prune_min < 1))
@@ -467,21 +470,26 @@ Result<IterationStats> Trainer::step() {
       st.densified = densify_and_prune(state_, o.densify, extent_, it > o.opacity_reset_every, rng,
                                        o.spatial_sort, o.threads);
     }
-    // The observation trim runs before a reset of the same iteration (after it every Gaussian
-    // would be nearly transparent, hence seen wherever it lands).
-    if (o.observe_prune_views > 0 && it % o.observe_prune_every == 0) {
-      const auto counts = MVGSR_TRY(observation_counts(active_sh_));
-      std::vector<std::uint8_t> keep(counts.size());
-      std::size_t kept = 0;
-      for (std::size_t i = 0; i < counts.size(); ++i) {
-        keep[i] = counts[i] >= static_cast<std::uint32_t>(o.observe_prune_views);
-        kept += keep[i];
-      }
-      if (kept > 0 && kept < counts.size()) keep_only(state_, keep);  // never empty the model
-      st.observe_pruned = kept > 0 ? counts.size() - kept : 0;
-    }
-    if (resets_opacity_at(o, it)) reset_opacity(state_);
   }
+  // The observation trim runs before a reset of the same iteration (after it every Gaussian
+  // would be nearly transparent, hence seen wherever it lands).
+  if (o.observe_prune_views > 0 && it < o.observe_prune_end() && it % o.observe_prune_every == 0) {
+    const auto counts = MVGSR_TRY(observation_counts(active_sh_));
+    std::vector<std::uint8_t> keep(counts.size());
+    std::size_t kept = 0;
+    for (std::size_t i = 0; i < counts.size(); ++i) {
+      keep[i] = counts[i] >= static_cast<std::uint32_t>(o.observe_prune_views);
+      kept += keep[i];
+    }
+    if (kept > 0 && kept < counts.size()) {  // never empty the model
+      keep_only(state_, keep);
+      // L_mv's cached depths (kept after densifying) show the untrimmed model.
+      if (it >= o.densify_until)
+        for (ImageF& d : depth_cache_) d = ImageF();
+    }
+    st.observe_pruned = kept > 0 ? counts.size() - kept : 0;
+  }
+  if (it < o.densify_until && resets_opacity_at(o, it)) reset_opacity(state_);
   if (o.mv_prune != MvPrune::kOff && !in_final_stretch(o, it) && it >= o.mv_prune_from &&
       it <= o.densify_until && (it - o.mv_prune_from) % o.mv_prune_every == 0) {
     const auto counts = MVGSR_TRY(multiview_contribution(active_sh_));

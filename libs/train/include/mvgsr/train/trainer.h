@@ -129,7 +129,16 @@ struct TrainOptions {
   /// `mvgsr run`'s final training sets 2 (PipelineOptions::mvgsr_defaults).
   int observe_prune_views = 0;
   int observe_prune_every = 1000;
+  /// The trim runs at iterations below this (0: `densify_until`, PGSR's, the default). Later than
+  /// densify_until it keeps removing what too few views see after densifying has stopped (a
+  /// floater that one view's unmasked distractor pixels feed); L_mv's cached depths are dropped
+  /// after such a trim, as after the weight prune.
+  int observe_prune_until = 0;
   double observe_transmittance = 0.5;
+  /// The iteration the observation trim stops before (observe_prune_until, else densify_until).
+  [[nodiscard]] int observe_prune_end() const {
+    return observe_prune_until > 0 ? observe_prune_until : densify_until;
+  }
   /// A one-time prune by contribution after densifying (LightGaussian's idea, with the largest
   /// blend weight as the score): at iteration `weight_prune_at` (0: off; skipped when it falls in
   /// the final stretch of the run), every Gaussian whose largest blend weight T·α at any pixel of
