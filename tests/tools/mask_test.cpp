@@ -577,6 +577,49 @@ TEST_CASE("tools/mask: a small seed grows to its whole distractor (box margin, R
   CHECK(grown >= wide);
 }
 
+TEST_CASE("tools/mask: a cut of Mask_res completes the distractor it covers in part") {
+  // A uniform 60×50 distractor: Mask_res covers its left 40 % (the part other views contradict),
+  // Mask_mv only a 6×6 speck in the rest. Cut from Mask_mv alone, the speck's prompts cover
+  // nothing beyond it and Mask_sam is little more than Mask_res; with Mask_res cut too, its cut
+  // follows the colour over the whole distractor (MaskToolOptions::refine_residual).
+  constexpr int kW = 128, kH = 96;
+  Rng rng(7);
+  ImageF img(kW, kH, 3);
+  paint_noisy(img, rng, nullptr, 0.2f, 0.5f, 0.3f, 0.1);
+  const ImageU8 gt = box_mask(kW, kH, 30, 20, 90, 70);
+  paint_noisy(img, rng, &gt, 0.55f, 0.55f, 0.12f, 0.04, -1.f);
+  const ImageU8 res = box_mask(kW, kH, 30, 20, 54, 70);
+  const ImageU8 mv = box_mask(kW, kH, 70, 40, 76, 46);
+  const ImageU8 empty(kW, kH, 1, 0);
+  auto seg = tools::make_grabcut_segmenter().value();
+  const auto compose = [&](bool refine_residual, const ImageU8* keep) {
+    tools::ComposeOptions co{.refine_residual = refine_residual};
+    co.refine_options.seed = 3;
+    return tools::compose_mask_sam(img, {mv, res, empty, keep}, *seg, co).value();
+  };
+  const auto alone = compose(false, nullptr), seeded = compose(true, nullptr);
+  const double iou_alone = tools::score_mask(alone.sam, gt).iou().value();
+  const double iou_seeded = tools::score_mask(seeded.sam, gt).iou().value();
+  MESSAGE("IoU: Mask_mv cut " << iou_alone << ", Mask_res cut too " << iou_seeded);
+  // Both contain Mask_res (it is added after the cut either way).
+  for (const auto* m : {&alone, &seeded})
+    CHECK(tools::score_mask(m->sam, res).intersection == tools::score_mask(res, res).truth);
+  CHECK(iou_alone < 0.5);
+  CHECK(iou_seeded > 0.9);
+  CHECK(seeded.components == 2);  // Mask_res's box and the speck
+  // The veto protects both seeds: a keep-set of nothing removes only the growth beyond them.
+  const ImageU8 none(kW, kH, 1, 0);
+  const auto vetoed = compose(true, &none);
+  CHECK(vetoed.vetoed_pixels > 0);
+  CHECK(tools::score_mask(vetoed.sam, gt).iou().value() ==
+        doctest::Approx(tools::score_mask(res, gt).iou().value()).epsilon(0.02));
+  // No cut: the plain union.
+  tools::ComposeOptions plain{.refine = false};
+  const auto u = tools::compose_mask_sam(img, {mv, res, empty, nullptr}, *seg, plain).value();
+  const auto area = [](const ImageU8& m) { return tools::score_mask(m, m).truth; };
+  CHECK(area(u.sam) == area(res) + area(mv));
+}
+
 TEST_CASE("tools/mask: Mask_empty flags photo content where the model renders empty space") {
   constexpr int kW = 64, kH = 48;
   ImageF photo(kW, kH, 3), render(kW, kH, 3), alpha(kW, kH, 1);
@@ -950,6 +993,7 @@ TEST_CASE("tools/mask: the stage end to end on a robustified sample scene") {
   CHECK(manifest.options["mv"]["near_threshold"].get<double>() == 0.5);
   CHECK(manifest.options["residual"]["enabled"].get<bool>());
   CHECK(metrics["pooled"].contains("res"));
+  CHECK(manifest.options["refine_residual"].get<bool>() == o.refine_residual);
   CHECK(manifest.summary["views"].get<std::size_t>() == train_idx.size());
   CHECK(read_file_text(run / "progress.jsonl").value().find("\"stage\":\"masks\"") !=
         std::string::npos);

@@ -627,6 +627,51 @@ std::size_t fill_holes(ImageU8& mask, double max_area) {
   return filled;
 }
 
+namespace {
+/// `into` ∪ `part` (same size).
+void add_mask(ImageU8& into, const ImageU8& part) {
+  MVGSR_CHECK(into.width() == part.width() && into.height() == part.height() &&
+                  into.channels() == 1 && part.channels() == 1,
+              "add_mask: masks of different sizes");
+  const auto s = part.data();
+  auto d = into.data();
+  for (std::size_t p = 0; p < d.size(); ++p) d[p] = s[p] ? 255 : d[p];
+}
+}  // namespace
+
+Result<ComposedMask> compose_mask_sam(const ImageF& photo, const MaskParts& parts,
+                                      PromptSegmenter& segmenter, const ComposeOptions& options) {
+  ComposedMask out;
+  out.sam = parts.mv;
+  if (options.refine) {
+    auto r = MVGSR_TRY(refine_mask(photo, parts.mv, segmenter, options.refine_options));
+    out.components = r.components;
+    out.refined = r.refined;
+    out.sam = std::move(r.mask);
+    // What the veto protects: the seeds of the cuts.
+    ImageU8 seeds = parts.mv;
+    if (options.refine_residual) {
+      ImageU8 residual = parts.res;
+      add_mask(residual, parts.empty);
+      auto rr = MVGSR_TRY(refine_mask(photo, residual, segmenter, options.refine_options));
+      out.components += rr.components;
+      out.refined += rr.refined;
+      add_mask(out.sam, rr.mask);
+      add_mask(seeds, residual);
+    }
+    if (parts.veto_keep) {
+      out.vetoed = out.sam;
+      out.vetoed_pixels = apply_render_veto(out.sam, seeds, *parts.veto_keep);
+      const auto after = out.sam.data();
+      auto d = out.vetoed.data();
+      for (std::size_t p = 0; p < d.size(); ++p) d[p] = d[p] && !after[p] ? 255 : 0;
+    }
+  }
+  add_mask(out.sam, parts.empty);
+  add_mask(out.sam, parts.res);
+  return out;
+}
+
 std::size_t apply_render_veto(ImageU8& mask, const ImageU8& mask_mv, const ImageU8& keep) {
   MVGSR_CHECK(mask.width() == keep.width() && mask.height() == keep.height() &&
                   mask_mv.width() == keep.width() && mask_mv.height() == keep.height() &&

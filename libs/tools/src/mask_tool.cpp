@@ -282,28 +282,20 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         ImageF reread;
         if (photos[k].empty()) reread = MVGSR_TRY(read_image(run.scene().image(v.name))).rgb;
         const ImageF& photo = photos[k].empty() ? reread : photos[k];
-        ImageU8 sam = mv, vetoed;
-        if (!o.no_refine) {
-          RefineOptions refine = o.refine;
-          refine.seed = Rng::mix(o.refine.seed ^ Rng::mix(k));
-          auto r = MVGSR_TRY_CTX(refine_mask(photo, mv, segmenter, refine),
-                                 "refining the mask of " + v.name);
-          vr.components = r.components;
-          vr.refined = r.refined;
-          sam = std::move(r.mask);
-          if (o.veto.enabled) {
-            vetoed = sam;
-            vr.vetoed_pixels = apply_render_veto(sam, mv, veto_keep[k]);
-            const auto after = sam.data();
-            auto d = vetoed.data();
-            for (std::size_t p = 0; p < d.size(); ++p) d[p] = d[p] && !after[p] ? 255 : 0;
-          }
-        }
-        {
-          const auto e = empty_masks[k].data(), r = res_masks[k].data();
-          auto d = sam.data();
-          for (std::size_t p = 0; p < d.size(); ++p) d[p] = e[p] || r[p] ? 255 : d[p];
-        }
+        ComposeOptions co{.refine = !o.no_refine,
+                          .refine_residual = o.refine_residual,
+                          .refine_options = o.refine};
+        co.refine_options.seed = Rng::mix(o.refine.seed ^ Rng::mix(k));
+        auto composed = MVGSR_TRY_CTX(
+            compose_mask_sam(photo,
+                             {mv, res_masks[k], empty_masks[k], veto ? &veto_keep[k] : nullptr},
+                             segmenter, co),
+            "refining the mask of " + v.name);
+        vr.components = composed.components;
+        vr.refined = composed.refined;
+        vr.vetoed_pixels = composed.vetoed_pixels;
+        ImageU8 sam = std::move(composed.sam);
+        const ImageU8 vetoed = std::move(composed.vetoed);
         vr.filled_pixels = fill_holes(sam, o.max_hole);
         vr.sam_pixels = count_set(sam);
         if (v.has_distractor_gt) {
@@ -477,6 +469,7 @@ Result<MaskSummary> run_mask(const MaskToolOptions& o, const ToolContext& ctx,
         {"agreement_views", o.residual.agreement_views},
         {"agreement_max_difference", o.residual.agreement_max_difference}}},
       {"max_hole", o.max_hole},
+      {"refine_residual", o.refine_residual},
       {"render_background", "black"}};
   std::size_t mv_total = 0, sam_total = 0, vetoed_total = 0;
   for (const auto& vr : sum.views)

@@ -318,6 +318,37 @@ struct RefineResult {
                                                PromptSegmenter& segmenter,
                                                const RefineOptions& options = {});
 
+/// One view's parts of Mask_sam (all one size, 1 channel). Non-owning.
+struct MaskParts {
+  const ImageU8& mv;     ///< Mask_mv
+  const ImageU8& res;    ///< Mask_res (all zero when off)
+  const ImageU8& empty;  ///< Mask_empty (all zero when off)
+  /// The render veto's keep-set (render_veto_mask); null: no veto.
+  const ImageU8* veto_keep = nullptr;
+};
+
+/// How compose_mask_sam() refines.
+struct ComposeOptions {
+  bool refine = true;  ///< false: no cut (Mask_sam = Mask_mv ∪ Mask_res ∪ Mask_empty)
+  /// Mask_res ∪ Mask_empty is cut too, as a seed of its own, and its cut joins Mask_sam; the veto
+  /// protects both seeds (MaskToolOptions::refine_residual).
+  bool refine_residual = false;
+  RefineOptions refine_options;
+};
+
+struct ComposedMask {
+  ImageU8 sam;     ///< Mask_sam before the hole filling
+  ImageU8 vetoed;  ///< what the veto removed (255), empty without a veto or a cut
+  std::size_t components = 0, refined = 0, vetoed_pixels = 0;
+};
+
+/// Mask_sam of one view: the cut of Mask_mv (with refine_residual ∪ the cut of Mask_res ∪
+/// Mask_empty), less the growth the render veto removes outside the seeds, ∪ Mask_res ∪
+/// Mask_empty. Errors: refine_mask()'s.
+[[nodiscard]] Result<ComposedMask> compose_mask_sam(const ImageF& photo, const MaskParts& parts,
+                                                    PromptSegmenter& segmenter,
+                                                    const ComposeOptions& options);
+
 /// Pixel counts of a predicted mask against a ground-truth mask (non-zero = set).
 struct MaskScore {
   std::size_t predicted = 0, truth = 0, intersection = 0, union_size = 0;

@@ -62,6 +62,14 @@ struct MaskToolOptions {
   GrabCutOptions grabcut;
   /// Skip the refinement: Mask_sam = Mask_mv.
   bool no_refine = false;
+  /// The refinement also cuts Mask_res ∪ Mask_empty, as a seed of its own, and adds that cut to
+  /// Mask_sam (the veto protects it as it protects Mask_mv). Off: Mask_res and Mask_empty are
+  /// added as they are. A region that only one training view sees is fitted by the coarse model
+  /// there, so neither the features nor the residual flag it: Mask_res covers only the part of
+  /// such a distractor that other views contradict, and Mask_mv's components there are specks
+  /// whose cuts do not reach the rest. The residual region's cut follows the distractor's colour
+  /// into it.
+  bool refine_residual = false;
   /// Threads for rendering and Mask_mv (0 = OMP_NUM_THREADS or all cores); overrides mv.threads and
   /// features.threads when they are 0.
   int threads = 0;
