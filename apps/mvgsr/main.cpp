@@ -45,6 +45,9 @@ int main(int argc, char** argv) {
                   "Masks: the render veto (mvgsr-mask --veto; docs/run_dir.md)");
   add_on_off_flag(*run, "residual", o.masks.residual.enabled,
                   "Masks: Mask_res (mvgsr-mask --residual; docs/run_dir.md)");
+  add_on_off_flag(*run, "refine-residual", o.masks.refine_residual,
+                  "Masks: cut Mask_res and Mask_empty too (mvgsr-mask --refine.residual; "
+                  "docs/run_dir.md)");
   run->add_option("--eval-every", o.train.eval_every,
                   "Final training: score the test views every N iterations (mvgsr-train "
                   "--eval-every; 0: off)")
