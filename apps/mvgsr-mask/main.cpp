@@ -58,9 +58,9 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"grabcut", "sam"}))
       ->default_val(o.segmenter);
   app.add_flag("--no-refine", o.no_refine, "Skip the refinement (Mask_sam = Mask_mv)");
-  app.add_flag("--refine.residual", o.refine_residual,
-               "Cut Mask_res and Mask_empty too (their own seed) and add the cut to Mask_sam "
-               "(off: only Mask_mv is cut; docs/run_dir.md)");
+  add_on_off_flag(app, "refine.residual", o.refine_residual,
+                  "Cut Mask_res and Mask_empty too (their own seed) and add the cut to Mask_sam "
+                  "(off: only Mask_mv is cut; docs/run_dir.md)");
   app.add_option("--refine.positive", rf.positive_points, "Positive points per component")
       ->default_val(rf.positive_points);
   app.add_option("--refine.negative", rf.negative_points, "Negative points per component")

@@ -269,7 +269,7 @@ class Driver {
                    m.residual.agreement_max_difference}},
                  {"max_hole", m.max_hole}}
                 .dump();
-      if (m.refine_residual) key += "|refine_residual";  // old keys still match without it
+      if (m.refine_residual) key += "|refine_residual";  // a key without it: made without
       MVGSR_TRY_VOID(stage("masks", m.out_stage, key, [&]() -> Result<std::string> {
         const auto s = MVGSR_TRY(run_mask(m, sub("mvgsr-mask")));
         char note[160];
