@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -140,6 +141,19 @@ void paint_noisy(ImageF& img, Rng& rng, const ImageU8* where, float r, float g, 
       img.at(x, y, 0) = r + sign * n, img.at(x, y, 1) = g + sign * n, img.at(x, y, 2) = b + n;
     }
 }
+
+/// A 128×96 noisy green background with a 60×50 distractor box (30, 20)–(90, 70) of colour
+/// (r, g, b) and noise `amp` painted over it: the refinement tests' photo and its GT mask.
+struct BoxPhoto {
+  static constexpr int kW = 128, kH = 96;
+  ImageF img{kW, kH, 3};
+  ImageU8 gt = box_mask(kW, kH, 30, 20, 90, 70);
+  BoxPhoto(std::uint64_t seed, float r, float g, float b, double amp) {
+    Rng rng(seed);
+    paint_noisy(img, rng, nullptr, 0.2f, 0.5f, 0.3f, 0.1);
+    paint_noisy(img, rng, &gt, r, g, b, amp, -1.f);
+  }
+};
 
 /// A reference view above the plane and four neighbours around it.
 struct PlaneScene {
@@ -551,15 +565,11 @@ std::string bin(const char* tool) {
 }  // namespace
 
 TEST_CASE("tools/mask: a small seed grows to its whole distractor (box margin, ROI expansion)") {
-  constexpr int kW = 128, kH = 96;
-  Rng rng(5);
-  ImageF img(kW, kH, 3);
-  paint_noisy(img, rng, nullptr, 0.2f, 0.5f, 0.3f, 0.1);
   // A 60×50 magenta distractor; Mask_mv found only a 40×34 patch of it.
-  const ImageU8 gt = box_mask(kW, kH, 30, 20, 90, 70);
-  paint_noisy(img, rng, &gt, 0.85f, 0.15f, 0.8f, 0.08, -1.f);
-  const ImageU8 seed = box_mask(kW, kH, 40, 28, 80, 62);
-  auto seg = tools::make_grabcut_segmenter().value();
+  const BoxPhoto photo(5, 0.85f, 0.15f, 0.8f, 0.08);
+  const ImageF& img = photo.img;
+  const ImageU8& gt = photo.gt;
+  const ImageU8 seed = box_mask(BoxPhoto::kW, BoxPhoto::kH, 40, 28, 80, 62);
   const auto iou_with = [&](double box_margin, int expansions) {
     tools::GrabCutOptions go;
     go.box_margin = box_margin;
@@ -582,12 +592,10 @@ TEST_CASE("tools/mask: a cut of Mask_res completes the distractor it covers in p
   // Mask_mv only a 6×6 speck in the rest. Cut from Mask_mv alone, the speck's prompts cover
   // nothing beyond it and Mask_sam is little more than Mask_res; with Mask_res cut too, its cut
   // follows the colour over the whole distractor (MaskToolOptions::refine_residual).
-  constexpr int kW = 128, kH = 96;
-  Rng rng(7);
-  ImageF img(kW, kH, 3);
-  paint_noisy(img, rng, nullptr, 0.2f, 0.5f, 0.3f, 0.1);
-  const ImageU8 gt = box_mask(kW, kH, 30, 20, 90, 70);
-  paint_noisy(img, rng, &gt, 0.55f, 0.55f, 0.12f, 0.04, -1.f);
+  constexpr int kW = BoxPhoto::kW, kH = BoxPhoto::kH;
+  const BoxPhoto photo(7, 0.55f, 0.55f, 0.12f, 0.04);
+  const ImageF& img = photo.img;
+  const ImageU8& gt = photo.gt;
   const ImageU8 res = box_mask(kW, kH, 30, 20, 54, 70);
   const ImageU8 mv = box_mask(kW, kH, 70, 40, 76, 46);
   const ImageU8 empty(kW, kH, 1, 0);
