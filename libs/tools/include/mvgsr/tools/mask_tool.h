@@ -69,8 +69,8 @@ struct MaskToolOptions {
   /// such a distractor that other views contradict, and Mask_mv's components there are specks
   /// whose cuts do not reach the rest. The residual region's cut follows the distractor's colour
   /// into it. On by default since the forty-second session: on DTU scan24 r = 0.8 (400×300)
-  /// pooled Mask_sam IoU 0.959 → 0.967 (missed pixels 19,700 → 8,569) and the 30k final
-  /// training 24.30 → 24.99 dB held out (GT masks: 25.44); docs/run_dir.md.
+  /// pooled Mask_sam IoU 0.959 → 0.967 (missed pixels 19,700 → 8,569); the 30k final training
+  /// held out −0.23 / +0.69 / +0.84 / −0.02 dB at r = 1.0 / 0.8 / 0.5 / 0.3 (README).
   bool refine_residual = true;
   /// Threads for rendering and Mask_mv (0 = OMP_NUM_THREADS or all cores); overrides mv.threads and
   /// features.threads when they are 0.
